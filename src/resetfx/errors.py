@@ -1,0 +1,51 @@
+"""Exception classes shared by every stage of the pipeline.
+
+Every error a user can provoke names the offending field and what is allowed, so the CLI can print
+one line and exit with status 2.  They subclass ValueError/TypeError so library users can catch
+them with the built-in classes too.
+"""
+from __future__ import annotations
+
+
+class ResetfxError(Exception):
+    """Base of all resetfx errors that carry a user-facing message."""
+
+
+class SpecError(ResetfxError, ValueError):
+    """A design/spec value is out of its allowed range or malformed.
+
+    ``field`` is the dotted path of the offending value (``controller.gamma``), ``allowed`` a short
+    statement of the allowed values.
+    """
+
+    def __init__(self, field: str, message: str, allowed: str | None = None):
+        self.field = field
+        self.allowed = allowed
+        text = f"{field}: {message}"
+        if allowed:
+            text += f" (allowed: {allowed})"
+        super().__init__(text)
+
+
+class SpecTypeError(ResetfxError, TypeError):
+    """A spec value has the wrong type."""
+
+    def __init__(self, field: str, expected: str, got: object):
+        self.field = field
+        super().__init__(f"{field}: expected {expected}, got {type(got).__name__} {got!r}")
+
+
+class FormatError(ResetfxError, ValueError):
+    """A fixed-point format or word-length policy cannot be realised (e.g. needs > 64-bit products)."""
+
+
+class VerificationError(ResetfxError, RuntimeError):
+    """Generated code and emulator disagree."""
+
+
+class ToolError(ResetfxError, RuntimeError):
+    """An external tool (gcc, Verilator, Yosys) is missing or failed."""
+
+
+class OutputDirError(ResetfxError, ValueError):
+    """The output folder holds files resetfx did not make; refuse to overwrite them."""
