@@ -138,20 +138,22 @@ def _make_kernel(shift_round, fit):
 
 
 if _HAVE_NUMBA:
-    _shift_round_nb = numba.njit(cache=True)(fixedpoint.shift_round)
-    _fit_nb = numba.njit(cache=True)(fixedpoint.fit)
+    _shift_round_nb = numba.njit(cache=True, inline="always")(fixedpoint.shift_round)
+    _fit_nb = numba.njit(cache=True, inline="always")(fixedpoint.fit)
     controller_sample_nb = numba.njit(cache=True)(_make_kernel(_shift_round_nb, _fit_nb))
 
     def _bind():
         sample = controller_sample_nb
 
         def run(regs, ops, coef, src, align, step_start, raw_idx, out_idx, e_raw, out, state_idx, states,
-                record, flag_idx, flags, ovf_count):
+                record, flag_idx, flags, ovf_count, probe_idx, probe):
             res = np.zeros((ops.shape[0], 2), dtype=np.int64)
             for k in range(e_raw.shape[0]):
                 regs[raw_idx] = e_raw[k]
                 sample(regs, res, ops, coef, src, align, step_start, ovf_count)
                 out[k] = regs[out_idx]
+                for j in range(probe_idx.shape[0]):
+                    probe[k, j] = regs[probe_idx[j]]
                 for j in range(flag_idx.shape[0]):
                     flags[k, j] = regs[flag_idx[j]]
                 if record:
@@ -173,6 +175,7 @@ class ControllerTrace:
     states: np.ndarray | None       # (n, n_state_regs) register values after sample k
     state_names: tuple[str, ...]
     overflow_events: dict[str, int]  # per node (dst name / label): samples where fit() changed the value
+    probes: dict[str, np.ndarray] | None = None  # integer traces of the registers asked for
 
 
 def initial_registers(ir: ControllerIR) -> np.ndarray:
@@ -206,9 +209,11 @@ def _overflow_dict(ir: ControllerIR, counts) -> dict[str, int]:
     return out
 
 
-def run_controller(ir: ControllerIR, e_raw, record_states: bool = False, regs: np.ndarray | None = None) -> ControllerTrace:
+def run_controller(ir: ControllerIR, e_raw, record_states: bool = False, regs: np.ndarray | None = None,
+                   probes: tuple[str, ...] = ()) -> ControllerTrace:
     """Run the IR over ``e_raw`` (int error counts) with the compiled kernel.  ``regs`` (the register
-    file, modified in place) lets a caller continue a run in chunks."""
+    file, modified in place) lets a caller continue a run in chunks; ``probes`` names registers
+    (e.g. the last block's output signal) whose value after every sample is returned."""
     e = _check_input(ir, e_raw)
     if not _HAVE_NUMBA:  # pragma: no cover
         return reference_run(ir, e, record_states)
@@ -220,10 +225,13 @@ def run_controller(ir: ControllerIR, e_raw, record_states: bool = False, regs: n
     states = np.zeros((n if record_states else 0, f.state_idx.shape[0]), dtype=np.int64)
     flags = np.zeros((n, f.flag_idx.shape[0]), dtype=np.int64)
     ovf = np.zeros(f.ops.shape[0], dtype=np.int64)
+    probe_idx = np.array([ir.reg_index(p) for p in probes], dtype=np.int64)
+    probe = np.zeros((n, probe_idx.shape[0]), dtype=np.int64)
     _run_nb(regs, f.ops, f.coef, f.src, f.align, f.step_start, f.raw_input, f.output, e, out, f.state_idx,
-            states, record_states, f.flag_idx, flags, ovf)
+            states, record_states, f.flag_idx, flags, ovf, probe_idx, probe)
     return ControllerTrace(out, flags, states if record_states else None,
-                           tuple(r.name for r in ir.state_registers), _overflow_dict(ir, ovf))
+                           tuple(r.name for r in ir.state_registers), _overflow_dict(ir, ovf),
+                           {p: probe[:, j].copy() for j, p in enumerate(probes)})
 
 
 def reference_run(ir: ControllerIR, e_raw, record_states: bool = False) -> ControllerTrace:

@@ -210,12 +210,12 @@ def shift_round(acc: int, s: int, mode: int) -> int:
 
 def fit(q: int, min_int: int, max_int: int, overflow: int) -> int:
     """Bring ``q`` into ``[min_int, max_int]``: overflow 1 saturates, 0 wraps (two's complement)."""
-    if min_int <= q <= max_int:
+    if q >= min_int and q <= max_int:
         return q
     if overflow == 1:
         return max_int if q > max_int else min_int
-    span = max_int - min_int + 1
-    return ((q - min_int) % span) + min_int
+    # the span max_int - min_int + 1 is a power of two, so the modulo is a mask (no division)
+    return ((q - min_int) & (max_int - min_int)) + min_int
 
 
 def requantise(acc: int, s: int, fmt: QFormat, rounding: Rounding, overflow: Overflow) -> tuple[int, bool]:

@@ -55,7 +55,7 @@ class WordLengthPolicy:
     coef_bits: int = 24
     rounding: Rounding = Rounding.HALF_UP
     overflow: Overflow = Overflow.SATURATE
-    input_bits: int = 16
+    input_bits: int = 14
     dac_bits: int = 16
     integrator_headroom: float = 2.0
     zeno_guard: bool = True

@@ -1,0 +1,343 @@
+"""Verilog spelling of the quantised IR: the render context of ``templates/verilog/controller.v.j2``.
+
+Owns everything Verilog-specific about turning a :class:`resetfx.ir.ControllerIR` into a
+synthesizable Verilog-2001 module: identifier and keyword rules, sized literals (``-54'sd2535673``),
+the widths of every intermediate net (accumulator, rounded value), which rounding/fit variant a
+node needs, and which bits of which nets are intentionally unused.  The arithmetic itself is the
+one defined in :mod:`resetfx.fixedpoint`; this module only decides how wide the nets are so that
+Verilog's modular arithmetic gives exactly those integers.  Python never assembles Verilog text
+here beyond single literals and identifiers; the template holds the shape.
+
+Width rules (why the Verilog is exact)
+--------------------------------------
+* every term ``c * x << a`` and the accumulator of a node are computed at the accumulator width
+  ``A`` (``Node.acc_bits``; re-checked here from the register formats).  Verilog extends every
+  operand of a context-determined expression to ``A`` bits (sign extension, since all operands
+  are signed), and the true value of every partial sum is below ``2**(A-1)`` in magnitude, so
+  arithmetic modulo ``2**A`` is exact;
+* ``shift_round`` for ``s > 0`` takes ``q = acc[A-1:s]`` (the arithmetic shift) and adds the
+  rounding increment in ``A - s + 1`` bits (``q + 1`` cannot overflow there); ``s < 0`` appends
+  ``-s`` zero bits; ``s == 0`` passes ``acc`` on;
+* ``fit`` compares the rounded value against the destination's min/max at the rounded width
+  (saturate) or keeps its low ``W`` bits (wrap, which is two's-complement reduction modulo 2**W).
+"""
+from __future__ import annotations
+
+import re
+
+from .. import __version__
+from ..errors import FormatError, SpecError
+from ..fixedpoint import Overflow, Rounding, bits_for_int_range
+from ..ir import ControllerIR, Node, Register, ResetTest
+from . import render
+
+#: Verilog-2005 (IEEE 1364) and SystemVerilog-2017 (IEEE 1800) reserved words: a module or net
+#: named like one of these breaks some tool in the flow (Verilator parses SystemVerilog keywords).
+VERILOG_KEYWORDS = frozenset("""
+accept_on alias always always_comb always_ff always_latch and assert assign assume automatic before
+begin bind bins binsof bit break buf bufif0 bufif1 byte case casex casez cell chandle checker class
+clocking cmos config const constraint context continue cover covergroup coverpoint cross deassign
+default defparam design disable dist do edge else end endcase endchecker endclass endclocking
+endconfig endfunction endgenerate endgroup endinterface endmodule endpackage endprimitive
+endprogram endproperty endspecify endsequence endtable endtask enum event eventually expect export
+extends extern final first_match for force foreach forever fork forkjoin function generate genvar
+global highz0 highz1 if iff ifnone ignore_bins illegal_bins implements implies import incdir
+include initial inout input inside instance int integer interconnect interface intersect join
+join_any join_none large let liblist library local localparam logic longint macromodule matches
+medium modport module nand negedge nettype new nexttime nmos nor noshowcancelled not notif0 notif1
+null or output package packed parameter pmos posedge primitive priority program property
+protected pull0 pull1 pulldown pullup pulsestyle_ondetect pulsestyle_onevent pure rand randc
+randcase randsequence rcmos real realtime ref reg reject_on release repeat restrict return rnmos
+rpmos rtran rtranif0 rtranif1 s_always s_eventually s_nexttime s_until s_until_with scalared
+sequence shortint shortreal showcancelled signed small soft solve specify specparam static string
+strong strong0 strong1 struct super supply0 supply1 sync_accept_on sync_reject_on table tagged task
+this throughout time timeprecision timeunit tran tranif0 tranif1 tri tri0 tri1 triand trior trireg
+type typedef union unique unique0 unsigned until until_with untyped use uwire var vectored virtual
+void wait wait_order wand weak weak0 weak1 while wildcard wire with within wor xnor xor
+""".split())
+
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: Names the generated module uses for itself: ports and control nets.  Internal datapath nets are
+#: ``n<step>_<op>_...``; a register may not look like one of those either.
+RESERVED_NAMES = frozenset({"clk", "rst", "strobe", "error_counts", "dac_code", "valid", "start", "busy",
+                            "stage", "unused_bits"})
+_INTERNAL = re.compile(r"^n\d+_\d+_")
+#: Width of the error_counts port: the IR's raw input must be exactly this (int32 encoder counts).
+INPUT_PORT_BITS = 32
+
+
+def check_identifier(name, field: str) -> str:
+    """``name`` as a Verilog identifier, or :class:`SpecError` naming ``field``."""
+    if not isinstance(name, str) or not _IDENT.match(name):
+        raise SpecError(field, f"{name!r} is not a Verilog identifier",
+                        "a letter or _ followed by letters, digits, _")
+    if name in VERILOG_KEYWORDS:
+        raise SpecError(field, f"{name!r} is a Verilog/SystemVerilog keyword", "any other identifier")
+    if len(name) > 1024:
+        raise SpecError(field, "identifier longer than 1024 characters", "<= 1024 characters")
+    return name
+
+
+# ---------------------------------------------------------------------------------------------
+# Literals
+# ---------------------------------------------------------------------------------------------
+
+def signed_literal(value: int, width: int) -> str:
+    """Sized signed decimal literal of ``value`` in a ``width``-bit context.
+
+    Negative values are spelled ``-W'sdN`` (negation inside the W-bit context, exact for
+    ``|value| < 2**(W-1)``); the most negative value ``-2**(W-1)`` is spelled as its bit pattern
+    ``W'shXX..`` because ``W'sd2**(W-1)`` does not exist as a W-bit positive number.  Use the
+    literal only in a context of exactly ``width`` bits (operands are extended before negation).
+    """
+    value = int(value)
+    lo, hi = -(1 << (width - 1)), (1 << (width - 1)) - 1
+    if not (lo <= value <= hi):
+        raise FormatError(f"literal {value} does not fit a signed {width}-bit context")
+    if value >= 0:
+        return f"{width}'sd{value}"
+    if value == lo:
+        return f"{width}'sh{(1 << (width - 1)):x}"
+    return f"-{width}'sd{-value}"
+
+
+def unsigned_literal(value: int, width: int) -> str:
+    value = int(value)
+    if not (0 <= value < (1 << width)):
+        raise FormatError(f"literal {value} does not fit an unsigned {width}-bit context")
+    return f"{width}'d{value}"
+
+
+def literal(value: int, width: int, signed: bool) -> str:
+    return signed_literal(value, width) if signed else unsigned_literal(value, width)
+
+
+def _max_abs(reg: Register) -> int:
+    """Largest |value| a register's format can hold (what the accumulator must be sized for)."""
+    f = reg.fmt
+    return max(abs(f.min_int), abs(f.max_int))
+
+
+def _decl(reg_width: int) -> str:
+    return f"[{reg_width - 1}:0]"
+
+
+# ---------------------------------------------------------------------------------------------
+# Context
+# ---------------------------------------------------------------------------------------------
+
+def _reg_context(ir: ControllerIR, r: Register, writers: dict[str, list[int]], readers: set[str]) -> dict:
+    f = r.fmt
+    return {
+        "name": r.name, "role": r.role, "block": r.block, "width": f.word_bits, "msb": f.word_bits - 1,
+        "signed": f.signed, "q": f.q(), "labview": f.labview(), "frac_bits": f.frac_bits,
+        "min_int": f.min_int, "max_int": f.max_int, "bound": f"{r.bound:.6g}" if r.bound else "",
+        "can_saturate": r.can_saturate, "init": r.init, "init_lit": literal(r.init, f.word_bits, f.signed),
+        "written_in": writers.get(r.name, []), "read": r.name in readers,
+        "persistent": r in ir.state_registers,
+    }
+
+
+def _formula(node: Node) -> str:
+    """The node as in :func:`resetfx.ir.to_text` (a comment in the generated code)."""
+    terms = " + ".join(f"{t.coef}*{t.src}" + (f"<<{t.align}" if t.align else "") for t in node.terms) or "0"
+    gate = f"if {node.when}: " if node.when else ""
+    return (f"{gate}{node.dst} = {node.rounding.value}/{node.overflow.value}(({terms}) >> {node.shift})"
+            f"   [acc {node.acc_bits}b]")
+
+
+def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tuple[dict, list[dict]]:
+    """Render data of one node and the list of its intentionally unused bit ranges."""
+    nid = f"n{si}_{oi}"
+    dst = ir.reg(node.dst)
+    W, dsigned = dst.fmt.word_bits, dst.fmt.signed
+    s = node.shift
+    # The accumulator must hold every partial sum for any register contents (the IR proves the
+    # same bound; recomputed here so that a wrong acc_bits cannot silently break the Verilog).
+    need = bits_for_int_range(max(1, sum((abs(t.coef) * _max_abs(ir.reg(t.src))) << t.align for t in node.terms)))
+    if node.acc_bits < need:
+        raise FormatError(f"IR node {node.dst} (step {si}): acc_bits {node.acc_bits} < {need} bits its terms need")
+    A = node.acc_bits
+    if s > 0:
+        A = max(A, s + 2)   # q = acc[A-1:s] needs at least 2 bits; extra bits are sign copies
+    unused: list[dict] = []
+    terms = []
+    for ti, t in enumerate(node.terms):
+        src = ir.reg(t.src)
+        if t.align < 0:
+            raise FormatError(f"IR node {node.dst}: negative align {t.align}")
+        terms.append({"net": f"{nid}_t{ti}", "src": src_net(t.src), "src_unsigned": not src.fmt.signed,
+                      "coef": t.coef, "lit": signed_literal(t.coef, A), "align": t.align})
+    ctx = {"id": nid, "kind": "node", "dst": node.dst, "dst_width": W, "dst_msb": W - 1, "dst_signed": dsigned,
+           "label": node.label, "formula": _formula(node), "when": node.when, "acc_width": A, "acc_msb": A - 1,
+           "acc_zero": signed_literal(0, A), "terms": terms, "shift": s, "rounding": node.rounding.value,
+           "overflow": node.overflow.value, "acc": f"{nid}_acc"}
+    # -- shift_round ---------------------------------------------------------------------------
+    if s > 0:
+        Q = A - s
+        ctx.update(q=f"{nid}_q", q_width=Q, q_msb=Q - 1)
+        if node.rounding is Rounding.FLOOR:
+            R = Q
+            ctx.update(round_kind="floor", rnd=f"{nid}_q")
+            unused.append({"net": ctx["acc"], "msb": s - 1, "lsb": 0})
+        else:
+            R = Q + 1
+            ctx.update(round_kind="increment", rnd=f"{nid}_rnd", inc=f"{nid}_inc", inc_pad=Q)
+            if node.rounding is Rounding.HALF_UP:
+                ctx.update(inc_kind="half_up", half_bit=s - 1)
+                if s >= 2:
+                    unused.append({"net": ctx["acc"], "msb": s - 2, "lsb": 0})
+            elif node.rounding is Rounding.TRUNC:
+                ctx.update(inc_kind="trunc", low_msb=s - 1)
+            elif node.rounding is Rounding.HALF_EVEN:
+                ctx.update(inc_kind="half_even", half_bit=s - 1, low_msb=s - 2, q_lsb_bit=s)
+            else:  # pragma: no cover - Rounding is a closed enum
+                raise FormatError(f"unknown rounding {node.rounding!r}")
+    elif s < 0:
+        R = A - s
+        ctx.update(round_kind="left", rnd=f"{nid}_rnd", left=-s)
+    else:
+        R = A
+        ctx.update(round_kind="none", rnd=ctx["acc"])
+    ctx.update(rnd_width=R, rnd_msb=R - 1)
+    # -- fit -----------------------------------------------------------------------------------
+    rmin, rmax = -(1 << (R - 1)), (1 << (R - 1)) - 1
+    fits = dst.fmt.min_int <= rmin and rmax <= dst.fmt.max_int
+    if fits:
+        # rounded range inside the destination: a sign extension, no overflow possible
+        ctx.update(fit_kind="extend", pad=W - R)
+    elif node.overflow is Overflow.SATURATE:
+        ctx.update(fit_kind="saturate",
+                   max_cmp=signed_literal(dst.fmt.max_int, R), min_cmp=signed_literal(dst.fmt.min_int, R),
+                   max_lit=literal(dst.fmt.max_int, W, dsigned), min_lit=literal(dst.fmt.min_int, W, dsigned))
+    elif node.overflow is Overflow.WRAP:
+        if R > W:
+            ctx.update(fit_kind="wrap")
+            unused.append({"net": ctx["rnd"], "msb": R - 1, "lsb": W})
+        elif R == W:
+            ctx.update(fit_kind="wrap")
+        else:  # unsigned destination wider than the signed value: modulo 2**W = sign extension
+            ctx.update(fit_kind="extend", pad=W - R)
+    else:  # pragma: no cover
+        raise FormatError(f"unknown overflow {node.overflow!r}")
+    ctx["val"] = f"{nid}_val"
+    return ctx, unused
+
+
+def _reset_context(ir: ControllerIR, op: ResetTest, si: int, oi: int) -> dict:
+    nid = f"n{si}_{oi}"
+    t, p, f = ir.reg(op.trigger), ir.reg(op.prev_sign), ir.reg(op.flag)
+    if not t.fmt.signed:
+        raise FormatError(f"reset test {op.label or op.flag}: trigger {t.name} must be signed")
+    if not (p.fmt.signed and p.fmt.word_bits >= 2):
+        raise FormatError(f"reset test {op.label or op.flag}: sign register {p.name} must be signed, >= 2 bits")
+    tw, pw, fw = t.fmt.word_bits, p.fmt.word_bits, f.fmt.word_bits
+    return {"id": nid, "kind": "reset", "label": op.label, "trigger": op.trigger, "prev_sign": op.prev_sign,
+            "flag": op.flag, "zero_test": op.zero_test, "zeno_guard": op.zeno_guard,
+            "t_zero": signed_literal(0, tw), "p_zero": signed_literal(0, pw),
+            "p_one": signed_literal(1, pw), "p_minus_one": signed_literal(-1, pw),
+            "flag_width": fw, "flag_pad": fw - 1, "flag_msb": fw - 1,
+            "pos": f"{nid}_pos", "neg": f"{nid}_neg", "fire": f"{nid}_fire", "sgn": f"{nid}_sgn"}
+
+
+def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
+    """The complete render context of the controller module (plain data, deterministic)."""
+    module = check_identifier(ir.name if module is None else module, "module" if module is not None else "ir.name")
+    if module in RESERVED_NAMES or _INTERNAL.match(module):
+        raise SpecError("module", f"{module!r} clashes with a net of the generated module", "another identifier")
+    L = ir.latency_cycles
+    if L < 1:
+        raise FormatError("IR has no steps: a controller needs at least one clock cycle")
+    for r in ir.registers:
+        check_identifier(r.name, f"ir.registers[{r.name!r}].name")
+        if r.name in RESERVED_NAMES or _INTERNAL.match(r.name) or r.name == module:
+            raise SpecError(f"ir.registers[{r.name!r}].name", "clashes with a port or net of the generated module",
+                            "a name other than " + ", ".join(sorted(RESERVED_NAMES)) + ", n<k>_<k>_*")
+    raw = ir.reg(ir.raw_input)
+    if not (raw.fmt.signed and raw.fmt.word_bits == INPUT_PORT_BITS):
+        raise FormatError(f"raw input {raw.name} must be a signed {INPUT_PORT_BITS}-bit integer (the error_counts port)")
+    out = ir.reg(ir.output)
+
+    writers: dict[str, list[int]] = {}
+    readers: set[str] = set()
+    raw_late = False     # raw input read after step 0: latch it at the strobe
+    for si, step in enumerate(ir.steps):
+        for op in step.ops:
+            if isinstance(op, Node):
+                writers.setdefault(op.dst, []).append(si)
+                reads = [t.src for t in op.terms] + ([op.when] if op.when else [])
+            else:
+                writers.setdefault(op.flag, []).append(si)
+                writers.setdefault(op.prev_sign, []).append(si)
+                reads = [op.trigger, op.prev_sign, op.flag] if op.zeno_guard else [op.trigger, op.prev_sign]
+            readers.update(reads)
+            if ir.raw_input in reads and si > 0:
+                raw_late = True
+    if ir.raw_input in writers:
+        raise FormatError(f"IR writes its raw input register {ir.raw_input}; it is the error_counts port")
+    readers.add(ir.output)   # drives the dac_code port
+
+    steps, unused = [], []
+    for si, step in enumerate(ir.steps):
+        def src_net(name, si=si):
+            # step 0 runs in the strobe cycle and reads the port; later steps read the latched copy
+            return "error_counts" if (name == ir.raw_input and si == 0) else name
+        ops = []
+        for oi, op in enumerate(step.ops):
+            if isinstance(op, Node):
+                c, u = _node_context(ir, op, si, oi, src_net)
+                ops.append(c)
+                unused += u
+            else:
+                ops.append(_reset_context(ir, op, si, oi))
+        steps.append({"index": si, "label": step.label, "ops": ops})
+
+    regs = [_reg_context(ir, r, writers, readers) for r in ir.registers if r.name != ir.raw_input]
+    for r in regs:
+        if not r["read"]:
+            unused.append({"net": r["name"], "msb": r["msb"], "lsb": 0})
+    meta = [{"key": k, "value": v} for k, v in ir.meta]
+    return {
+        "module": module, "ir_name": ir.name, "ir_digest": ir.digest(), "ir_version": ir.version,
+        "resetfx_version": __version__, "fs_hz": f"{ir.fs_hz:g}", "method": ir.method, "meta": meta,
+        "latency": L, "stage_msb": L - 1,
+        "input_width": INPUT_PORT_BITS, "input_msb": INPUT_PORT_BITS - 1,
+        "raw": {"name": raw.name, "q": raw.fmt.q(), "labview": raw.fmt.labview(), "latched": raw_late,
+                "zero": signed_literal(0, INPUT_PORT_BITS)},
+        "out": {"name": out.name, "width": out.fmt.word_bits, "msb": out.fmt.word_bits - 1,
+                "signed": out.fmt.signed, "q": out.fmt.q(), "labview": out.fmt.labview()},
+        "registers": regs, "steps": steps, "unused": unused,
+        "blocks": [{"name": b.name, "role": b.role, "is_reset": b.is_reset, "states": list(b.states),
+                    "input": b.input, "output": b.output, "gamma": f"{b.gamma:g}", "trigger": b.trigger,
+                    "flag": b.flag, "shaping_states": list(b.shaping_states)} for b in ir.blocks],
+    }
+
+
+def render_verilog(ir: ControllerIR, module: str | None = None) -> dict[str, str]:
+    """Render the controller module; returns ``{"<module>.v": text}`` (the file name must match
+    the module name for Verilator's DECLFILENAME rule and for most FPGA tool flows)."""
+    ctx = verilog_context(ir, module)
+    return {f"{ctx['module']}.v": render("verilog/controller.v.j2", ctx)}
+
+
+def tb_wrapper_context(instances: list[dict], top: str) -> dict:
+    """Context of the Verilator test wrapper: ``instances`` = [{"module", "ir"}].  The wrapper
+    instantiates every controller with its own strobe/input/output ports and exposes every
+    persisting register as a debug output through a hierarchical reference, so the production
+    module carries no simulator pragmas and no debug ports."""
+    check_identifier(top, "top")
+    insts = []
+    for i, inst in enumerate(instances):
+        ir: ControllerIR = inst["ir"]
+        out = ir.reg(ir.output)
+        insts.append({
+            "index": i, "module": inst["module"], "inst": f"u{i}",
+            "dac_width": out.fmt.word_bits, "dac_msb": out.fmt.word_bits - 1, "dac_signed": out.fmt.signed,
+            "states": [{"index": j, "name": r.name, "msb": r.fmt.word_bits - 1, "width": r.fmt.word_bits,
+                        "signed": r.fmt.signed} for j, r in enumerate(ir.state_registers)],
+        })
+    return {"top": top, "instances": insts, "input_msb": INPUT_PORT_BITS - 1}
+
+
+def render_tb_wrapper(instances: list[dict], top: str = "rfx_tb_top") -> str:
+    return render("verilog/tb_top.v.j2", tb_wrapper_context(instances, top))

@@ -1,0 +1,874 @@
+"""Cycle-accurate model of the compactRIO control loop: encoder, FPGA controller, DAC and plant.
+
+This module owns *the closed loop in time*.  One loop period (``ticks_per_period`` FPGA clock
+ticks, 2000 at 40 MHz / 20 kHz) of iteration ``k`` is:
+
+====================  ==========================================================================
+tick 0                the encoder count is latched: ``count = Q((y(kT) + n_k) / resolution)``,
+                      ``Q`` = floor (an incremental encoder) or round; ``n_k`` measurement noise
+tick 0                ``e_k = ref_counts[k] - count`` (integers, as the FPGA holds them; int32)
+ticks 0 .. L          the controller IR's integer schedule runs (``emulate.controller_sample_nb``)
+tick L                the new DAC code (16-bit signed, saturating) is written
+[0, L) and [L, N)     the plant integrates exactly (ZOH, :class:`resetfx.plant.SplitZoh`) with
+                      the previous code, then with the new one, plus the disturbance ``d_k``
+====================  ==========================================================================
+
+``L`` is ``ir.latency_cycles`` unless :attr:`LoopConfig.latency_ticks` overrides it.
+
+Signals (all deterministic functions of :attr:`Scenario.seed`, via ``numpy.random.Generator``):
+
+* reference: ``ref_counts[k] = round(r(kT) / resolution)`` for a sine ``r = A sin(2 pi f t + phase)``
+  or a step of height ``A`` (the FPGA's reference generator works in encoder counts);
+* measurement noise (paper Fig. ``Block diagram``, ``n``, added to the measured position): white,
+  one independent value per loop period, ``gaussian`` with standard deviation ``level * A`` or
+  ``uniform`` on ``[-level * A, level * A]``; ``Scenario.noise_m`` gives it in metres instead;
+* disturbance (Fig. ``Block diagram``, ``d``, summed between C(z) and the plant, i.e. at the
+  plant input, in plant-input units): band-limited white noise, flat spectrum on
+  ``disturbance_band_hz`` (0.5-30 Hz, "floor vibration"), made by zeroing the FFT of white noise
+  outside the band.  It is scaled so that its open-loop effect on the position, ``P * d`` (periodic
+  steady state, computed in the frequency domain), peaks at ``disturbance_level * A`` (10 %:
+  "can cause 10 % positioning deviation").  It is held constant over each loop period.
+
+Steady state (paper eq. ``new sensitivity``): statistics are taken over ``t >= t_ss`` with
+``t_ss = max(settle_periods / f, settle_min_s)`` and a measurement window of
+``max(measure_periods / f, measure_min_s)`` after it (both overridable).
+
+The whole loop runs in one numba kernel (no per-sample Python); :func:`run_batch` runs many
+configurations over both cores (``numba.prange`` over simulations, dynamic scheduling) and returns
+summary statistics (:data:`SUMMARY_FIELDS`), optionally the full traces.  The same kernel runs a
+float64 controller (:class:`FloatLoopController`, the arithmetic of
+:class:`resetfx.discretise.FloatController`) with the identical plant, encoder and DAC, for
+float-versus-fixed comparisons.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Callable, Sequence, Union
+
+import numpy as np
+
+from .discretise import DiscreteController
+from .emulate import controller_sample_nb, flatten, initial_registers
+from .errors import SpecError
+from .ir import ControllerIR
+from .plant import ENCODER_RESOLUTION_M, ENCODER_ROUNDINGS, PlantSpec, SplitZoh
+
+try:
+    import numba
+    from numba import njit, prange
+except ImportError:  # pragma: no cover
+    raise ImportError("resetfx.loop needs numba (the closed loop is a compiled kernel)")
+
+#: DAC LSB for a +-10 V, 16-bit converter (20 V / 2^16).
+DAC_LSB_20V = 20.0 / 2 ** 16
+#: NI 9263 uncalibrated LSB in "Raw" mode (21.4 V / 2^16, see ENGINEERING.md).
+DAC_LSB_NI9263 = 21.4 / 2 ** 16
+
+SUMMARY_FIELDS = (
+    "max_abs_e_counts",     # max |e_k| (FPGA error, counts) over t >= t_ss
+    "max_abs_dac",          # max |DAC code| over t >= t_ss
+    "max_abs_err_m",        # max |r - y| (true position error, metres) over t >= t_ss
+    "rms_e_counts",         # rms of e_k over t >= t_ss
+    "resets",               # reset events over t >= t_ss (all reset elements)
+    "overflow_events",      # fixed point: node outputs changed by fit() (whole run)
+    "max_abs_dac_all",      # max |DAC code| over the whole run
+    "dac_saturated",        # samples with the DAC at a rail over t >= t_ss
+    "diverged",             # 1 if the plant state became non-finite (simulation stopped)
+    "max_abs_y_m",          # max |y| over t >= t_ss (metres)
+)
+_F = {name: i for i, name in enumerate(SUMMARY_FIELDS)}
+N_SUMMARY = len(SUMMARY_FIELDS)
+
+NOISE_MODELS = ("gaussian", "uniform")
+REFERENCES = ("sine", "step", "zero")
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------------
+
+def _pos(field_name, value, allowed="> 0"):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise SpecError(field_name, f"must be a number, got {value!r}", allowed) from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise SpecError(field_name, f"must be positive and finite, got {value!r}", allowed)
+    return v
+
+
+def _nonneg(field_name, value, allowed=">= 0"):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise SpecError(field_name, f"must be a number, got {value!r}", allowed) from None
+    if not math.isfinite(v) or v < 0.0:
+        raise SpecError(field_name, f"must be finite and >= 0, got {value!r}", allowed)
+    return v
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The compactRIO loop hardware (defaults: the paper's setup, ENGINEERING.md platform notes).
+
+    Parameters
+    ----------
+    plant : PlantSpec
+        Plant and its units (default: the paper's P(s) read as DAC code -> encoder counts).
+    clock_hz : float
+        FPGA clock (40 MHz); ``clock_hz / rate_hz`` must be an integer number of ticks.
+    rate_hz : float
+        Control loop rate (20 kHz).
+    encoder_resolution_m : float
+        Metres per encoder count (100 nm).
+    encoder_rounding : {"floor", "round"}
+        Position -> count quantiser.
+    dac_bits : int
+        DAC word length (16, signed, saturating).
+    dac_lsb_v : float
+        Volts per DAC code, used when the plant input is in volts: :data:`DAC_LSB_20V` or
+        :data:`DAC_LSB_NI9263`.
+    latency_ticks : int or None
+        Tick at which the new DAC code is written; None = the controller's latency
+        (``ir.latency_cycles``).
+    """
+
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    clock_hz: float = 40e6
+    rate_hz: float = 20e3
+    encoder_resolution_m: float = ENCODER_RESOLUTION_M
+    encoder_rounding: str = "floor"
+    dac_bits: int = 16
+    dac_lsb_v: float = DAC_LSB_20V
+    latency_ticks: int | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.plant, PlantSpec):
+            raise SpecError("loop.plant", f"expected a PlantSpec, got {type(self.plant).__name__}", "a PlantSpec")
+        clk = _pos("loop.clock_hz", self.clock_hz)
+        rate = _pos("loop.rate_hz", self.rate_hz)
+        ticks = clk / rate
+        if abs(ticks - round(ticks)) > 1e-9 * ticks or round(ticks) < 2:
+            raise SpecError("loop.rate_hz", f"clock {clk:g} Hz / rate {rate:g} Hz = {ticks:g} ticks is not an "
+                            "integer >= 2", "a rate that divides the FPGA clock")
+        _pos("loop.encoder_resolution_m", self.encoder_resolution_m)
+        if self.encoder_rounding not in ENCODER_ROUNDINGS:
+            raise SpecError("loop.encoder_rounding", f"unknown rounding {self.encoder_rounding!r}",
+                            ", ".join(ENCODER_ROUNDINGS))
+        if isinstance(self.dac_bits, bool) or not isinstance(self.dac_bits, int) or not (2 <= self.dac_bits <= 32):
+            raise SpecError("loop.dac_bits", f"{self.dac_bits!r} out of range", "2..32")
+        _pos("loop.dac_lsb_v", self.dac_lsb_v)
+        if self.latency_ticks is not None:
+            if (isinstance(self.latency_ticks, bool) or not isinstance(self.latency_ticks, (int, np.integer))
+                    or not (0 <= self.latency_ticks < round(ticks))):
+                raise SpecError("loop.latency_ticks", f"{self.latency_ticks!r} out of range",
+                                f"None or 0..{int(round(ticks)) - 1}")
+
+    @property
+    def ticks_per_period(self) -> int:
+        return int(round(self.clock_hz / self.rate_hz))
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def dac_max(self) -> int:
+        return (1 << (self.dac_bits - 1)) - 1
+
+    @property
+    def dac_min(self) -> int:
+        return -(1 << (self.dac_bits - 1))
+
+    def split_s(self, latency_ticks: int) -> float:
+        return latency_ticks / self.clock_hz
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment: reference, noise, disturbance, seed and timing.
+
+    ``noise_level`` and ``disturbance_level`` are fractions of ``amplitude_m`` (0.01 = 1 %).
+    ``noise_m`` (metres) overrides ``noise_level`` (the experiments' 100 nm).
+    ``t_ss_s`` / ``duration_s`` override the steady-state rule (module docstring).
+    """
+
+    reference: str = "sine"
+    amplitude_m: float = 10e-6
+    freq_hz: float = 1.0
+    phase_rad: float = 0.0
+    noise_level: float = 0.0
+    noise_m: float | None = None
+    noise_model: str = "gaussian"
+    disturbance_level: float = 0.0
+    disturbance_band_hz: tuple[float, float] = (0.5, 30.0)
+    seed: int = 0
+    settle_periods: float = 3.0
+    settle_min_s: float = 0.5
+    measure_periods: float = 3.0
+    measure_min_s: float = 0.25
+    t_ss_s: float | None = None
+    duration_s: float | None = None
+    step_time_s: float = 0.0
+
+    def __post_init__(self):
+        if self.reference not in REFERENCES:
+            raise SpecError("scenario.reference", f"unknown reference {self.reference!r}", ", ".join(REFERENCES))
+        _nonneg("scenario.amplitude_m", self.amplitude_m)
+        if self.reference == "sine":
+            _pos("scenario.freq_hz", self.freq_hz)
+        _nonneg("scenario.noise_level", self.noise_level)
+        if self.noise_m is not None:
+            _nonneg("scenario.noise_m", self.noise_m)
+        if self.noise_model not in NOISE_MODELS:
+            raise SpecError("scenario.noise_model", f"unknown noise model {self.noise_model!r}", ", ".join(NOISE_MODELS))
+        _nonneg("scenario.disturbance_level", self.disturbance_level)
+        lo, hi = (tuple(self.disturbance_band_hz) + (None, None))[:2]
+        if lo is None or hi is None or not (0 < float(lo) < float(hi)):
+            raise SpecError("scenario.disturbance_band_hz", f"bad band {self.disturbance_band_hz!r}",
+                            "(f_lo, f_hi) with 0 < f_lo < f_hi")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise SpecError("scenario.seed", f"must be a non-negative integer, got {self.seed!r}", ">= 0")
+        for name in ("settle_periods", "settle_min_s", "measure_periods", "measure_min_s", "step_time_s"):
+            _nonneg(f"scenario.{name}", getattr(self, name))
+        if self.t_ss_s is not None:
+            _nonneg("scenario.t_ss_s", self.t_ss_s)
+        if self.duration_s is not None:
+            _pos("scenario.duration_s", self.duration_s)
+        if self.duration_s is not None and self.duration_s <= self.steady_state_s:
+            raise SpecError("scenario.duration_s", f"{self.duration_s:g} s does not exceed t_ss = "
+                            f"{self.steady_state_s:g} s", "> t_ss_s")
+
+    @property
+    def steady_state_s(self) -> float:
+        if self.t_ss_s is not None:
+            return float(self.t_ss_s)
+        per = 1.0 / self.freq_hz if self.reference == "sine" else 0.0
+        return max(self.settle_periods * per, self.settle_min_s)
+
+    @property
+    def total_s(self) -> float:
+        if self.duration_s is not None:
+            return float(self.duration_s)
+        per = 1.0 / self.freq_hz if self.reference == "sine" else 0.0
+        return self.steady_state_s + max(self.measure_periods * per, self.measure_min_s)
+
+    @property
+    def noise_amplitude_m(self) -> float:
+        return float(self.noise_m) if self.noise_m is not None else self.noise_level * self.amplitude_m
+
+
+# ---------------------------------------------------------------------------------------------
+# Signals
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Signals:
+    ref_counts: np.ndarray     # int64
+    noise_m: np.ndarray        # float64, metres
+    dist_in: np.ndarray        # float64, plant-input units
+    k_ss: int
+
+
+def _bandlimited(rng, n: int, fs: float, band, plant: PlantSpec, out_m_per: float, target_dev_m: float):
+    """Band-limited white disturbance (flat in ``band``) scaled so that max|P * d| = target (metres)."""
+    if target_dev_m <= 0.0 or n < 4:
+        return np.zeros(n)
+    spec = np.fft.rfft(rng.standard_normal(n))
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    mask = (f >= band[0]) & (f <= band[1])
+    if not np.any(mask):             # run too short for the band: use the nearest bin
+        mask[np.argmin(np.abs(f[1:] - band[0])) + 1] = True
+    spec = np.where(mask, spec, 0.0)
+    d = np.fft.irfft(spec, n)
+    y = np.fft.irfft(spec * plant.freq_response(2 * np.pi * np.where(mask, f, 1.0)) * mask, n)
+    peak_m = np.max(np.abs(y)) * out_m_per
+    if peak_m <= 0.0:
+        return np.zeros(n)
+    return d * (target_dev_m / peak_m)
+
+
+def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
+    """Reference counts, measurement noise and disturbance of one scenario (vectorised numpy)."""
+    fs = cfg.rate_hz
+    n = int(round(sc.total_s * fs))
+    k_ss = int(math.ceil(sc.steady_state_s * fs - 1e-9))
+    t = np.arange(n) / fs
+    res = cfg.encoder_resolution_m
+    if sc.reference == "sine":
+        r_m = sc.amplitude_m * np.sin(2 * np.pi * sc.freq_hz * t + sc.phase_rad)
+    elif sc.reference == "step":
+        r_m = np.where(t >= sc.step_time_s, sc.amplitude_m, 0.0)
+    else:
+        r_m = np.zeros(n)
+    ref_counts = np.floor(r_m / res + 0.5).astype(np.int64)
+    rng_noise, rng_dist = (np.random.default_rng(s) for s in np.random.SeedSequence(int(sc.seed)).spawn(2))
+    a = sc.noise_amplitude_m
+    if a > 0.0:
+        if sc.noise_model == "gaussian":
+            noise = rng_noise.standard_normal(n) * a
+        else:
+            noise = rng_noise.uniform(-a, a, n)
+    else:
+        noise = np.zeros(n)
+    dist = _bandlimited(rng_dist, n, fs, sc.disturbance_band_hz, cfg.plant,
+                        cfg.plant.metres_per_output(res), sc.disturbance_level * sc.amplitude_m)
+    return Signals(ref_counts, noise, dist, k_ss)
+
+
+# ---------------------------------------------------------------------------------------------
+# Controllers the kernel can run
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FloatLoopController:
+    """A float64 discrete controller in the loop (the arithmetic of ``discretise.FloatController``).
+
+    ``dac_rounding``: ``"half_up"`` rounds the output to an integer code like the IR's DAC node,
+    ``"none"`` keeps it real (only saturated).  ``input_bits`` saturates the error like the IR's
+    input node.  ``latency_ticks`` None = what the IR builder would give this controller.
+    """
+
+    dc: DiscreteController
+    dac_rounding: str = "half_up"
+    input_bits: int = 16
+    latency_ticks: int | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.dc, DiscreteController):
+            raise SpecError("controller", f"expected a DiscreteController, got {type(self.dc).__name__}",
+                            "a resetfx.discretise.DiscreteController")
+        if self.dac_rounding not in ("half_up", "none"):
+            raise SpecError("controller.dac_rounding", f"unknown {self.dac_rounding!r}", "half_up, none")
+
+    @property
+    def latency_cycles(self) -> int:
+        if self.latency_ticks is not None:
+            return int(self.latency_ticks)
+        n = 2  # input + DAC
+        for b in self.dc.blocks:
+            n += 1
+            if b.is_reset:
+                n += 1 + (1 if b.gamma != 1.0 and b.ss.order else 0) + (1 if b.shaping is not None else 0)
+        return n
+
+
+Controllerish = Union[ControllerIR, FloatLoopController, DiscreteController]
+
+
+def _as_controller(c) -> ControllerIR | FloatLoopController:
+    if isinstance(c, (ControllerIR, FloatLoopController)):
+        return c
+    if isinstance(c, DiscreteController):
+        return FloatLoopController(c)
+    raise SpecError("controller", f"expected a ControllerIR, FloatLoopController or DiscreteController, got "
+                    f"{type(c).__name__}", "ControllerIR (fixed point) or DiscreteController (float64)")
+
+
+_FI_HEAD = 3
+_FI_STRIDE = 8
+
+
+def _flatten_float(dc: DiscreteController) -> tuple[np.ndarray, np.ndarray]:
+    """Float controller as (int layout, float coefficients) for the kernel.
+
+    fi = [n_blocks, total states, total shaping states, then per block:
+          n, x_off, coef_off, is_reset, has_shaping, s_n, xs_off, s_coef_off]
+    per block coefficients: A (n*n, row major), B (n), C (n), D, gamma; shaping: A, B, C, D.
+    """
+    fi = [len(dc.blocks), 0, 0]
+    fc: list[float] = []
+    x_off = xs_off = 0
+    for b in dc.blocks:
+        A, B, C, D = b.ss.matrices()
+        n = b.ss.order
+        co = len(fc)
+        fc += list(A.reshape(-1)) + list(B.reshape(-1)) + list(C.reshape(-1)) + [float(D[0, 0]), float(b.gamma)]
+        has_s, sn, sco = 0, 0, 0
+        if b.is_reset and b.shaping is not None:
+            As, Bs, Cs, Ds = b.shaping.matrices()
+            has_s, sn, sco = 1, b.shaping.order, len(fc)
+            fc += list(As.reshape(-1)) + list(Bs.reshape(-1)) + list(Cs.reshape(-1)) + [float(Ds[0, 0])]
+        fi += [n, x_off, co, int(b.is_reset), has_s, sn, xs_off, sco]
+        x_off += n
+        xs_off += sn
+    fi[1], fi[2] = x_off, xs_off
+    return np.array(fi, dtype=np.int64), np.array(fc, dtype=np.float64)
+
+
+# ---------------------------------------------------------------------------------------------
+# Kernels
+# ---------------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
+    """One sample of the float64 controller; returns (output, resets fired)."""
+    nb = fi[0]
+    u = e
+    fired_n = 0
+    for b in range(nb):
+        base = _FI_HEAD + _FI_STRIDE * b
+        n = fi[base]
+        xo = fi[base + 1]
+        co = fi[base + 2]
+        if fi[base + 3] == 1:
+            trig = u
+            if fi[base + 4] == 1:
+                sn = fi[base + 5]
+                so = fi[base + 6]
+                sc = fi[base + 7]
+                t = 0.0
+                for j in range(sn):
+                    t += fc[sc + sn * sn + sn + j] * xs[so + j]
+                t += fc[sc + sn * sn + 2 * sn] * u
+                for j in range(sn):
+                    acc = 0.0
+                    for m in range(sn):
+                        acc += fc[sc + j * sn + m] * xs[so + m]
+                    tmp[j] = acc + fc[sc + sn * sn + j] * u
+                for j in range(sn):
+                    xs[so + j] = tmp[j]
+                trig = t
+            sgn = 1 if trig > 0.0 else (-1 if trig < 0.0 else 0)
+            cond = sgn == 0 or sgn * psign[b] < 0
+            fired = cond and preset[b] == 0
+            psign[b] = sgn
+            preset[b] = 1 if fired else 0
+            if fired:
+                g = fc[co + n * n + 2 * n + 1]
+                for j in range(n):
+                    x[xo + j] = g * x[xo + j]
+                fired_n += 1
+        y = 0.0
+        for j in range(n):
+            y += fc[co + n * n + n + j] * x[xo + j]
+        y += fc[co + n * n + 2 * n] * u
+        for j in range(n):
+            acc = 0.0
+            for m in range(n):
+                acc += fc[co + j * n + m] * x[xo + m]
+            tmp[j] = acc + fc[co + n * n + j] * u
+        for j in range(n):
+            x[xo + j] = tmp[j]
+        u = y
+    return u, fired_n
+
+
+@njit(cache=True)
+def _sim_one(kind, regs, ops, coef, src, align, step_start, raw_idx, out_idx, flag_idx,
+             fi, fc, fdac_round, err_min, err_max,
+             phi1, gam1, phi2, gam2, cvec, dfeed, in_per_code, out_to_counts, out_to_m, inv_res, enc_round,
+             dac_min, dac_max, feedback, ref, noise_m, dist, k_ss, res_m,
+             record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ):
+    """One closed-loop simulation (module docstring for the timeline).  ``kind`` 0: fixed-point IR,
+    1: float64 controller."""
+    n = phi1.shape[0]
+    x = np.zeros(n)
+    xm = np.zeros(n)
+    res = np.zeros((ops.shape[0], 2), dtype=np.int64)
+    ovf = np.zeros(ops.shape[0], dtype=np.int64)
+    nb = fi[0]
+    fx = np.zeros(max(fi[1], 1))
+    fxs = np.zeros(max(fi[2], 1))
+    psign = np.zeros(max(nb, 1), dtype=np.int64)
+    preset = np.zeros(max(nb, 1), dtype=np.int64)
+    tmp = np.zeros(max(fi[1], fi[2], 1) + 1)
+    code_prev = 0.0
+    if kind == 0:
+        code_prev = float(regs[out_idx])
+    max_e = 0.0
+    max_dac = 0.0
+    max_err = 0.0
+    max_y = 0.0
+    sum_e2 = 0.0
+    n_ss = 0
+    n_res = 0
+    n_sat = 0
+    max_dac_all = 0.0
+    diverged = 0.0
+    i32_max = 2147483647
+    i32_min = -2147483648
+    N = ref.shape[0]
+    for k in range(N):
+        dk = dist[k]
+        # ---- tick 0: sample the plant output and latch the encoder
+        y = dfeed * (code_prev * in_per_code + dk)
+        for i in range(n):
+            y += cvec[i] * x[i]
+        if not math.isfinite(y):
+            diverged = 1.0
+            break
+        pc = y * out_to_counts + noise_m[k] * inv_res
+        if enc_round == 1:
+            pc = pc + 0.5
+        pf = math.floor(pc)
+        if pf > i32_max:
+            pf = float(i32_max)
+        elif pf < i32_min:
+            pf = float(i32_min)
+        cnt = np.int64(pf)
+        # ---- error in counts (int32 like the FPGA register)
+        if feedback == 1:
+            e = ref[k] - cnt
+        else:
+            e = ref[k]
+        if e > i32_max:
+            e = i32_max
+        elif e < i32_min:
+            e = i32_min
+        # ---- controller
+        fired = 0
+        if kind == 0:
+            regs[raw_idx] = e
+            controller_sample_nb(regs, res, ops, coef, src, align, step_start, ovf)
+            code = float(regs[out_idx])
+            for j in range(flag_idx.shape[0]):
+                fired += regs[flag_idx[j]]
+        else:
+            ef = float(e)
+            if ef > err_max:
+                ef = err_max
+            elif ef < err_min:
+                ef = err_min
+            uf, fired = _float_ctrl_step(ef, fi, fc, fx, fxs, psign, preset, tmp)
+            if fdac_round == 1:
+                uf = math.floor(uf + 0.5)
+            if uf > dac_max:
+                uf = dac_max
+            elif uf < dac_min:
+                uf = dac_min
+            elif not (uf == uf):
+                uf = 0.0
+            code = uf
+        # ---- plant: previous code on [0, L), new code on [L, N)
+        u1 = code_prev * in_per_code + dk
+        u2 = code * in_per_code + dk
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += phi1[i, j] * x[j]
+            xm[i] = acc + gam1[i] * u1
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += phi2[i, j] * xm[j]
+            x[i] = acc + gam2[i] * u2
+        # ---- statistics
+        ac = abs(code)
+        if ac > max_dac_all:
+            max_dac_all = ac
+        if k >= k_ss:
+            ae = abs(float(e))
+            if ae > max_e:
+                max_e = ae
+            sum_e2 += float(e) * float(e)
+            n_ss += 1
+            if ac > max_dac:
+                max_dac = ac
+            ym = y * out_to_m
+            er = abs(ref[k] * res_m - ym)
+            if er > max_err:
+                max_err = er
+            if abs(ym) > max_y:
+                max_y = abs(ym)
+            n_res += fired
+            if code >= dac_max or code <= dac_min:
+                n_sat += 1
+        if record == 1:
+            tr_y[k] = y * out_to_m
+            tr_cnt[k] = cnt
+            tr_e[k] = e
+            tr_dac[k] = code
+            tr_res[k] = fired
+        code_prev = code
+    summ[0] = max_e
+    summ[1] = max_dac
+    summ[2] = max_err
+    summ[3] = math.sqrt(sum_e2 / n_ss) if n_ss > 0 else 0.0
+    summ[4] = n_res
+    tot = 0
+    for i in range(ovf.shape[0]):
+        tot += ovf[i]
+    summ[5] = tot
+    summ[6] = max_dac_all
+    summ[7] = n_sat
+    summ[8] = diverged
+    summ[9] = max_y
+
+
+@njit(cache=True)
+def _run_range(order, lo, hi, kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, src_all, align_all,
+               ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
+               err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
+               out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all, k_ss,
+               res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ):
+    for i in range(lo, hi):
+        _run_job(order[i], kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, src_all, align_all,
+                 ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
+                 err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
+                 out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all, k_ss,
+                 res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ)
+
+
+@njit(cache=True)
+def _run_job(s, kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, src_all, align_all,
+             ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
+             err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
+             out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all, k_ss,
+             res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ):
+    c = cidx[s]
+    regs = regs0_all[rg_off[c]:rg_off[c + 1]].copy()
+    a, b = sig_off[s], sig_off[s + 1]
+    ta, tb = (a, b) if record == 1 else (0, 0)
+    _sim_one(kinds[c], regs, ops_all[op_off[c]:op_off[c + 1]], coef_all[cf_off[c]:cf_off[c + 1]],
+             src_all[cf_off[c]:cf_off[c + 1]], align_all[cf_off[c]:cf_off[c + 1]], ss_all[ss_off[c]:ss_off[c + 1]],
+             raw_idx[c], out_idx[c], flag_all[fl_off[c]:fl_off[c + 1]],
+             fi_all[fi_off[c]:fi_off[c + 1]], fc_all[fc_off[c]:fc_off[c + 1]], fdac_round[c], err_min[c], err_max[c],
+             phi1_all[c], gam1_all[c], phi2_all[c], gam2_all[c], cvec, dfeed, in_per_code, out_to_counts, out_to_m,
+             inv_res, enc_round, dac_min, dac_max, feedback[s], ref_all[a:b], noise_all[a:b], dist_all[a:b], k_ss[s],
+             res_m, record, tr_y[ta:tb], tr_cnt[ta:tb], tr_e[ta:tb], tr_dac[ta:tb], tr_res[ta:tb], summ[s])
+
+
+@njit(parallel=True, cache=True)
+def _run_parallel(order, kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, src_all, align_all,
+                  ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
+                  err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
+                  out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all,
+                  k_ss, res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ):
+    for i in prange(order.shape[0]):
+        _run_job(order[i], kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, src_all, align_all,
+                 ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
+                 err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
+                 out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all,
+                 k_ss, res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ)
+
+
+# ---------------------------------------------------------------------------------------------
+# Python API
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Job:
+    """One simulation: a controller (fixed IR or float) in the loop with a scenario.
+    ``feedback=False`` opens the loop (the error input is the reference itself)."""
+
+    controller: Controllerish
+    scenario: Scenario
+    feedback: bool = True
+    tag: tuple = ()
+
+
+@dataclass
+class Trace:
+    """Full time series of one simulation (loop period k at ``t_s[k] = k T``)."""
+
+    t_s: np.ndarray
+    ref_counts: np.ndarray
+    position_m: np.ndarray      # y(kT) in metres (before noise)
+    counts: np.ndarray          # latched encoder count
+    error_counts: np.ndarray    # e_k = ref - count
+    dac: np.ndarray             # code written at tick L of period k (int for fixed point)
+    resets: np.ndarray          # resets fired in period k
+    noise_m: np.ndarray
+    dist_in: np.ndarray
+    k_ss: int
+
+
+@dataclass
+class BatchResult:
+    jobs: tuple[Job, ...]
+    summary: np.ndarray                 # (n_jobs, N_SUMMARY)
+    traces: list[Trace] | None
+    wall_s: float = 0.0
+    samples: int = 0
+
+    def field(self, name: str) -> np.ndarray:
+        if name not in _F:
+            raise SpecError("summary field", f"unknown {name!r}", ", ".join(SUMMARY_FIELDS))
+        return self.summary[:, _F[name]]
+
+    def row(self, i: int) -> dict[str, float]:
+        return {k: float(self.summary[i, j]) for k, j in _F.items()}
+
+
+def _controller_arrays(ctrls, cfg: LoopConfig):
+    """Concatenate every distinct controller into the kernel's flat arrays."""
+    kinds, op_off, cf_off, ss_off, rg_off, fl_off, fi_off, fc_off = [], [0], [0], [0], [0], [0], [0], [0]
+    ops_l, coef_l, src_l, align_l, ss_l, regs_l, flag_l, fi_l, fc_l = [], [], [], [], [], [], [], [], []
+    raw_idx, out_idx, fdac, emin, emax, phis = [], [], [], [], [], []
+    from .emulate import N_COLS
+    for c in ctrls:
+        if isinstance(c, ControllerIR):
+            f = flatten(c)
+            kinds.append(0)
+            ops_l.append(f.ops)
+            coef_l.append(f.coef)
+            src_l.append(f.src)
+            align_l.append(f.align)
+            ss_l.append(f.step_start)
+            regs_l.append(initial_registers(c))
+            flag_l.append(f.flag_idx)
+            raw_idx.append(f.raw_input)
+            out_idx.append(f.output)
+            fi_l.append(np.array([0, 0, 0], dtype=np.int64))
+            fc_l.append(np.zeros(0))
+            fdac.append(1)
+            e = c.reg("e").fmt if "e" in c._index else c.reg(c.raw_input).fmt
+            emin.append(float(e.min_int))
+            emax.append(float(e.max_int))
+            lat = c.latency_cycles
+        else:
+            fi, fc = _flatten_float(c.dc)
+            kinds.append(1)
+            ops_l.append(np.zeros((0, N_COLS), dtype=np.int64))
+            coef_l.append(np.zeros(0, dtype=np.int64))
+            src_l.append(np.zeros(0, dtype=np.int64))
+            align_l.append(np.zeros(0, dtype=np.int64))
+            ss_l.append(np.zeros(1, dtype=np.int64))
+            regs_l.append(np.zeros(1, dtype=np.int64))
+            flag_l.append(np.zeros(0, dtype=np.int64))
+            raw_idx.append(0)
+            out_idx.append(0)
+            fi_l.append(fi)
+            fc_l.append(fc)
+            fdac.append(1 if c.dac_rounding == "half_up" else 0)
+            emin.append(-float(1 << (c.input_bits - 1)))
+            emax.append(float((1 << (c.input_bits - 1)) - 1))
+            lat = c.latency_cycles
+        lat = cfg.latency_ticks if cfg.latency_ticks is not None else lat
+        if not (0 <= lat < cfg.ticks_per_period):
+            raise SpecError("loop.latency_ticks", f"controller latency {lat} ticks does not fit the period",
+                            f"0..{cfg.ticks_per_period - 1}")
+        phis.append(SplitZoh.from_plant(cfg.plant, cfg.period_s, cfg.split_s(lat)))
+        for lst, off, arr in ((ops_l, op_off, ops_l[-1]), (coef_l, cf_off, coef_l[-1]), (ss_l, ss_off, ss_l[-1]),
+                              (regs_l, rg_off, regs_l[-1]), (flag_l, fl_off, flag_l[-1]), (fi_l, fi_off, fi_l[-1]),
+                              (fc_l, fc_off, fc_l[-1])):
+            off.append(off[-1] + arr.shape[0])
+    cat = lambda lst, dt, shape=None: (np.concatenate(lst).astype(dt) if lst else np.zeros(0, dt))
+    arrays = dict(
+        kinds=np.array(kinds, dtype=np.int64),
+        op_off=np.array(op_off, dtype=np.int64), cf_off=np.array(cf_off, dtype=np.int64),
+        ss_off=np.array(ss_off, dtype=np.int64), rg_off=np.array(rg_off, dtype=np.int64),
+        ops_all=np.ascontiguousarray(np.concatenate(ops_l).astype(np.int64).reshape(-1, N_COLS)),
+        coef_all=cat(coef_l, np.int64), src_all=cat(src_l, np.int64), align_all=cat(align_l, np.int64),
+        ss_all=cat(ss_l, np.int64), regs0_all=cat(regs_l, np.int64),
+        raw_idx=np.array(raw_idx, dtype=np.int64), out_idx=np.array(out_idx, dtype=np.int64),
+        fl_off=np.array(fl_off, dtype=np.int64), flag_all=cat(flag_l, np.int64),
+        fi_off=np.array(fi_off, dtype=np.int64), fi_all=cat(fi_l, np.int64),
+        fc_off=np.array(fc_off, dtype=np.int64), fc_all=cat(fc_l, np.float64),
+        fdac_round=np.array(fdac, dtype=np.int64), err_min=np.array(emin), err_max=np.array(emax),
+        phi1_all=np.ascontiguousarray(np.stack([p.phi1 for p in phis])),
+        gam1_all=np.ascontiguousarray(np.stack([p.gam1 for p in phis])),
+        phi2_all=np.ascontiguousarray(np.stack([p.phi2 for p in phis])),
+        gam2_all=np.ascontiguousarray(np.stack([p.gam2 for p in phis])),
+        cvec=np.ascontiguousarray(phis[0].c), dfeed=float(phis[0].d),
+    )
+    return arrays
+
+
+def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool = False, parallel: bool = True,
+              signals: Sequence[Signals] | None = None) -> BatchResult:
+    """Run many closed-loop simulations in one compiled call (``prange`` over jobs when ``parallel``).
+
+    Results do not depend on ``parallel`` or on the order of ``jobs``: every job is a deterministic
+    function of its controller, scenario (seed) and ``cfg``.  ``signals`` lets a caller supply the
+    reference/noise/disturbance arrays instead of :func:`make_signals`.
+    """
+    import time
+    if not isinstance(cfg, LoopConfig):
+        raise SpecError("loop", f"expected a LoopConfig, got {type(cfg).__name__}", "a LoopConfig")
+    jobs = tuple(jobs)
+    if not jobs:
+        return BatchResult(jobs, np.zeros((0, N_SUMMARY)), [] if record else None)
+    ctrls, index, cidx = [], {}, []
+    for j in jobs:
+        if not isinstance(j, Job):
+            raise SpecError("jobs", f"expected Job, got {type(j).__name__}", "resetfx.loop.Job")
+        c = _as_controller(j.controller)
+        key = id(j.controller)
+        if key not in index:
+            index[key] = len(ctrls)
+            ctrls.append(c)
+        cidx.append(index[key])
+    arr = _controller_arrays(ctrls, cfg)
+    if signals is None:
+        signals = [make_signals(j.scenario, cfg) for j in jobs]
+    elif len(signals) != len(jobs):
+        raise SpecError("signals", f"{len(signals)} signal sets for {len(jobs)} jobs", "one per job")
+    lens = np.array([s.ref_counts.shape[0] for s in signals], dtype=np.int64)
+    sig_off = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+    ref_all = np.concatenate([s.ref_counts for s in signals]).astype(np.int64)
+    noise_all = np.concatenate([s.noise_m for s in signals]).astype(np.float64)
+    dist_all = np.concatenate([s.dist_in for s in signals]).astype(np.float64)
+    k_ss = np.array([s.k_ss for s in signals], dtype=np.int64)
+    feedback = np.array([1 if j.feedback else 0 for j in jobs], dtype=np.int64)
+    total = int(sig_off[-1])
+    tn = total if record else 0
+    tr_y, tr_cnt, tr_e = np.zeros(tn), np.zeros(tn, dtype=np.int64), np.zeros(tn, dtype=np.int64)
+    tr_dac, tr_res = np.zeros(tn), np.zeros(tn, dtype=np.int64)
+    summ = np.zeros((len(jobs), N_SUMMARY))
+    plant = cfg.plant
+    res_m = cfg.encoder_resolution_m
+    out_m = plant.metres_per_output(res_m)
+    out_to_counts = 1.0 if plant.output_unit == "counts" else out_m / res_m
+    cidx_arr = np.array(cidx, dtype=np.int64)
+    order = np.argsort(-lens, kind="stable").astype(np.int64)     # longest first: good load balance
+    common = (arr["kinds"], cidx_arr, arr["op_off"], arr["cf_off"], arr["ss_off"], arr["rg_off"], arr["ops_all"],
+              arr["coef_all"], arr["src_all"], arr["align_all"], arr["ss_all"], arr["regs0_all"], arr["raw_idx"],
+              arr["out_idx"], arr["fl_off"], arr["flag_all"], arr["fi_off"], arr["fi_all"], arr["fc_off"],
+              arr["fc_all"], arr["fdac_round"], arr["err_min"], arr["err_max"], arr["phi1_all"], arr["gam1_all"],
+              arr["phi2_all"], arr["gam2_all"], arr["cvec"], arr["dfeed"], plant.input_per_code(cfg.dac_lsb_v),
+              out_to_counts, out_m, 1.0 / res_m, 1 if cfg.encoder_rounding == "round" else 0,
+              float(cfg.dac_min), float(cfg.dac_max), feedback, sig_off, ref_all, noise_all, dist_all, k_ss, res_m,
+              1 if record else 0, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ)
+    t0 = time.perf_counter()
+    if parallel and len(jobs) > 1:
+        old = numba.get_parallel_chunksize()
+        numba.set_parallel_chunksize(1)
+        try:
+            _run_parallel(order, *common)
+        finally:
+            numba.set_parallel_chunksize(old)
+    else:
+        _run_range(order, 0, len(jobs), *common)
+    wall = time.perf_counter() - t0
+    traces = None
+    if record:
+        traces = []
+        fs = cfg.rate_hz
+        for i, s in enumerate(signals):
+            a, b = sig_off[i], sig_off[i + 1]
+            dac = tr_dac[a:b].copy()
+            if isinstance(ctrls[cidx[i]], ControllerIR) or ctrls[cidx[i]].dac_rounding == "half_up":
+                dac = dac.astype(np.int64)
+            traces.append(Trace(np.arange(b - a) / fs, s.ref_counts, tr_y[a:b].copy(), tr_cnt[a:b].copy(),
+                                tr_e[a:b].copy(), dac, tr_res[a:b].copy(), s.noise_m, s.dist_in, s.k_ss))
+    return BatchResult(jobs, summ, traces, wall, total)
+
+
+@dataclass
+class LoopResult:
+    summary: dict[str, float]
+    trace: Trace | None
+    scenario: Scenario
+
+
+def simulate(controller: Controllerish, cfg: LoopConfig = LoopConfig(), scenario: Scenario = Scenario(),
+             record: bool = False, feedback: bool = True) -> LoopResult:
+    """One closed-loop simulation (single thread).  See :func:`run_batch` for many."""
+    br = run_batch([Job(controller, scenario, feedback)], cfg, record=record, parallel=False)
+    return LoopResult(br.row(0), br.traces[0] if record else None, scenario)
+
+
+def discrete_loop_gain(controller_dc: DiscreteController, cfg: LoopConfig, freq_hz, latency_ticks: int) -> np.ndarray:
+    """L(e^{jwT}) of a *linear* discrete controller in this loop, in counts -> codes -> counts:
+    C(z) (all blocks in series, resets ignored) times the exact sampled plant with the sub-sample
+    DAC update (:meth:`resetfx.plant.SplitZoh.freq_response`), converted to counts and codes."""
+    w = 2 * np.pi * np.atleast_1d(np.asarray(freq_hz, dtype=float))
+    c = np.ones(w.shape, dtype=complex)
+    for b in controller_dc.blocks:
+        c = c * b.ss.freq_response(w)
+    pz = SplitZoh.from_plant(cfg.plant, cfg.period_s, cfg.split_s(latency_ticks)).freq_response(w)
+    out_to_counts = cfg.plant.metres_per_output(cfg.encoder_resolution_m) / cfg.encoder_resolution_m
+    return c * pz * cfg.plant.input_per_code(cfg.dac_lsb_v) * out_to_counts
