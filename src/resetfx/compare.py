@@ -321,11 +321,16 @@ class FixedHosidf:
     harmonics: dict[int, np.ndarray]   # n -> complex H_n (output units per input unit)
 
 
-def fixed_point_hosidf(ir: ControllerIR, freqs_hz, amplitude_counts: float = 10_000.0, n_harmonics=(1, 3, 5),
+def fixed_point_hosidf(ir: ControllerIR, freqs_hz, amplitude_counts: float | None = None, n_harmonics=(1, 3, 5),
                        settle_s: float = 1.0, periods: int = 4) -> FixedHosidf:
     """Harmonics of the bit-true controller's output (its last signal register, before the DAC)
     for a sinusoidal error input.  Each frequency is snapped to fs/N with N even, so a period holds
     an integer number of samples and the input's zero crossings fall on samples."""
+    emax = ir.reg("e").fmt.max_int
+    if amplitude_counts is None:
+        amplitude_counts = 0.9 * emax
+    if not (0 < amplitude_counts <= emax):
+        raise SpecError("hosidf.amplitude_counts", f"{amplitude_counts!r} is outside the input format", f"0 < A <= {emax}")
     out_reg = ir.blocks[-1].output
     lsb = ir.reg(out_reg).fmt.lsb
     fs = ir.fs_hz

@@ -236,7 +236,7 @@ def _reset_context(ir: ControllerIR, op: ResetTest, si: int, oi: int) -> dict:
             "flag": op.flag, "zero_test": op.zero_test, "zeno_guard": op.zeno_guard,
             "t_zero": signed_literal(0, tw), "p_zero": signed_literal(0, pw),
             "p_one": signed_literal(1, pw), "p_minus_one": signed_literal(-1, pw),
-            "flag_width": fw, "flag_pad": fw - 1, "flag_msb": fw - 1,
+            "p_msb": pw - 1, "flag_width": fw, "flag_pad": fw - 1, "flag_msb": fw - 1,
             "pos": f"{nid}_pos", "neg": f"{nid}_neg", "fire": f"{nid}_fire", "sgn": f"{nid}_sgn"}
 
 
