@@ -19,7 +19,6 @@ import subprocess
 import sys
 from dataclasses import replace
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,7 +28,7 @@ from resetfx import ir as irmod
 from resetfx.codegen import c_lang
 from resetfx.errors import FormatError, SpecError, ToolError, VerificationError
 from resetfx.fixedpoint import Overflow, QFormat, Rounding
-from resetfx.verify_c import (WARNING_FLAGS, CVerifyResult, build_c, compile_c, verify_build, verify_c)
+from resetfx.verify_c import WARNING_FLAGS, CVerifyResult, build_c, compile_c, verify_c
 
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")

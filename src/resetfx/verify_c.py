@@ -89,7 +89,9 @@ class CBuild:
         cmd = [str(self.exe), str(inp), str(out)] + ([str(int(reset_at))] if reset_at is not None else [])
         env = dict(os.environ)
         if self.sanitize:
-            env.setdefault("ASAN_OPTIONS", "detect_leaks=1:abort_on_error=0")
+            # the controller and harness use no heap; LeakSanitizer only adds a failure mode
+            # (it cannot run under some ptrace/seccomp sandboxes), so leaks are not checked
+            env.setdefault("ASAN_OPTIONS", "detect_leaks=0")
             env.setdefault("UBSAN_OPTIONS", "print_stacktrace=1:halt_on_error=1")
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=3600)
         if proc.returncode in (_HARNESS_USAGE, _HARNESS_IO):

@@ -8,6 +8,17 @@ loop over steps, ops and terms) lives in the Jinja templates ``templates/c/*.j2`
 never assembles C statements by string concatenation, it only spells single tokens (a literal, a
 type, an identifier, a comment line).
 
+Templates (``templates/c``):
+
+* ``controller.h.j2``: documentation block (every register's Q and LabVIEW format, the schedule
+  with each node's rounding/overflow, latency, IR digest), the state struct holding every
+  register, the three prototypes ``<prefix>_init``, ``<prefix>_reset``, ``<prefix>_step``;
+* ``controller.c.j2``: the arithmetic helpers a node of this IR uses (only those: unused static
+  functions would warn), init/reset, and ``_step`` as a loop over steps; each step declares one
+  ``int64_t`` temporary per destination, evaluates its ops, then commits (parallel assignment);
+* ``_ops.j2``: one macro per IR op kind (node, reset test), looping over the node's terms;
+* ``harness.c.j2``: the verification harness used by :mod:`resetfx.verify_c`.
+
 How the generated code stays free of undefined and implementation-defined behaviour (C99):
 
 * every register is held in the narrowest exact-width signed type that holds its format (C99
@@ -344,7 +355,6 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
                "shaping_states": ", ".join(b.shaping_states), "flag": b.flag} for b in ir.blocks]
 
     state_regs = [reg for reg in registers if reg["persists"]]
-    reset_flags = [fields[b.flag] for b in ir.blocks if b.is_reset and b.flag]
     return {
         "prefix": prefix,
         "header": f"{prefix}.h",
@@ -366,7 +376,6 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
         "registers": registers,
         "state_registers": state_regs,
         "n_state_registers": len(state_regs),
-        "reset_flags": reset_flags,
         "raw_input": fields[ir.raw_input],
         "raw_input_ctype": c_type_for(raw.fmt, raw.name)[0],
         "output": fields[ir.output],

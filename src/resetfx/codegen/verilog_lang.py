@@ -336,7 +336,19 @@ def tb_wrapper_context(instances: list[dict], top: str) -> dict:
             "states": [{"index": j, "name": r.name, "msb": r.fmt.word_bits - 1, "width": r.fmt.word_bits,
                         "signed": r.fmt.signed} for j, r in enumerate(ir.state_registers)],
         })
-    return {"top": top, "instances": insts, "input_msb": INPUT_PORT_BITS - 1}
+    ports = [{"dir": "input", "signed": False, "msb": None, "name": "clk", "comment": ""},
+             {"dir": "input", "signed": False, "msb": None, "name": "rst", "comment": ""}]
+    for c in insts:
+        i = c["index"]
+        ports += [
+            {"dir": "input", "signed": False, "msb": None, "name": f"strobe_{i}", "comment": c["module"]},
+            {"dir": "input", "signed": True, "msb": INPUT_PORT_BITS - 1, "name": f"error_counts_{i}", "comment": ""},
+            {"dir": "output", "signed": c["dac_signed"], "msb": c["dac_msb"], "name": f"dac_code_{i}", "comment": ""},
+            {"dir": "output", "signed": False, "msb": None, "name": f"valid_{i}", "comment": ""},
+        ]
+        ports += [{"dir": "output", "signed": s["signed"], "msb": s["msb"], "name": f"state_{i}_{s['index']}",
+                   "comment": s["name"]} for s in c["states"]]
+    return {"top": top, "instances": insts, "ports": ports}
 
 
 def render_tb_wrapper(instances: list[dict], top: str = "rfx_tb_top") -> str:

@@ -1,0 +1,133 @@
+"""The ``resetfx`` command line: one subcommand per user task.
+
+Owns argument parsing, turning errors into one clear line on stderr with exit status 2 (never a
+traceback for a user mistake), and wiring the pipeline stages for each subcommand.  Each command
+reads an optional TOML spec (the embedded default is the paper's PI+CgLp, sequence 1) and writes
+into the folder the user names with ``-o``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ResetfxError
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors: status 2, one line
+        self.print_usage(sys.stderr)
+        print(f"resetfx: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def _common(p: argparse.ArgumentParser, spec: bool = True, out_default: str | None = None):
+    if spec:
+        p.add_argument("spec", nargs="?", default=None, help="design spec (TOML); default: the paper's PI+CgLp, sequence 1")
+    p.add_argument("-o", "--out", default=out_default, required=out_default is None,
+                   help="output folder (created; refused if it holds files resetfx did not make)")
+    p.add_argument("--force", action="store_true", help="write into a folder that holds other files")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="resetfx", description="Reset controllers to bit-exact fixed-point C and Verilog firmware.")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("analyse", help="DF/HOSIDF analysis: crossover, phase margin, Kp, |L_3| of the four sequences")
+    _common(p)
+    p.set_defaults(func=cmd_analyse)
+
+    p = sub.add_parser("compare", help="float vs fixed-point controller: deviation, SQNR, poles/zeros, word-length sweep, fixed-point HOSIDF")
+    _common(p)
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("init", help="write a commented starter spec")
+    p.add_argument("path", help="where to write the spec (refused if it exists unless --force)")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_init)
+
+    for name, fn, helptext in _EXTRA_COMMANDS:
+        p = sub.add_parser(name, help=helptext)
+        fn(p)
+    return ap
+
+
+_EXTRA_COMMANDS: list = []
+
+
+def register(name: str, helptext: str):
+    """Subcommands defined in other modules register here (keeps this module small)."""
+    def deco(setup):
+        _EXTRA_COMMANDS.append((name, setup, helptext))
+        return setup
+    return deco
+
+
+def main(argv=None) -> int:
+    from . import cli_commands  # noqa: F401  (registers the pipeline subcommands)
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ResetfxError as exc:
+        print(f"resetfx: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("resetfx: interrupted", file=sys.stderr)
+        return 130
+
+
+def _say(args, *lines):
+    if not getattr(args, "quiet", False):
+        for line in lines:
+            print(line)
+
+
+# ---------------------------------------------------------------------------------------------
+# analyse
+# ---------------------------------------------------------------------------------------------
+
+def cmd_analyse(args) -> int:
+    from .outputs import OutputDir
+    from .spec import load_spec
+    from .report_analysis import analyse
+    spec = load_spec(args.spec)
+    out = OutputDir(args.out, args.force)
+    summary = analyse(spec, out)
+    _say(args, summary, f"wrote {len(out.written)} files to {out.path}/")
+    return EXIT_OK
+
+
+def cmd_compare(args) -> int:
+    from .outputs import OutputDir
+    from .spec import load_spec
+    from .report_compare import run_compare
+    spec = load_spec(args.spec)
+    out = OutputDir(args.out, args.force)
+    summary = run_compare(spec, out, quiet=args.quiet)
+    _say(args, summary, f"wrote {len(out.written)} files to {out.path}/")
+    return EXIT_OK
+
+
+def cmd_init(args) -> int:
+    from .errors import OutputDirError
+    from .starter import STARTER_SPEC
+    p = Path(args.path)
+    if p.exists() and not args.force:
+        raise OutputDirError(f"init: {str(p)!r} exists; pass --force to overwrite it")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(STARTER_SPEC, encoding="utf-8")
+    tmp.replace(p)
+    print(f"wrote starter spec {p}")
+    return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Pipeline subcommands registered with :mod:`resetfx.cli` (generate, verify, build, reproduce, ...)."""

@@ -1,0 +1,454 @@
+"""The design spec: TOML in, a validated :class:`Spec` out (or one clear error naming the field).
+
+Owns the spec format (documented in ``docs/spec.md`` and ``examples/``), its validation (unknown
+keys are errors with the nearest valid key suggested; types and ranges are checked and reported
+with the dotted field name and the allowed values), and the embedded default: the paper's PI+CgLp
+in sequence 1 on the paper's stage.
+
+Everything downstream receives frozen dataclasses, never the raw dict.
+"""
+from __future__ import annotations
+
+import difflib
+import keyword
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from . import model
+from .errors import SpecError, SpecTypeError
+from .fixedpoint import parse_overflow, parse_rounding
+from .quantise import POLICIES, WordLengthPolicy
+
+# ---------------------------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------------------------
+
+_IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,47}$")
+#: words reserved in C99, Verilog-2001/SystemVerilog or VHDL that a spec name must not take
+RESERVED = frozenset("""
+auto break case char const continue default do double else enum extern float for goto if inline int long
+register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while
+_Bool _Complex _Imaginary always and assign begin buf bufif0 bufif1 casex casez cmos deassign defparam disable
+edge end endcase endfunction endmodule endprimitive endspecify endtable endtask event force forever fork function
+highz0 highz1 ifnone initial inout input integer join large macromodule medium module nand negedge nmos nor not
+notif0 notif1 or output parameter pmos posedge primitive pull0 pull1 pulldown pullup rcmos real realtime reg
+release repeat rnmos rpmos rtran rtranif0 rtranif1 scalared small specify specparam strong0 strong1 supply0
+supply1 table task time tran tranif0 tranif1 tri tri0 tri1 triand trior trireg vectored wait wand weak0 weak1 wire
+wor xnor xor generate endgenerate genvar localparam logic bit byte shortint longint int unsigned signed
+clk rst strobe valid error_counts dac_code main state entity architecture process signal variable
+""".split())
+
+
+def check_identifier(value: Any, field_name: str) -> str:
+    """A name that reaches generated C/Verilog: an identifier of both languages, not reserved."""
+    if not isinstance(value, str) or not _IDENT.match(value):
+        raise SpecError(field_name, f"{value!r} is not a valid identifier",
+                        "a letter followed by letters, digits or _ (at most 48 characters)")
+    if value.lower() in RESERVED or keyword.iskeyword(value) or value.startswith("__"):
+        raise SpecError(field_name, f"{value!r} is a reserved word in C, Verilog or VHDL", "another name")
+    return value
+
+
+def _unknown_keys(table: dict, allowed: set[str], where: str) -> None:
+    for k in table:
+        if k not in allowed:
+            near = difflib.get_close_matches(k, sorted(allowed), n=1, cutoff=0.5)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise SpecError(f"{where}.{k}" if where else k, f"unknown key{hint}", ", ".join(sorted(allowed)))
+
+
+def _num(table: dict, key: str, where: str, default=None, *, positive=False, lo=None, hi=None, integer=False):
+    if key not in table:
+        if default is None:
+            raise SpecError(f"{where}.{key}", "is required", "a number")
+        return default
+    v = table[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise SpecTypeError(f"{where}.{key}", "an integer" if integer else "a number", v)
+    if integer and not isinstance(v, int):
+        raise SpecTypeError(f"{where}.{key}", "an integer", v)
+    if not math.isfinite(v):
+        raise SpecError(f"{where}.{key}", f"must be finite, got {v!r}", "a finite number")
+    if positive and v <= 0:
+        raise SpecError(f"{where}.{key}", f"must be positive, got {v!r}", "> 0")
+    if lo is not None and v < lo or hi is not None and v > hi:
+        raise SpecError(f"{where}.{key}", f"{v!r} is out of range", f"{lo} .. {hi}")
+    return v
+
+
+def _str(table: dict, key: str, where: str, default=None, choices=None):
+    if key not in table:
+        if default is None:
+            raise SpecError(f"{where}.{key}", "is required", ", ".join(choices) if choices else "a string")
+        return default
+    v = table[key]
+    if not isinstance(v, str):
+        raise SpecTypeError(f"{where}.{key}", "a string", v)
+    if choices is not None and v not in choices:
+        raise SpecError(f"{where}.{key}", f"unknown value {v!r}", ", ".join(choices))
+    return v
+
+
+def _bool(table: dict, key: str, where: str, default: bool) -> bool:
+    v = table.get(key, default)
+    if not isinstance(v, bool):
+        raise SpecTypeError(f"{where}.{key}", "true or false", v)
+    return v
+
+
+def _table(d: dict, key: str, where: str = "") -> dict:
+    v = d.get(key, {})
+    if not isinstance(v, dict):
+        raise SpecTypeError(f"{where}.{key}" if where else key, "a table", v)
+    return v
+
+
+def _num_list(v, field_name: str) -> list[float]:
+    if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise SpecTypeError(field_name, "a non-empty list of numbers", v)
+    if not all(math.isfinite(x) for x in v):
+        raise SpecError(field_name, "contains a non-finite number", "finite numbers")
+    return [float(x) for x in v]
+
+
+# ---------------------------------------------------------------------------------------------
+# The spec
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Plant P(s) and the units it is written in (see docs/units.md)."""
+
+    num: tuple[float, ...] = (1.0,)
+    den: tuple[float, ...] = model.PAPER_PLANT_DEN
+    input_unit: str = "dac_code"
+    output_unit: str = "counts"
+
+    def ss(self) -> model.StateSpace:
+        return model.StateSpace.from_tf(list(self.num), list(self.den), "plant")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    clock_hz: float = 40e6
+    rate_hz: float = 20_000.0
+    latency_budget_cycles: int | None = None
+    encoder_resolution_m: float = 100e-9
+    encoder_quantiser: str = "floor"
+    dac_bits: int = 16
+    dac_range_v: float = 10.0
+    dac_lsb: str = "ideal"          # "ideal" = 2*range/2^bits, "ni9263" = 21.4 V / 2^16
+
+    @property
+    def ticks_per_period(self) -> int:
+        return int(round(self.clock_hz / self.rate_hz))
+
+    @property
+    def dac_lsb_v(self) -> float:
+        if self.dac_lsb == "ni9263":
+            return 21.4 / 2 ** self.dac_bits
+        return 2 * self.dac_range_v / 2 ** self.dac_bits
+
+
+@dataclass(frozen=True)
+class FixedPointConfig:
+    policy: WordLengthPolicy = POLICIES["default"]
+    auto: bool = True                 # choose the word length from the error budget
+    error_budget_counts: float = 1.0
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    reproduce: bool = False
+    sensitivity_sweep: bool = False
+    step_response: bool = True
+    float_vs_fixed: bool = True
+    verify_samples_c: int = 1_000_000
+    verify_samples_verilog: int = 100_000
+    verilog: bool = True
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    controller: model.Controller
+    design: model.PiCgLpDesign | None
+    sequence: tuple[str, ...]
+    shaping: bool
+    plant: PlantConfig
+    method: str
+    prewarp_hz: float | None
+    loop: LoopConfig
+    fixed_point: FixedPointConfig
+    experiments: ExperimentConfig
+    kp_auto: bool
+    source: str = "<embedded default: the paper's PI+CgLp, sequence 1>"
+
+    @property
+    def units_gain(self) -> float:
+        """Factor from the plant's units to the controller IR's counts -> DAC codes.
+
+        The controller is designed for P(s) in ``plant.input_unit`` per ``plant.output_unit``; the
+        FPGA computes DAC codes from encoder counts, so its gain is C times
+        (codes per plant input unit) x (plant output units per encoder count)."""
+        return _codes_per_input_unit(self.plant.input_unit, self.loop) * _output_units_per_count(self.plant.output_unit, self.loop)
+
+
+INPUT_UNITS = ("dac_code", "V")
+OUTPUT_UNITS = ("counts", "m", "mm", "um")
+
+
+def _codes_per_input_unit(unit: str, loop: LoopConfig) -> float:
+    return 1.0 if unit == "dac_code" else 1.0 / loop.dac_lsb_v
+
+
+def _output_units_per_count(unit: str, loop: LoopConfig) -> float:
+    scale = {"counts": None, "m": 1.0, "mm": 1e3, "um": 1e6}[unit]
+    return 1.0 if scale is None else loop.encoder_resolution_m * scale
+
+
+TOP_KEYS = {"name", "controller", "plant", "discretisation", "loop", "sensor", "actuator", "fixed_point", "experiments"}
+PICGLP_KEYS = {"type", "sequence", "shaping", "wc_hz", "wd_hz", "wt_hz", "wr_hz", "wi_hz", "gamma", "kp", "alpha",
+               "wf_hz", "a"}
+CUSTOM_KEYS = {"type", "sequence", "blocks"}
+BLOCK_KINDS = {
+    "lead": {"kind", "wd_hz", "wt_hz"},
+    "pi": {"kind", "kp", "wi_hz"},
+    "lag": {"kind", "wi_hz"},
+    "lowpass": {"kind", "wf_hz"},
+    "gain": {"kind", "k"},
+    "shaping": {"kind", "wc_hz", "wf_hz", "a"},
+    "tf": {"kind", "num", "den"},
+    "fore": {"kind", "wr_hz", "gamma", "shaping"},
+    "clegg": {"kind", "gamma", "shaping", "ki"},
+    "reset": {"kind", "A", "B", "C", "D", "gamma", "shaping"},
+}
+
+
+def default_spec() -> Spec:
+    return parse_spec({}, source="<embedded default: the paper's PI+CgLp, sequence 1>")
+
+
+def load_spec(path: str | Path | None) -> Spec:
+    if path is None:
+        return default_spec()
+    p = Path(path)
+    if not p.is_file():
+        raise SpecError("spec", f"file {str(p)!r} not found", "a readable TOML file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError("spec", f"{p.name} is not valid TOML: {exc}", "TOML 1.0") from None
+    except UnicodeDecodeError:
+        raise SpecError("spec", f"{p.name} is not UTF-8 text", "a UTF-8 TOML file") from None
+    return parse_spec(data, source=str(p))
+
+
+def parse_spec(data: dict, source: str = "<dict>") -> Spec:
+    _unknown_keys(data, TOP_KEYS, "")
+    name = check_identifier(data.get("name", "resetfx_ctrl"), "name")
+
+    # --- plant (needed to tune Kp) ---
+    pt = _table(data, "plant")
+    _unknown_keys(pt, {"num", "den", "input_unit", "output_unit"}, "plant")
+    plant = PlantConfig(
+        tuple(_num_list(pt["num"], "plant.num")) if "num" in pt else PlantConfig.num,
+        tuple(_num_list(pt["den"], "plant.den")) if "den" in pt else PlantConfig.den,
+        _str(pt, "input_unit", "plant", "dac_code", INPUT_UNITS),
+        _str(pt, "output_unit", "plant", "counts", OUTPUT_UNITS),
+    )
+    plant_ss = plant.ss()
+    if any(p.real >= 0 for p in plant_ss.poles()):
+        # the paper's stage is stable; the range analysis/experiments assume it
+        raise SpecError("plant.den", "the plant has a pole in the closed right half plane", "a stable plant")
+
+    # --- controller ---
+    ct = _table(data, "controller")
+    ctype = _str(ct, "type", "controller", "pi_cglp", ("pi_cglp", "custom"))
+    design = None
+    kp_auto = False
+    if ctype == "pi_cglp":
+        _unknown_keys(ct, PICGLP_KEYS, "controller")
+        base = model.PiCgLpDesign()
+        kw = {}
+        for k in ("wc_hz", "wd_hz", "wt_hz", "wr_hz", "wi_hz", "wf_hz"):
+            kw[k] = float(_num(ct, k, "controller", getattr(base, k), positive=True))
+        kw["gamma"] = float(_num(ct, "gamma", "controller", base.gamma, lo=-1, hi=1))
+        kw["alpha"] = float(_num(ct, "alpha", "controller", base.alpha, positive=True))
+        a = ct.get("a", "auto")
+        if a == "auto":
+            from .analysis import shaping_a_for
+            kw["a"] = shaping_a_for(kw["wc_hz"], kw["wf_hz"])
+        else:
+            kw["a"] = float(_num(ct, "a", "controller", positive=True))
+        if kw["wt_hz"] <= kw["wd_hz"]:
+            raise SpecError("controller.wt_hz", f"taming frequency {kw['wt_hz']} Hz must exceed wd_hz = {kw['wd_hz']} Hz",
+                            f"> {kw['wd_hz']}")
+        kp = ct.get("kp", "auto")
+        seq = model.parse_sequence(ct.get("sequence", 1))
+        shaping = _bool(ct, "shaping", "controller", False)
+        if kp == "auto":
+            from .analysis import kp_for_crossover
+            kp_auto = True
+            d0 = model.PiCgLpDesign(**kw, kp=1.0)
+            kw["kp"] = kp_for_crossover(d0, plant_ss, sequence=1, shaping=shaping)
+        else:
+            kw["kp"] = float(_num(ct, "kp", "controller"))
+            if kw["kp"] == 0:
+                raise SpecError("controller.kp", "must be non-zero", "a non-zero number or \"auto\"")
+        design = model.PiCgLpDesign(**kw)
+        for i, p in enumerate(seq):
+            if p not in ("lead", "lag", "reset"):
+                raise SpecError(f"controller.sequence[{i}]", f"unknown part {p!r} of a PI+CgLp", "lead, lag, reset")
+        controller = design.controller(list(seq), shaping=shaping)
+        controller = replace(controller, name=name)
+    else:
+        _unknown_keys(ct, CUSTOM_KEYS, "controller")
+        blocks_t = _table(ct, "blocks", "controller")
+        if not blocks_t:
+            raise SpecError("controller.blocks", "a custom controller needs blocks", "one table per block")
+        parts: dict[str, model.Block] = {}
+        shaping_refs = {}
+        for bname, bt in blocks_t.items():
+            where = f"controller.blocks.{bname}"
+            check_identifier(bname, where)
+            if not isinstance(bt, dict):
+                raise SpecTypeError(where, "a table", bt)
+            kind = _str(bt, "kind", where, None, tuple(BLOCK_KINDS))
+            _unknown_keys(bt, BLOCK_KINDS[kind], where)
+            parts[bname] = _block(kind, bname, bt, where)
+            if "shaping" in bt:
+                shaping_refs[bname] = _str(bt, "shaping", where)
+        for bname, sref in shaping_refs.items():
+            shp = parts.get(sref)
+            if shp is None or shp.is_reset:
+                raise SpecError(f"controller.blocks.{bname}.shaping", f"{sref!r} is not a linear block of this spec",
+                                ", ".join(n for n, b in parts.items() if not b.is_reset) or "no linear blocks")
+            parts[bname] = parts[bname].with_shaping(replace(shp, name=f"{bname}_shaping"))
+        if "sequence" not in ct:
+            raise SpecError("controller.sequence", "is required for a custom controller", "a list of block names")
+        seq = model.parse_sequence(ct["sequence"])
+        controller = model.build_controller(parts, seq, name=name)
+        shaping = any(b.is_reset and b.shaping is not None for b in controller.blocks)
+
+    # --- discretisation ---
+    dt = _table(data, "discretisation")
+    _unknown_keys(dt, {"method", "prewarp_hz"}, "discretisation")
+    from .discretise import parse_method
+    method = parse_method(_str(dt, "method", "discretisation", "tustin"), "discretisation.method")
+    prewarp = dt.get("prewarp_hz")
+    if prewarp is not None:
+        prewarp = float(_num(dt, "prewarp_hz", "discretisation", positive=True))
+
+    # --- loop, sensor, actuator ---
+    lt = _table(data, "loop")
+    _unknown_keys(lt, {"clock_hz", "rate_hz", "latency_budget_cycles"}, "loop")
+    st = _table(data, "sensor")
+    _unknown_keys(st, {"resolution_m", "quantiser"}, "sensor")
+    at = _table(data, "actuator")
+    _unknown_keys(at, {"dac_bits", "range_v", "lsb"}, "actuator")
+    clock = float(_num(lt, "clock_hz", "loop", 40e6, lo=1e3, hi=1e10))
+    rate = float(_num(lt, "rate_hz", "loop", 20_000.0, lo=1.0, hi=clock / 4))
+    ticks = clock / rate
+    if abs(ticks - round(ticks)) > 1e-9 * ticks:
+        raise SpecError("loop.rate_hz", f"clock {clock:g} Hz / rate {rate:g} Hz = {ticks:g} is not a whole number of ticks",
+                        "a rate that divides the clock")
+    lat_budget = lt.get("latency_budget_cycles")
+    if lat_budget is not None:
+        lat_budget = int(_num(lt, "latency_budget_cycles", "loop", integer=True, lo=1, hi=int(round(ticks)) - 1))
+    loop = LoopConfig(
+        clock, rate, lat_budget,
+        float(_num(st, "resolution_m", "sensor", 100e-9, lo=1e-12, hi=1e-2)),
+        _str(st, "quantiser", "sensor", "floor", ("floor", "round")),
+        int(_num(at, "dac_bits", "actuator", 16, integer=True, lo=4, hi=24)),
+        float(_num(at, "range_v", "actuator", 10.0, lo=1e-3, hi=1e3)),
+        _str(at, "lsb", "actuator", "ideal", ("ideal", "ni9263")),
+    )
+
+    # --- fixed point ---
+    ft = _table(data, "fixed_point")
+    _unknown_keys(ft, {"policy", "signal_bits", "state_bits", "coef_bits", "rounding", "overflow", "input_bits",
+                       "error_budget_counts", "integrator_headroom", "zeno_guard"}, "fixed_point")
+    pol_name = _str(ft, "policy", "fixed_point", "auto", ("auto",) + tuple(POLICIES))
+    base = POLICIES["default"] if pol_name == "auto" else POLICIES[pol_name]
+    kw = {}
+    for k in ("signal_bits", "state_bits", "coef_bits"):
+        if k in ft:
+            kw[k] = int(_num(ft, k, "fixed_point", integer=True, lo=4, hi=48))
+    if "input_bits" in ft:
+        kw["input_bits"] = int(_num(ft, "input_bits", "fixed_point", integer=True, lo=2, hi=32))
+    if "integrator_headroom" in ft:
+        kw["integrator_headroom"] = float(_num(ft, "integrator_headroom", "fixed_point", lo=1, hi=1e6))
+    if "rounding" in ft:
+        kw["rounding"] = parse_rounding(ft["rounding"], "fixed_point.rounding")
+    if "overflow" in ft:
+        kw["overflow"] = parse_overflow(ft["overflow"], "fixed_point.overflow")
+    if "zeno_guard" in ft:
+        kw["zeno_guard"] = _bool(ft, "zeno_guard", "fixed_point", True)
+    kw["dac_bits"] = loop.dac_bits
+    policy = replace(base, **kw)
+    auto = pol_name == "auto" and not any(k in ft for k in ("signal_bits", "state_bits", "coef_bits"))
+    budget = float(_num(ft, "error_budget_counts", "fixed_point", 1.0, positive=True))
+    fixed = FixedPointConfig(policy, auto, budget)
+
+    # --- experiments ---
+    et = _table(data, "experiments")
+    _unknown_keys(et, {"reproduce", "sensitivity_sweep", "step_response", "float_vs_fixed", "verify_samples_c",
+                       "verify_samples_verilog", "verilog"}, "experiments")
+    exp = ExperimentConfig(
+        _bool(et, "reproduce", "experiments", False), _bool(et, "sensitivity_sweep", "experiments", False),
+        _bool(et, "step_response", "experiments", True), _bool(et, "float_vs_fixed", "experiments", True),
+        int(_num(et, "verify_samples_c", "experiments", 1_000_000, integer=True, lo=1000, hi=10**9)),
+        int(_num(et, "verify_samples_verilog", "experiments", 100_000, integer=True, lo=1000, hi=10**8)),
+        _bool(et, "verilog", "experiments", True),
+    )
+    seq_parts = tuple(b.name for b in controller.blocks)
+    return Spec(name, controller, design, seq_parts, shaping, plant, method, prewarp, loop, fixed, exp, kp_auto, source)
+
+
+def _block(kind: str, name: str, t: dict, where: str) -> model.Block:
+    if kind == "lead":
+        wd = _num(t, "wd_hz", where, positive=True)
+        wt = _num(t, "wt_hz", where, positive=True)
+        return model.lead(wd, wt, name=name)
+    if kind == "pi":
+        return model.pi(_num(t, "kp", where), _num(t, "wi_hz", where, positive=True), name=name)
+    if kind == "lag":
+        return model.lag(_num(t, "wi_hz", where, positive=True), name=name)
+    if kind == "lowpass":
+        return model.lowpass(_num(t, "wf_hz", where, positive=True), name=name)
+    if kind == "gain":
+        return model.gain(_num(t, "k", where), name=name)
+    if kind == "shaping":
+        return model.shaping_filter(_num(t, "wc_hz", where, positive=True), _num(t, "wf_hz", where, positive=True),
+                                    _num(t, "a", where, positive=True), name=name)
+    if kind == "tf":
+        if "num" not in t or "den" not in t:
+            raise SpecError(f"{where}.{'num' if 'num' not in t else 'den'}", "is required", "a list of numbers")
+        return model.custom_tf(_num_list(t["num"], f"{where}.num"), _num_list(t["den"], f"{where}.den"), name=name)
+    gamma = _num(t, "gamma", where, 0.0)
+    if kind == "fore":
+        return model.fore(_num(t, "wr_hz", where, positive=True), gamma, name=name)
+    if kind == "clegg":
+        return model.clegg(gamma, name=name, ki=float(_num(t, "ki", where, 1.0)))
+    for k in ("A", "B", "C"):
+        if k not in t:
+            raise SpecError(f"{where}.{k}", "is required for a general reset element", "matrices A, B, C and scalar D")
+    return model.reset_element(t["A"], t["B"], t["C"], _num(t, "D", where, 0.0), gamma, name=name)
+
+
+def counts_controller(spec: Spec) -> model.Controller:
+    """The controller in the FPGA's units (encoder counts in, DAC codes out): the last block's output
+    is scaled by :attr:`Spec.units_gain`.  A positive scale keeps every sign, hence every reset."""
+    g = spec.units_gain
+    if g == 1.0:
+        return spec.controller
+    last = spec.controller.blocks[-1]
+    ss = last.ss
+    scaled = model.StateSpace(ss.A, ss.B, tuple(c * g for c in ss.C), ss.D * g)
+    blocks = spec.controller.blocks[:-1] + (replace(last, ss=scaled),)
+    return model.Controller(spec.controller.name, blocks)
