@@ -159,11 +159,10 @@ class ControllerIR:
 
 
 def validate(ir: ControllerIR) -> None:
-    """Structural checks: every referenced register exists, no op in a step reads what that step
-    writes... (reads of the step's own destinations see the old value, which is legal: a parallel
-    assignment), each register is written at most once per sample, accumulators fit int64."""
+    """Structural checks: every referenced register exists; each register is written at most once
+    per *step* (reads of a step's own destinations see the old value: a parallel assignment);
+    accumulators, left shifts and align shifts fit int64; registers are at most 63 bits."""
     names = ir._index
-    written: set[str] = set()
     for si, step in enumerate(ir.steps):
         step_writes: list[str] = []
         for op in step.ops:
@@ -180,6 +179,12 @@ def validate(ir: ControllerIR) -> None:
                 bound = sum(abs(t.coef) * (1 << (ir.reg(t.src).fmt.word_bits - 1)) << t.align for t in op.terms)
                 if bound > (1 << ACC_MAGNITUDE_LIMIT_BITS):
                     raise FormatError(f"IR node {op.dst}: |acc| can reach 2^{bound.bit_length()}, over 2^{ACC_MAGNITUDE_LIMIT_BITS}")
+                if not -62 <= op.shift <= 62 or any(not 0 <= t.align <= 62 for t in op.terms):
+                    raise FormatError(f"IR node {op.dst}: shift {op.shift} / align outside -62..62")
+                if op.shift < 0 and (bound << -op.shift) > (1 << ACC_MAGNITUDE_LIMIT_BITS):
+                    raise FormatError(f"IR node {op.dst}: left shift by {-op.shift} overflows the 64-bit accumulator")
+                if ir.reg(op.dst).fmt.word_bits > 63:
+                    raise FormatError(f"IR register {op.dst}: {ir.reg(op.dst).fmt.word_bits} bits; at most 63 are supported")
                 step_writes.append(op.dst)
             else:
                 for n in (op.flag, op.trigger, op.prev_sign):
@@ -188,7 +193,6 @@ def validate(ir: ControllerIR) -> None:
                 step_writes += [op.flag, op.prev_sign]
         if len(set(step_writes)) != len(step_writes):
             raise FormatError(f"IR step {si}: a register is written twice in one step")
-        written.update(step_writes)
     if ir.raw_input not in names or ir.output not in names:
         raise FormatError("IR: raw input or output register missing")
 

@@ -420,7 +420,7 @@ class PiCgLpDesign:
     def controller(self, sequence=1, shaping: bool = False) -> Controller:
         order = parse_sequence(sequence)
         n = sequence_number(order)
-        label = f"seq{n}" if n else "-".join(order)
+        label = f"seq{n}" if n else "_".join(order)
         return build_controller(self.parts(shaping), order, name=f"picglp_{label}{'_shaping' if shaping else ''}")
 
 

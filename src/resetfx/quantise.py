@@ -377,7 +377,7 @@ def prove_bounds(ir: ControllerIR, max_passes: int = 10_000) -> dict[str, float]
                 v = math.inf
             else:
                 v = (rest + eps) / (1.0 - r_self)
-            if dst.role == "output" or nd.overflow is Overflow.SATURATE and dst.role == "output":
+            if dst.role == "output":
                 v = min(v, cap)
             if v > B[nd.dst] * (1 + 1e-12) + 1e-9:
                 B[nd.dst] = v

@@ -1,0 +1,22 @@
+"""Shared test configuration.
+
+Tests that need external tools (gcc, Verilator, Yosys, Chromium) are marked ``tools``.  Where the
+tools are missing they skip locally; under ``RESETFX_REQUIRE_TOOLS=1`` (set by ``.ci/run``) a skip
+of such a test is turned into a failure, so CI cannot pass by silently skipping the proofs.
+"""
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))  # source checkout without install
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    if os.environ.get("RESETFX_REQUIRE_TOOLS") == "1" and rep.skipped and item.get_closest_marker("tools"):
+        rep.outcome = "failed"
+        rep.longrepr = f"tools test skipped under RESETFX_REQUIRE_TOOLS=1: {rep.longrepr}"
