@@ -130,4 +130,6 @@ def cmd_init(args) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run through the package module so subcommands register on the same module object
+    from resetfx.cli import main as _main
+    sys.exit(_main())

@@ -250,7 +250,17 @@ def load_spec(path: str | Path | None) -> Spec:
 
 def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     _unknown_keys(data, TOP_KEYS, "")
-    name = check_identifier(data.get("name", "resetfx_ctrl"), "name")
+    ct0 = data.get("controller", {}) if isinstance(data.get("controller", {}), dict) else {}
+    default_name = "resetfx_ctrl"
+    if ct0.get("type", "pi_cglp") == "pi_cglp":
+        try:
+            n = model.sequence_number(model.parse_sequence(ct0.get("sequence", 1)))
+        except SpecError:
+            n = None
+        default_name = f"picglp_seq{n}" if n else "picglp"
+        if ct0.get("shaping") is True:
+            default_name += "_shaping"
+    name = check_identifier(data.get("name", default_name), "name")
 
     # --- plant (needed to tune Kp) ---
     pt = _table(data, "plant")
