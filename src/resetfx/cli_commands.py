@@ -75,3 +75,27 @@ def _closed_loop_trace(spec, design, n: int = 40_000):
     except ImportError:
         return None
     return closed_loop_error_trace(spec, design.ir, n)
+
+
+@register("build", "the main job: analyse, choose formats, generate C and Verilog, verify bit for bit, compare, experiments, report")
+def _setup_build(p):
+    p.add_argument("spec", nargs="?", default=None, help="design spec (TOML); default: the paper's PI+CgLp, sequence 1")
+    p.add_argument("-o", "--out", default="resetfx-build", help="output folder (default: ./resetfx-build)")
+    p.add_argument("--force", action="store_true", help="write into a folder that holds other files")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    p.add_argument("--no-verilog", action="store_true", help="skip the Verilator verification")
+    p.add_argument("--samples-c", type=int, default=None)
+    p.add_argument("--samples-verilog", type=int, default=None)
+    p.set_defaults(func=cmd_build)
+
+
+def cmd_build(args) -> int:
+    from .build import build
+    from .outputs import OutputDir
+    from .spec import load_spec
+    spec = load_spec(args.spec)
+    out = OutputDir(args.out, args.force)
+    res = build(spec, out, quiet=args.quiet, verify_verilog=False if args.no_verilog else None,
+                n_c=args.samples_c, n_verilog=args.samples_verilog)
+    print(res.summary)
+    return EXIT_OK if res.ok else EXIT_FAIL

@@ -14,14 +14,14 @@ from .pipeline import design_from_spec
 from .spec import Spec
 
 
-def run_compare(spec: Spec, out: OutputDir, quiet: bool = False) -> str:
+def run_compare(spec: Spec, out: OutputDir, quiet: bool = False, design=None) -> str:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from .progress import Progress
 
     prog = Progress("compare", 4, quiet)
-    design = design_from_spec(spec)
+    design = design if design is not None else design_from_spec(spec)
     prog.step("policy chosen")
     dc, ir = design.dc, design.ir
     rep = cmp.compare(dc, ir, dac_lsb_v=spec.loop.dac_lsb_v)
