@@ -14,6 +14,8 @@ def _setup_generate(p):
     p.add_argument("--name", default=None, help="C prefix / Verilog module name (default: the spec's name)")
     p.add_argument("--no-verilog", action="store_true", help="C only")
     p.add_argument("--synth", action="store_true", help="also synthesise with Yosys (synth_xilinx, 7-series) into synth.json")
+    p.add_argument("--paper-set", action="store_true",
+                   help="the six committed defaults (sequences 1-4, and 1 and 4 with the shaping filter), one folder each")
     p.set_defaults(func=cmd_generate)
 
 
@@ -22,6 +24,8 @@ def cmd_generate(args) -> int:
     from .outputs import OutputDir
     from .pipeline import design_from_spec
     from .spec import check_identifier, load_spec
+    if args.paper_set:
+        return _generate_paper_set(args)
     spec = load_spec(args.spec)
     name = check_identifier(args.name, "--name") if args.name else spec.name
     design = design_from_spec(spec)
@@ -30,6 +34,29 @@ def cmd_generate(args) -> int:
     _say(args, f"generated {', '.join(sorted(files))} for {spec.controller.sequence_name} "
                f"(policy {design.policy.label()}, latency {design.ir.latency_cycles} cycles, IR {design.ir.digest()})",
          f"wrote {len(out.written)} files to {out.path}/")
+    return EXIT_OK
+
+
+def _generate_paper_set(args) -> int:
+    from .generate import paper_set_files
+    from .outputs import OutputDir
+    if args.spec:
+        from .errors import SpecError
+        raise SpecError("--paper-set", "takes no spec", "resetfx generate --paper-set -o DIR")
+    root = OutputDir(args.out, args.force)
+    for folder, files in paper_set_files(verilog=not args.no_verilog).items():
+        sub = root.sub(folder)
+        for fname, text in files.items():
+            sub.write_text(fname, text)
+        if args.synth:
+            import json
+            from .generate import _synth_dict
+            from .ir import from_json
+            from .verify_hdl import synthesise
+            sub.write_text("synth.json", json.dumps(_synth_dict(synthesise(from_json(files["ir.json"]))), indent=1,
+                                                    sort_keys=True) + "\n")
+        _say(args, f"  {folder}: {len(files)} files")
+    _say(args, f"wrote the paper set to {root.path}/")
     return EXIT_OK
 
 
@@ -99,3 +126,37 @@ def cmd_build(args) -> int:
                 n_c=args.samples_c, n_verilog=args.samples_verilog)
     print(res.summary)
     return EXIT_OK if res.ok else EXIT_FAIL
+
+
+@register("optimise-sequence", "rank all distinct orderings of the parts around the reset element by the HOSIDF criterion")
+def _setup_optimise(p):
+    _common(p)
+    p.add_argument("--band", nargs=2, type=float, default=(1.0, 1000.0), metavar=("F_LO_HZ", "F_HI_HZ"))
+    p.add_argument("--harmonics", nargs="+", type=int, default=(3, 5, 7))
+    p.add_argument("--no-plant", action="store_true", help="rank by the controller's harmonics alone")
+    p.set_defaults(func=cmd_optimise)
+
+
+def cmd_optimise(args) -> int:
+    from .optimise import plot_orderings, rank_orderings
+    from .outputs import OutputDir
+    from .spec import load_spec
+    spec = load_spec(args.spec)
+    for n in args.harmonics:
+        if n < 2 or n % 2 == 0:
+            from .errors import SpecError
+            raise SpecError("--harmonics", f"{n} is not an odd harmonic >= 3 (even HOSIDFs of reset elements vanish)", "3, 5, 7, ...")
+    parts = spec.design.parts(spec.shaping) if spec.design is not None else {b.name: b for b in spec.controller.blocks}
+    plant = None if args.no_plant else spec.plant.ss()
+    scores = rank_orderings(parts, plant, tuple(args.band), tuple(args.harmonics))
+    out = OutputDir(args.out, args.force)
+    rows = ["| rank | ordering | paper No. | J (higher harmonics / DF) | |L_3| at band centre |", "|---:|---|---:|---:|---:|"]
+    for i, s in enumerate(scores, 1):
+        rows.append(f"| {i} | {s.name} | {s.paper_number or ''} | {s.score:.4g} | {s.l3_at_band_mid:.4g} |")
+    table = "\n".join(rows)
+    out.write_text("ranking.md", f"# orderings of {spec.name} ranked by the HOSIDF criterion\n\nband {args.band[0]:g}-"
+                   f"{args.band[1]:g} Hz, harmonics {list(args.harmonics)}\n\n{table}\n")
+    out.write_text("ranking.json", json.dumps([s.__dict__ for s in scores], indent=1, default=str) + "\n")
+    plot_orderings(parts, plant, scores, tuple(args.band), out)
+    _say(args, table, f"best: {scores[0].name}; wrote {out.path}/ranking.md and orderings_l3.png")
+    return EXIT_OK

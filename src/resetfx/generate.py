@@ -66,3 +66,19 @@ def _synth_dict(rep) -> dict:
         return rep.to_dict()
     from dataclasses import asdict, is_dataclass
     return asdict(rep) if is_dataclass(rep) else dict(rep.__dict__)
+
+
+#: The committed defaults in ``generated/``: the paper's four sequences, and 1 and 4 with the shaping filter.
+PAPER_SET = ((1, False), (2, False), (3, False), (4, False), (1, True), (4, True))
+
+
+def paper_set_files(verilog: bool = True) -> dict[str, dict[str, str]]:
+    """folder name -> files, for every design of :data:`PAPER_SET` (embedded default spec otherwise)."""
+    from .pipeline import design_from_spec
+    from .spec import parse_spec
+    out = {}
+    for seq, shaping in PAPER_SET:
+        spec = parse_spec({"controller": {"sequence": seq, "shaping": shaping}})
+        design = design_from_spec(spec)
+        out[spec.name] = render_all(design.ir, spec.name, verilog)
+    return out

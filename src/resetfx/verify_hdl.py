@@ -410,9 +410,13 @@ def verify_verilog(ir: ControllerIR, vectors, workdir=None, *, module: str | Non
 
 @dataclass
 class SynthReport:
-    """Yosys ``synth_xilinx`` result.  ``longest_path_cells`` is from ``ltp -noff``: the longest
-    topological path through the mapped netlist with flip-flops cut, counted in cells (LUTs,
-    CARRY4, DSP48E1, ...), a logic-depth proxy rather than a timing analysis."""
+    """Yosys ``synth_xilinx`` result.
+
+    ``longest_path_cells`` is from ``ltp -noff`` on the mapped netlist with paths cut at the FD*
+    flip-flops and at DSP48E1 cells (which can contain packed registers, so a cell-level search
+    through them finds false loops): the longest chain of LUT/CARRY4 cells between registers and
+    DSP ports.  It is a logic-depth proxy, not a timing analysis: Yosys' ``sta`` has no timing arcs
+    for CARRY4/FDRE and would under-report, and the DSP48E1 delay itself is not counted."""
 
     module: str
     family: str
@@ -424,6 +428,7 @@ class SynthReport:
     cells_by_type: dict[str, int]
     longest_path_cells: int
     longest_path_method: str
+    path_loops: int             # 'Detected loop' warnings of ltp (0 = the path length is meaningful)
     seconds: float
     workdir: str
     cached: bool = False
@@ -431,11 +436,13 @@ class SynthReport:
     def describe(self) -> str:
         return (f"Yosys synth_xilinx -family {self.family}: {self.module}: {self.lut} LUT, {self.ff} FF, "
                 f"{self.dsp} DSP48E1, {self.carry} CARRY4, {self.bram} BRAM; longest combinational path "
-                f"{self.longest_path_cells} cells ({self.longest_path_method}); "
+                f"{self.longest_path_cells} cells ({self.longest_path_method}"
+                f"{f'; {self.path_loops} loop warnings' if self.path_loops else ''}); "
                 f"{'cached' if self.cached else f'{self.seconds:.1f} s'}")
 
 
-_LTP_METHOD = "yosys 'ltp -noff': longest topological path in cells, flip-flops cut"
+_LTP_METHOD = ("yosys 'ltp -noff' on the mapped netlist, paths cut at FD* flip-flops and DSP48E1 cells: "
+               "the longest LUT/CARRY4 chain between registers and DSP ports, in cells (DSP48E1 delay not included)")
 
 
 def _count(cells: dict[str, int], pred) -> int:
@@ -450,23 +457,28 @@ def synthesise(ir: ControllerIR, workdir=None, *, module: str | None = None, sou
     sources = dict(sources) if sources is not None else render_verilog(ir, module)
     top = _module_of(sources)
     wd = _workdir(workdir)
-    h = hashlib.sha256()
-    for part in [family] + [f"{k}\0{sources[k]}" for k in sorted(sources)]:
-        h.update(part.encode() + b"\0")
-    d = wd / f"synth_{ir.digest()}_{h.hexdigest()[:12]}"
-    report_file = d / "report.json"
-    if report_file.is_file():
-        data = json.loads(report_file.read_text())
-        return SynthReport(**{**data, "cached": True})
-    d.mkdir(parents=True, exist_ok=True)
-    for name, text in sources.items():
-        (d / name).write_text(text)
     script = "\n".join([
         f"read_verilog {top}.v",
         f"synth_xilinx -family {family} -top {top}",
         "tee -q -o stat.json stat -json",
-        "tee -q -o ltp.txt ltp -noff",
+        # DSP48E1 cells may hold packed pipeline/state registers (AREG/BREG/MREG/PREG), which a
+        # cell-level path search would treat as combinational (false loops): cut paths at them
+        # like at the FD* flip-flops.
+        "tee -q -o ltp.txt ltp -noff t:FD* t:DSP48E1 %u %n",
     ]) + "\n"
+    h = hashlib.sha256()
+    for part in [script] + [f"{k}\0{sources[k]}" for k in sorted(sources)]:
+        h.update(part.encode() + b"\0")
+    d = wd / f"synth_{ir.digest()}_{h.hexdigest()[:12]}"
+    report_file = d / "report.json"
+    if report_file.is_file():
+        try:
+            return SynthReport(**{**json.loads(report_file.read_text()), "cached": True})
+        except (ValueError, TypeError):
+            pass    # unreadable or from another resetfx version: synthesise again
+    d.mkdir(parents=True, exist_ok=True)
+    for name, text in sources.items():
+        (d / name).write_text(text)
     (d / "synth.ys").write_text(script)
     t0 = time.perf_counter()
     proc = _run([*yosys_command(), "-q", "-l", "yosys.log", "-s", "synth.ys"], d, "Yosys synth_xilinx")
@@ -480,9 +492,11 @@ def synthesise(ir: ControllerIR, workdir=None, *, module: str | None = None, sou
     except (OSError, ValueError, KeyError, StopIteration) as exc:
         raise ToolError(f"cannot read the Yosys statistics in {d / 'stat.json'}: {exc}\n{proc.stderr[-2000:]}") from exc
     cells = {k.lstrip("\\"): int(v) for k, v in cells.items()}
-    m = re.search(r"Longest topological path in \S+ \(length=(\d+)\)", (d / "ltp.txt").read_text())
+    ltp_text = (d / "ltp.txt").read_text()
+    m = re.search(r"Longest topological path in \S+ \(length=(\d+)\)", ltp_text)
     if not m:
         raise ToolError(f"cannot find the ltp result in {d / 'ltp.txt'}")
+    loops = ltp_text.count("Detected loop")
     report = SynthReport(
         module=top, family=family,
         lut=_count(cells, lambda k: re.fullmatch(r"LUT[1-6](_2)?", k) is not None),
@@ -491,7 +505,7 @@ def synthesise(ir: ControllerIR, workdir=None, *, module: str | None = None, sou
         carry=_count(cells, lambda k: k.startswith("CARRY")),
         bram=_count(cells, lambda k: k.startswith("RAMB")),
         cells_by_type=dict(sorted(cells.items())), longest_path_cells=int(m.group(1)),
-        longest_path_method=_LTP_METHOD, seconds=round(seconds, 2), workdir=str(d))
+        longest_path_method=_LTP_METHOD, path_loops=loops, seconds=round(seconds, 2), workdir=str(d))
     data = {k: v for k, v in report.__dict__.items() if k != "cached"}
     report_file.write_text(json.dumps(data, indent=1, sort_keys=True))
     return report

@@ -1,0 +1,24 @@
+"""The committed generated/ folder is exactly what the current code renders (byte for byte)."""
+from pathlib import Path
+
+from resetfx.generate import paper_set_files
+
+ROOT = Path(__file__).resolve().parents[1] / "generated"
+
+
+def test_generated_folder_is_up_to_date():
+    fresh = paper_set_files()
+    assert sorted(p.name for p in ROOT.iterdir() if p.is_dir()) == sorted(fresh)
+    stale = []
+    for folder, files in fresh.items():
+        for name, text in files.items():
+            path = ROOT / folder / name
+            if not path.exists() or path.read_text() != text:
+                stale.append(f"{folder}/{name}")
+    assert not stale, f"generated/ is stale ({stale}); run: resetfx generate --paper-set --synth --force -o generated"
+
+
+def test_rendering_is_deterministic():
+    a = paper_set_files()
+    b = paper_set_files()
+    assert a == b
