@@ -313,7 +313,7 @@ def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
     else:
         noise = np.zeros(n)
     dist = _bandlimited(rng_dist, n, fs, sc.disturbance_band_hz, cfg.plant,
-                        cfg.plant.metres_per_output(res), sc.disturbance_level * sc.amplitude_m)
+                        cfg.plant.metres_per_output(), sc.disturbance_level * sc.amplitude_m)
     return Signals(ref_counts, noise, dist, k_ss)
 
 
@@ -810,8 +810,8 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     summ = np.zeros((len(jobs), N_SUMMARY))
     plant = cfg.plant
     res_m = cfg.encoder_resolution_m
-    out_m = plant.metres_per_output(res_m)
-    out_to_counts = 1.0 if plant.output_unit == "counts" else out_m / res_m
+    out_m = plant.metres_per_output()
+    out_to_counts = plant.output_to_counts(res_m)
     cidx_arr = np.array(cidx, dtype=np.int64)
     order = np.argsort(-lens, kind="stable").astype(np.int64)     # longest first: good load balance
     common = (arr["kinds"], cidx_arr, arr["op_off"], arr["cf_off"], arr["ss_off"], arr["rg_off"], arr["ops_all"],
@@ -870,5 +870,5 @@ def discrete_loop_gain(controller_dc: DiscreteController, cfg: LoopConfig, freq_
     for b in controller_dc.blocks:
         c = c * b.ss.freq_response(w)
     pz = SplitZoh.from_plant(cfg.plant, cfg.period_s, cfg.split_s(latency_ticks)).freq_response(w)
-    out_to_counts = cfg.plant.metres_per_output(cfg.encoder_resolution_m) / cfg.encoder_resolution_m
+    out_to_counts = cfg.plant.output_to_counts(cfg.encoder_resolution_m)
     return c * pz * cfg.plant.input_per_code(cfg.dac_lsb_v) * out_to_counts

@@ -101,7 +101,11 @@ class PlantSpec:
         What the plant input means.  ``"V"``: volts at the DAC output (code x DAC LSB);
         ``"dac_code"``: the raw 16-bit DAC code itself.
     output_unit : {"m", "mm", "um", "counts"}
-        What the plant output means; ``"counts"`` are encoder counts of the loop's resolution.
+        What the plant output means; ``"counts"`` are encoder counts of ``counts_resolution_m``.
+    counts_resolution_m : float
+        Metres per count of the encoder the plant was identified with (100 nm, the paper's
+        encoder); independent of the loop's own encoder resolution, so a loop may be simulated
+        with a finer encoder without changing the plant.
     name : str
         Label for reports.
 
@@ -118,6 +122,7 @@ class PlantSpec:
     den: tuple[float, ...] = PAPER_PLANT_DEN
     input_unit: str = "dac_code"
     output_unit: str = "counts"
+    counts_resolution_m: float = ENCODER_RESOLUTION_M
     name: str = "paper stage P(s)"
     _ss: StateSpace = field(default=None, compare=False, hash=False, repr=False)
 
@@ -126,6 +131,7 @@ class PlantSpec:
         object.__setattr__(self, "den", _check_poly("plant.den", self.den))
         object.__setattr__(self, "input_unit", parse_input_unit(self.input_unit))
         object.__setattr__(self, "output_unit", parse_output_unit(self.output_unit))
+        object.__setattr__(self, "counts_resolution_m", _check_pos("plant.counts_resolution_m", self.counts_resolution_m))
         if self.den[0] == 0.0:
             raise SpecError("plant.den", "leading denominator coefficient is zero", "den[0] != 0")
         ss = StateSpace.from_tf(self.num, self.den, "plant")
@@ -143,7 +149,9 @@ class PlantSpec:
         return self._ss.order
 
     def freq_response(self, omega_rad_s) -> np.ndarray:
-        return self._ss.freq_response(omega_rad_s)
+        """P(j omega) from the polynomials (vectorised)."""
+        s = 1j * np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
+        return np.polyval(self.num, s) / np.polyval(self.den, s)
 
     def dc_gain(self) -> float:
         return float(np.polyval(self.num, 0.0) / np.polyval(self.den, 0.0))
@@ -155,22 +163,29 @@ class PlantSpec:
             return _check_pos("loop.dac_lsb_v", dac_lsb_v)
         return 1.0
 
-    def metres_per_output(self, encoder_resolution_m: float = ENCODER_RESOLUTION_M) -> float:
-        """Metres per plant-output unit (the encoder resolution for ``counts``)."""
+    def metres_per_output(self) -> float:
+        """Metres per plant-output unit (``counts_resolution_m`` for ``counts``)."""
         if self.output_unit == "counts":
-            return _check_pos("loop.encoder_resolution_m", encoder_resolution_m)
+            return self.counts_resolution_m
         return _METRES_PER[self.output_unit]
+
+    def output_to_counts(self, encoder_resolution_m: float = ENCODER_RESOLUTION_M) -> float:
+        """Loop encoder counts per plant-output unit (exactly 1.0 when the units coincide)."""
+        res = _check_pos("loop.encoder_resolution_m", encoder_resolution_m)
+        m = self.metres_per_output()
+        return 1.0 if m == res else m / res
 
     def code_to_input(self, code, dac_lsb_v: float):
         """DAC code -> plant input (plant-input units)."""
         return np.asarray(code, dtype=float) * self.input_per_code(dac_lsb_v)
 
-    def output_to_m(self, y, encoder_resolution_m: float = ENCODER_RESOLUTION_M):
+    def output_to_m(self, y):
         """Plant output (plant-output units) -> position in metres."""
-        return np.asarray(y, dtype=float) * self.metres_per_output(encoder_resolution_m)
+        return np.asarray(y, dtype=float) * self.metres_per_output()
 
-    def m_to_output(self, position_m, encoder_resolution_m: float = ENCODER_RESOLUTION_M):
-        return np.asarray(position_m, dtype=float) / self.metres_per_output(encoder_resolution_m)
+    def m_to_output(self, position_m):
+        """Position in metres -> plant output units."""
+        return np.asarray(position_m, dtype=float) / self.metres_per_output()
 
     def gain_to_counts_codes(self, gain_native: float, dac_lsb_v: float,
                              encoder_resolution_m: float = ENCODER_RESOLUTION_M) -> float:
@@ -180,8 +195,13 @@ class PlantSpec:
         ``resolution_m / metres_per_output`` plant-output units; a gain ``K`` turns it into that
         many times ``K`` plant-input units, i.e. ``K * ... / input_per_code`` codes.
         """
-        return float(gain_native) * (encoder_resolution_m / self.metres_per_output(encoder_resolution_m)) \
-            / self.input_per_code(dac_lsb_v)
+        res = _check_pos("loop.encoder_resolution_m", encoder_resolution_m)
+        return float(gain_native) * (res / self.metres_per_output()) / self.input_per_code(dac_lsb_v)
+
+    def gain_from_counts_codes(self, gain_counts_codes: float, dac_lsb_v: float,
+                               encoder_resolution_m: float = ENCODER_RESOLUTION_M) -> float:
+        """Inverse of :meth:`gain_to_counts_codes`."""
+        return float(gain_counts_codes) / self.gain_to_counts_codes(1.0, dac_lsb_v, encoder_resolution_m)
 
     def label(self) -> str:
         return f"{self.input_unit}->{self.output_unit}"

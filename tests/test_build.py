@@ -1,0 +1,72 @@
+"""The main job: `resetfx build` on the default and on every example, as a user runs it."""
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from resetfx.build import SECTION_TITLES
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+
+
+def _chromium():
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        p = shutil.which(name)
+        if p:
+            return p
+    return None
+
+
+def run_build(args, cwd):
+    return subprocess.run([sys.executable, "-m", "resetfx", "build", *args], cwd=cwd, env=ENV,
+                          capture_output=True, text=True, timeout=900)
+
+
+def check_report(out: Path):
+    md = (out / "report.md").read_text()
+    for title in SECTION_TITLES:
+        assert title in md, title
+    html = (out / "report.html").read_text()
+    for title in SECTION_TITLES:
+        assert title in html
+    assert json.loads((out / "verify" / "verify.json").read_text())["ok"] is True
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["verified"] is True and len(man["ir_digest"]) == 16
+    assert any(f.endswith(".c") for f in man["files"]) and any(f.endswith(".v") for f in man["files"])
+    return html
+
+
+@pytest.mark.tools
+@pytest.mark.parametrize("spec", [None] + EXAMPLES, ids=["default"] + [p.stem for p in EXAMPLES])
+def test_build_succeeds_and_report_is_complete(spec, tmp_path):
+    args = ([] if spec is None else [str(spec)]) + ["-o", "out", "--samples-c", "200000", "--samples-verilog", "20000", "-q"]
+    r = run_build(args, tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "PASSED" in r.stdout and "Traceback" not in r.stderr
+    check_report(tmp_path / "out")
+
+
+@pytest.mark.tools
+def test_report_html_opens_in_headless_chromium_with_images(tmp_path):
+    chromium = _chromium()
+    if chromium is None:
+        pytest.skip("Chromium not installed (apt-get install chromium; .ci/run installs it)")
+    r = run_build(["-o", "out", "--samples-c", "50000", "--samples-verilog", "5000", "--no-verilog", "-q"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    html = tmp_path / "out" / "report.html"
+    n_img = len(re.findall(r"<img ", html.read_text()))
+    assert n_img >= 4
+    dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                          "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                          f"--user-data-dir={tmp_path / 'chrome'}", "--virtual-time-budget=10000", "--dump-dom",
+                          html.as_uri()], capture_output=True, text=True, timeout=180)
+    m = re.search(r'data-images-loaded="(\d+)/(\d+)"', dom.stdout)
+    assert m, dom.stderr[-2000:]
+    assert m.group(1) == m.group(2) == str(n_img)
