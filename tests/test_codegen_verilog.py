@@ -75,6 +75,7 @@ def exotic_ir() -> ControllerIR:
         Register("h", QFormat(12, 0), "state"),
         Register("sg", QFormat(2, 0), "sign"),
         Register("fl", QFormat(3, 0, signed=False), "flag"),
+        Register("k", QFormat(16, 0, signed=False), "state"),
         Register("dac", QFormat(12, 0), "output"),
     ]}
     q = QFormat(12, 0)
@@ -94,7 +95,8 @@ def exotic_ir() -> ControllerIR:
               node("dac", [(3, "a", 0), (-128, "u", 0), (1, "b", 0)], 4, Rounding.HALF_EVEN, Overflow.SATURATE)),
              "s1: raw input read again, left shift"),
         Step((node("a", [(-1, "a", 0)], 0, Rounding.HALF_UP, Overflow.SATURATE, when="fl"),
-              node("d", [(1, "a", 0)], 2, Rounding.HALF_UP, Overflow.SATURATE)), "s2: gated negation"),
+              node("d", [(1, "a", 0)], 2, Rounding.HALF_UP, Overflow.SATURATE),
+              node("k", [(1, "sg", 0)], 0, Rounding.FLOOR, Overflow.SATURATE)), "s2: gated negation"),
     )
     return ControllerIR("exotic_ctrl", 1000.0, "hand", tuple(R.values()), steps, (), "e_raw", "dac")
 
@@ -290,7 +292,7 @@ def test_exotic_ir_bit_exact(matrix, irs):
     assert r.ok, r.describe()
     assert r.latency_cycles_measured == 3 == irs["exotic"].latency_cycles
     ev = r.overflow_events
-    assert ev["u"] > 0 and ev["dac"] > 0 and ev["h"] > 0 and ev["d"] > 0   # wrap and saturate paths ran
+    assert ev["u"] > 0 and ev["dac"] > 0 and ev["h"] > 0 and ev["d"] > 0 and ev["k"] > 0  # wrap/saturate ran
     assert r.n_resets == 0                                                # no reset blocks declared
     flags = emulate.run_controller(irs["exotic"], raw_stimulus(N_RANDOM, list(irs).index("exotic")),
                                    record_states=True).states[:, irs["exotic"].state_registers.index(

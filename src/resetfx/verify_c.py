@@ -137,7 +137,7 @@ def build_c(ir: ControllerIR, workdir: Path, sanitize: bool = False, sources: di
         Pre-rendered ``{"<prefix>.h": ..., "<prefix>.c": ...}`` (e.g. hand-modified) to compile
         instead of ``render_c(ir, prefix)``; their prefix must be the one of ``prefix``/``ir.name``.
     """
-    workdir = Path(workdir)
+    workdir = Path(workdir).resolve()  # gcc runs with cwd=workdir: absolute paths only
     workdir.mkdir(parents=True, exist_ok=True)
     ctx = c_lang.c_context(ir, prefix)
     files = dict(sources) if sources is not None else c_lang.render_c_context(ctx)

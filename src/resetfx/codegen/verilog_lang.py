@@ -207,8 +207,13 @@ def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tu
         # rounded range inside the destination: a sign extension, no overflow possible
         ctx.update(fit_kind="extend", pad=W - R)
     elif node.overflow is Overflow.SATURATE:
-        ctx.update(fit_kind="saturate",
-                   max_cmp=signed_literal(dst.fmt.max_int, R), min_cmp=signed_literal(dst.fmt.min_int, R),
+        # compare only against the limits the rounded range can pass (an unsigned destination
+        # fed by a narrow value needs the lower clamp only); the in-range value is the low W bits,
+        # or, when R < W (then it is >= 0 here), its extension
+        sat_hi, sat_lo = rmax > dst.fmt.max_int, rmin < dst.fmt.min_int
+        ctx.update(fit_kind="saturate", sat_hi=sat_hi, sat_lo=sat_lo, pad=max(0, W - R),
+                   max_cmp=signed_literal(dst.fmt.max_int, R) if sat_hi else "",
+                   min_cmp=signed_literal(dst.fmt.min_int, R) if sat_lo else "",
                    max_lit=literal(dst.fmt.max_int, W, dsigned), min_lit=literal(dst.fmt.min_int, W, dsigned))
     elif node.overflow is Overflow.WRAP:
         if R > W:
@@ -217,7 +222,7 @@ def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tu
         elif R == W:
             ctx.update(fit_kind="wrap")
         else:  # unsigned destination wider than the signed value: modulo 2**W = sign extension
-            ctx.update(fit_kind="extend", pad=W - R)
+            ctx.update(fit_kind="wrap_extend", pad=W - R)
     else:  # pragma: no cover
         raise FormatError(f"unknown overflow {node.overflow!r}")
     ctx["val"] = f"{nid}_val"
