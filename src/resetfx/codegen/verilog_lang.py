@@ -169,7 +169,7 @@ def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tu
         terms.append({"net": f"{nid}_t{ti}", "src": src_net(t.src), "src_unsigned": not src.fmt.signed,
                       "coef": t.coef, "lit": signed_literal(t.coef, A), "align": t.align})
     ctx = {"id": nid, "kind": "node", "dst": node.dst, "dst_width": W, "dst_msb": W - 1, "dst_signed": dsigned,
-           "label": node.label, "formula": _formula(node), "when": node.when, "acc_width": A, "acc_msb": A - 1,
+           "dst_min": dst.fmt.min_int, "dst_max": dst.fmt.max_int, "label": node.label, "formula": _formula(node), "when": node.when, "acc_width": A, "acc_msb": A - 1,
            "acc_zero": signed_literal(0, A), "terms": terms, "shift": s, "rounding": node.rounding.value,
            "overflow": node.overflow.value, "acc": f"{nid}_acc"}
     # -- shift_round ---------------------------------------------------------------------------
