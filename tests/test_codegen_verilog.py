@@ -128,6 +128,12 @@ def broken_sources(ir: ControllerIR, module: str) -> tuple[dict[str, str], int]:
     return {f"{module}.v": text.replace(old, new)}, term["coef"]
 
 
+def edited(ir: ControllerIR, module: str, old: str, new: str) -> dict[str, str]:
+    text = verilog_lang.render_verilog(ir, module)[f"{module}.v"]
+    assert text.count(old) == 1, old
+    return {f"{module}.v": text.replace(old, new)}
+
+
 @pytest.fixture(scope="module")
 def hdl_workdir(tmp_path_factory):
     env = os.environ.get("RESETFX_HDL_CACHE")
@@ -154,9 +160,14 @@ def matrix(irs, hdl_workdir):
         keys.append(key)
         cases.append((ir, v))
     base = irs[matrix_id(1, False, "default")]
+    L = base.latency_cycles
     src, _ = broken_sources(base, "picglp_seq1_broken")
-    keys.append("broken")
-    cases.append((base, stimulus(base, seed=0), src))
+    keys += ["broken", "early_valid", "no_valid"]
+    cases += [(base, stimulus(base, seed=0), src),
+              (base, stimulus(base, seed=0), edited(base, "picglp_seq1_early", f"valid <= stage[{L - 1}];",
+                                                    f"valid <= stage[{L - 2}];")),
+              (base, stimulus(base, seed=0), edited(base, "picglp_seq1_novalid", f"valid <= stage[{L - 1}];",
+                                                    "valid <= 1'b0;"))]
     results = verify_hdl.verify_verilog_many(cases, hdl_workdir)
     return dict(zip(keys, results))
 
@@ -311,6 +322,19 @@ def test_broken_render_fails_with_first_mismatch(matrix):
         assert fm["emulator"][name] != fm["hdl"][name]
     assert r.latency_cycles_measured == r.latency_cycles_expected     # the timing is still right
     assert "first mismatch at sample" in r.describe()
+
+
+@pytest.mark.tools
+def test_latency_is_checked(matrix, irs):
+    """valid one cycle early: the old DAC code is read and the latency differs; valid never: the
+    instance times out (the others sharing the build are unaffected)."""
+    L = irs[matrix_id(1, False, "default")].latency_cycles
+    early, never = matrix["early_valid"], matrix["no_valid"]
+    assert not early.ok and early.latency_cycles_measured == L - 1
+    assert "latency" in early.first_mismatch["fields"]
+    assert not never.ok and never.latency_cycles_measured == -1
+    assert never.first_mismatch["sample"] == 0 and never.first_mismatch["hdl"]["latency"] == -1
+    assert matrix[matrix_id(1, False, "default")].ok
 
 
 @pytest.mark.tools

@@ -3,7 +3,7 @@
 Owns the *reliability* check of the whole flow.  A random but valid design is
 
 * a random ordering of 1-4 linear blocks (lead, pure lag, PI, low-pass, gain, the shaping filter used
-  as a linear block, a second-order low-pass with real or complex poles) and 1-2 reset elements
+  as a linear block, a second-order low-pass with real poles) and 1-2 reset elements
   (FORE or Clegg, partial reset ``gamma`` in [-1, 1] with -1, 0 and 1 drawn on purpose, with or
   without a shaping filter deciding the reset instants);
 * corner frequencies drawn log-uniformly in 0.1-5 kHz at ``fs = 20 kHz`` (every corner below fs/2;
@@ -47,7 +47,7 @@ import numpy as np
 from . import emulate, model
 from . import ir as irmod
 from .errors import FormatError, ResetfxError, SpecError
-from .fixedpoint import Overflow, QFormat, Rounding
+from .fixedpoint import Overflow, QFormat, Rounding, int_bits_for
 from .ir import ControllerIR
 
 FS_HZ = 20_000.0
@@ -61,6 +61,8 @@ METHODS = ("tustin", "zoh", "matched")
 TARGETS = ("c", "verilog")
 #: Samples of every design checked by the plain-Python reference interpreter too.
 REFERENCE_PREFIX = 1_000
+#: Samples of a design's input on which the peak of a ``narrow`` register is measured.
+NARROW_PROBE_SAMPLES = 20_000
 REPRODUCER_FORMAT = "resetfx-fuzz-reproducer"
 REPRODUCER_VERSION = 1
 
@@ -122,6 +124,10 @@ class DrawSource(Source):
         return self.draw(self._st.sampled_from(list(options)))
 
     def boolean(self, p_true: float = 0.5) -> bool:
+        if p_true <= 0.0:
+            return False
+        if p_true >= 1.0:
+            return True
         return bool(self.draw(self._st.booleans()))
 
 
@@ -176,14 +182,14 @@ class BlockSpec:
         raise SpecError(f"fuzz.blocks.{self.name}.kind", f"unknown kind {k!r}", ", ".join(LINEAR_KINDS + RESET_KINDS))
 
     def to_dict(self) -> dict:
-        d = {"kind": self.kind, "name": self.name, "params": {k: float(v).hex() for k, v in self.params}}
+        d = {"kind": self.kind, "name": self.name, "params": [[k, float(v).hex()] for k, v in self.params]}
         if self.shaping is not None:
             d["shaping"] = self.shaping.to_dict()
         return d
 
     @staticmethod
     def from_dict(d: dict) -> "BlockSpec":
-        return BlockSpec(d["kind"], d["name"], tuple((k, float.fromhex(v)) for k, v in d["params"].items()),
+        return BlockSpec(d["kind"], d["name"], tuple((k, float.fromhex(v)) for k, v in d["params"]),
                          BlockSpec.from_dict(d["shaping"]) if d.get("shaping") else None)
 
 
@@ -191,9 +197,9 @@ class BlockSpec:
 class FuzzDesign:
     """A random controller, its word-length policy and its input family: everything a check needs.
 
-    ``narrow`` = (register, word_bits, int_bits_deficit): that register gets a format with
-    ``word_bits`` bits and ``int_bits_deficit`` fewer integer bits than the range analysis chose,
-    so it overflows (saturates or wraps) on large inputs.
+    ``narrow`` = (register, word_bits, int_bits_deficit): that register gets a format of
+    ``word_bits`` bits with ``int_bits_deficit`` fewer integer bits than the peak it reaches on the
+    design's input needs (:meth:`narrow_format`), so it overflows (saturates or wraps).
     """
 
     name: str
@@ -230,25 +236,39 @@ class FuzzDesign:
                                 overrides=tuple(overrides))
 
     def narrow_format(self, ir_without: ControllerIR) -> QFormat | None:
-        """The too-narrow format of ``narrow``, derived from the format the range analysis chose."""
+        """The too-narrow format of ``narrow``: ``int_bits_deficit`` fewer integer bits than the
+        peak the register reaches, in the IR without the override, on the first
+        :data:`NARROW_PROBE_SAMPLES` samples of this design's own input (so the narrowed register
+        does overflow); ``word_bits`` bits.  None when the register stays at 0."""
         if self.narrow is None:
             return None
         reg, word, deficit = self.narrow
         chosen = ir_without.reg(reg).fmt
-        int_bits = max(2, chosen.int_bits - int(deficit))
+        tr = emulate.run_controller(ir_without, self.inputs(NARROW_PROBE_SAMPLES), probes=(reg,))
+        peak = int(np.max(np.abs(tr.probes[reg]))) * chosen.lsb
+        if peak == 0.0:
+            return None
+        int_bits = int_bits_for(peak) - int(deficit)      # may be <= 0: frac_bits > word_bits
         word = max(2, min(int(word), 48))
         return QFormat(word, word - int_bits)
 
-    def build_ir(self) -> ControllerIR:
-        """Discretise and quantise (raises SpecError/FormatError for designs the flow refuses)."""
+    def build(self) -> tuple[ControllerIR, QFormat | None]:
+        """Discretise and quantise; returns the IR and the format ``narrow`` forced (None when no
+        register was narrowed).  Raises SpecError/FormatError for designs the flow refuses."""
         from .quantise import build_ir
         dc = self.discrete()
         ir = build_ir(dc, self.policy())
-        if self.narrow is not None:
-            if self.narrow[0] not in ir._index:
-                raise SpecError("fuzz.narrow", f"register {self.narrow[0]!r} does not exist", "a signal or state register")
-            ir = build_ir(dc, self.policy(((self.narrow[0], self.narrow_format(ir)),)))
-        return ir
+        if self.narrow is None:
+            return ir, None
+        if self.narrow[0] not in ir._index:
+            raise SpecError("fuzz.narrow", f"register {self.narrow[0]!r} does not exist", "a signal or state register")
+        fmt = self.narrow_format(ir)
+        if fmt is None:
+            return ir, None
+        return build_ir(dc, self.policy(((self.narrow[0], fmt),))), fmt
+
+    def build_ir(self) -> ControllerIR:
+        return self.build()[0]
 
     def inputs(self, n_samples: int) -> np.ndarray:
         return make_input(self.input_kind, n_samples, self.input_bits, self.input_seed)
@@ -337,7 +357,9 @@ def _linear_block(src: Source, kind: str, name: str) -> BlockSpec:
         a = src.real(1.05, max(1.05, min(3.0, F_HI_HZ / wc)))
         return BlockSpec(kind, name, (("wc_hz", wc), ("wf_hz", _freq(src)), ("a", a)))
     if kind == "tf2":
-        return BlockSpec(kind, name, (("wn_hz", _freq(src, F_LO_HZ, 3_000.0)), ("zeta", src.real(0.3, 1.6)),
+        # real distinct poles (zeta > 1): the modal realisation the range proof needs (complex
+        # poles give a companion form whose interval bound diverges; the builder refuses those)
+        return BlockSpec(kind, name, (("wn_hz", _freq(src, F_LO_HZ, 2_000.0)), ("zeta", src.real(1.1, 2.5)),
                                       ("k", _signed(src, -0.5, 0.5))))
     raise ValueError(kind)
 
@@ -495,6 +517,7 @@ class FuzzResult:
     ir: ControllerIR | None = None
     vector: np.ndarray | None = None
     seconds: float = 0.0
+    narrow_format: QFormat | None = None
 
     @property
     def ok(self) -> bool:
@@ -655,11 +678,12 @@ def check_designs(designs: Sequence[FuzzDesign], n_samples: int = 20_000, target
                   keep: bool = False) -> list[FuzzResult]:
     """Build and check several designs; the Verilog target shares one Verilator build for all."""
     built: list[tuple[int, ControllerIR, np.ndarray]] = []
+    narrowed: dict[int, QFormat | None] = {}
     results: list[FuzzResult | None] = [None] * len(designs)
     for i, d in enumerate(designs):
         t0 = time.perf_counter()
         try:
-            ir = d.build_ir()
+            ir, narrowed[i] = d.build()
         except (SpecError, FormatError) as exc:
             results[i] = FuzzResult(d, "rejected", reason=f"{type(exc).__name__}: {exc}",
                                     seconds=time.perf_counter() - t0)
@@ -672,6 +696,7 @@ def check_designs(designs: Sequence[FuzzDesign], n_samples: int = 20_000, target
     checked = check_irs([(ir, v) for _, ir, v in built], targets, workdir, reference_prefix, keep) if built else []
     for (i, _, _), r in zip(built, checked):
         r.design = designs[i]
+        r.narrow_format = narrowed.get(i)
         results[i] = r
     return results  # type: ignore[return-value]
 
@@ -773,19 +798,24 @@ def _reason_key(reason: str) -> str:
     return ":".join(head[:2])[:80] if len(head) > 1 else reason[:80]
 
 
-def run_fuzz(minutes: float, seed: int, outdir: str | Path, targets: Sequence[str] = ("c",), *,
+def run_fuzz(minutes: float | None, seed: int, outdir: str | Path, targets: Sequence[str] = ("c",), *,
              n_samples: int = 20_000, max_designs: int | None = None, batch: int | None = None,
              force: bool = False, quiet: bool = True, workdir: str | Path | None = None,
              log=None) -> FuzzSummary:
     """Check random designs ``(seed, 0), (seed, 1), ...`` for ``minutes`` (or ``max_designs``),
     storing every failing one as ``fail_<seed>_<index>.json`` in ``outdir`` and a summary in
-    ``fuzz_summary.json``.  Design ``i`` is a deterministic function of ``(seed, i)``."""
+    ``fuzz_summary.json``.  Design ``i`` is a deterministic function of ``(seed, i)``.  The run
+    stops at whichever limit comes first; ``minutes=None`` means no time limit (then
+    ``max_designs`` is required).  At least one batch of designs is always checked."""
     from .outputs import OutputDir
     targets = tuple(targets)
     for t in targets:
         if t not in TARGETS:
             raise SpecError("fuzz.targets", f"unknown target {t!r}", ", ".join(TARGETS))
-    if not (isinstance(minutes, (int, float)) and math.isfinite(minutes) and minutes >= 0):
+    if minutes is None:
+        if max_designs is None:
+            raise SpecError("fuzz.minutes", "a run without a time limit needs a design count", "minutes or designs")
+    elif isinstance(minutes, bool) or not (isinstance(minutes, (int, float)) and math.isfinite(minutes) and minutes >= 0):
         raise SpecError("fuzz.minutes", f"must be a non-negative number, got {minutes!r}", ">= 0")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError("fuzz.seed", f"must be a non-negative integer, got {seed!r}", ">= 0")
@@ -799,7 +829,7 @@ def run_fuzz(minutes: float, seed: int, outdir: str | Path, targets: Sequence[st
     batch = batch or (8 if "verilog" in targets else 1)
     summ = FuzzSummary(seed, targets, n_samples)
     t_start = time.monotonic()
-    deadline = t_start + 60.0 * minutes
+    deadline = math.inf if minutes is None else t_start + 60.0 * minutes
     last_report = t_start
     index = 0
     own_tmp = None
@@ -853,7 +883,8 @@ def run_fuzz(minutes: float, seed: int, outdir: str | Path, targets: Sequence[st
 def setup_cli(p: argparse.ArgumentParser) -> None:
     """Arguments of ``resetfx fuzz``; ``func`` returns 0 when every design was bit-exact, 1 when a
     mismatch (or a target error) was found."""
-    p.add_argument("--minutes", type=float, default=1.0, help="how long to run (default 1)")
+    p.add_argument("--minutes", type=float, default=None,
+                   help="how long to run (default 1, or no limit when --designs is given)")
     p.add_argument("--seed", type=int, default=0, help="design i is a function of (seed, i) (default 0)")
     p.add_argument("-o", "--out", default=None, help="folder for failing-design reproducers and fuzz_summary.json")
     p.add_argument("--verilog", action="store_true", help="also check the Verilog with Verilator (slower)")
@@ -876,11 +907,16 @@ def cmd_fuzz(args) -> int:
         return 1 if res.failed else 0
     if not args.out:
         raise SpecError("fuzz -o/--out", "an output folder is required", "a new or resetfx-made folder")
-    if not math.isfinite(args.minutes) or args.minutes < 0:
-        raise SpecError("fuzz --minutes", f"must be a non-negative number, got {args.minutes!r}", ">= 0")
+    minutes = args.minutes if args.minutes is not None else (None if args.designs else 1.0)
+    if minutes is not None and (not math.isfinite(minutes) or minutes < 0):
+        raise SpecError("fuzz --minutes", f"must be a non-negative number, got {minutes!r}", ">= 0")
+    if args.designs is not None and args.designs < 1:
+        raise SpecError("fuzz --designs", f"must be a positive integer, got {args.designs}", ">= 1")
+    if args.samples < 1:
+        raise SpecError("fuzz --samples", f"must be a positive integer, got {args.samples}", ">= 1")
     if args.seed < 0:
         raise SpecError("fuzz --seed", f"must be a non-negative integer, got {args.seed}", ">= 0")
-    summ = run_fuzz(args.minutes, args.seed, args.out, targets, n_samples=args.samples, max_designs=args.designs,
+    summ = run_fuzz(minutes, args.seed, args.out, targets, n_samples=args.samples, max_designs=args.designs,
                     force=args.force, quiet=args.quiet)
     print(summ.line())
     if summ.failed:

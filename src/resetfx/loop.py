@@ -42,6 +42,7 @@ float-versus-fixed comparisons.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence, Union
@@ -271,22 +272,41 @@ class Signals:
     k_ss: int
 
 
-def _bandlimited(rng, n: int, fs: float, band, plant: PlantSpec, out_m_per: float, target_dev_m: float):
-    """Band-limited white disturbance (flat in ``band``) scaled so that max|P * d| = target (metres)."""
+_DIST_CACHE: dict = {}
+
+
+def _bandlimited(seed_seq, n: int, fs: float, band, plant: PlantSpec, target_dev_m: float) -> np.ndarray:
+    """Band-limited white disturbance (flat in ``band``) scaled so that max|P * d| = target (metres).
+
+    Made on an FFT-friendly length ``m >= n`` (periodic steady state over ``m`` samples) and cut to
+    ``n``; the scale uses the first ``n`` samples.  Cached: sequences and noise levels sharing a
+    seed and duration get the same (read-only) disturbance without recomputing it.
+    """
     if target_dev_m <= 0.0 or n < 4:
         return np.zeros(n)
-    spec = np.fft.rfft(rng.standard_normal(n))
-    f = np.fft.rfftfreq(n, 1.0 / fs)
+    key = (seed_seq.entropy, tuple(seed_seq.spawn_key), n, fs, tuple(band), plant.num, plant.den,
+           plant.input_unit, plant.output_unit, plant.counts_resolution_m, target_dev_m)
+    hit = _DIST_CACHE.get(key)
+    if hit is not None:
+        return hit
+    from scipy.fft import irfft, next_fast_len, rfft, rfftfreq
+    rng = np.random.default_rng(seed_seq)
+    m = next_fast_len(n, real=True)
+    spec = rfft(rng.standard_normal(m))
+    f = rfftfreq(m, 1.0 / fs)
     mask = (f >= band[0]) & (f <= band[1])
     if not np.any(mask):             # run too short for the band: use the nearest bin
         mask[np.argmin(np.abs(f[1:] - band[0])) + 1] = True
     spec = np.where(mask, spec, 0.0)
-    d = np.fft.irfft(spec, n)
-    y = np.fft.irfft(spec * plant.freq_response(2 * np.pi * np.where(mask, f, 1.0)) * mask, n)
-    peak_m = np.max(np.abs(y)) * out_m_per
-    if peak_m <= 0.0:
-        return np.zeros(n)
-    return d * (target_dev_m / peak_m)
+    d = irfft(spec, m)[:n]
+    y = irfft(spec * plant.freq_response(2 * np.pi * np.where(mask, f, 1.0)) * mask, m)[:n]
+    peak_m = np.max(np.abs(y)) * plant.metres_per_output()
+    out = np.zeros(n) if peak_m <= 0.0 else d * (target_dev_m / peak_m)
+    out.setflags(write=False)
+    if len(_DIST_CACHE) > 256:
+        _DIST_CACHE.clear()
+    _DIST_CACHE[key] = out
+    return out
 
 
 def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
@@ -303,7 +323,8 @@ def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
     else:
         r_m = np.zeros(n)
     ref_counts = np.floor(r_m / res + 0.5).astype(np.int64)
-    rng_noise, rng_dist = (np.random.default_rng(s) for s in np.random.SeedSequence(int(sc.seed)).spawn(2))
+    ss_noise, ss_dist = np.random.SeedSequence(int(sc.seed)).spawn(2)
+    rng_noise = np.random.default_rng(ss_noise)
     a = sc.noise_amplitude_m
     if a > 0.0:
         if sc.noise_model == "gaussian":
@@ -312,8 +333,7 @@ def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
             noise = rng_noise.uniform(-a, a, n)
     else:
         noise = np.zeros(n)
-    dist = _bandlimited(rng_dist, n, fs, sc.disturbance_band_hz, cfg.plant,
-                        cfg.plant.metres_per_output(), sc.disturbance_level * sc.amplitude_m)
+    dist = _bandlimited(ss_dist, n, fs, sc.disturbance_band_hz, cfg.plant, sc.disturbance_level * sc.amplitude_m)
     return Signals(ref_counts, noise, dist, k_ss)
 
 
@@ -692,6 +712,11 @@ class BatchResult:
         return {k: float(self.summary[i, j]) for k, j in _F.items()}
 
 
+@functools.lru_cache(maxsize=64)
+def _split_zoh(plant: PlantSpec, period_s: float, split_s: float) -> SplitZoh:
+    return SplitZoh.from_plant(plant, period_s, split_s)
+
+
 def _controller_arrays(ctrls, cfg: LoopConfig):
     """Concatenate every distinct controller into the kernel's flat arrays."""
     kinds, op_off, cf_off, ss_off, rg_off, fl_off, fi_off, fc_off = [], [0], [0], [0], [0], [0], [0], [0]
@@ -740,7 +765,7 @@ def _controller_arrays(ctrls, cfg: LoopConfig):
         if not (0 <= lat < cfg.ticks_per_period):
             raise SpecError("loop.latency_ticks", f"controller latency {lat} ticks does not fit the period",
                             f"0..{cfg.ticks_per_period - 1}")
-        phis.append(SplitZoh.from_plant(cfg.plant, cfg.period_s, cfg.split_s(lat)))
+        phis.append(_split_zoh(cfg.plant, cfg.period_s, cfg.split_s(lat)))
         for lst, off, arr in ((ops_l, op_off, ops_l[-1]), (coef_l, cf_off, coef_l[-1]), (ss_l, ss_off, ss_l[-1]),
                               (regs_l, rg_off, regs_l[-1]), (flag_l, fl_off, flag_l[-1]), (fi_l, fi_off, fi_l[-1]),
                               (fc_l, fc_off, fc_l[-1])):
@@ -872,3 +897,40 @@ def discrete_loop_gain(controller_dc: DiscreteController, cfg: LoopConfig, freq_
     pz = SplitZoh.from_plant(cfg.plant, cfg.period_s, cfg.split_s(latency_ticks)).freq_response(w)
     out_to_counts = cfg.plant.output_to_counts(cfg.encoder_resolution_m)
     return c * pz * cfg.plant.input_per_code(cfg.dac_lsb_v) * out_to_counts
+
+
+# ---------------------------------------------------------------------------------------------
+# Adapters for resetfx.spec (the TOML design spec)
+# ---------------------------------------------------------------------------------------------
+
+def loop_config_from_spec(spec) -> LoopConfig:
+    """The loop hardware of a :class:`resetfx.spec.Spec` (plant units, clock, encoder, DAC).
+
+    The spec's ``counts`` output unit means counts of its own encoder, so the plant's
+    ``counts_resolution_m`` is set to the spec's sensor resolution.
+    """
+    p, lc = spec.plant, spec.loop
+    plant = PlantSpec(tuple(p.num), tuple(p.den), p.input_unit, p.output_unit,
+                      counts_resolution_m=lc.encoder_resolution_m)
+    return LoopConfig(plant=plant, clock_hz=lc.clock_hz, rate_hz=lc.rate_hz, encoder_resolution_m=lc.encoder_resolution_m,
+                      encoder_rounding=lc.encoder_quantiser, dac_bits=lc.dac_bits, dac_lsb_v=lc.dac_lsb_v)
+
+
+def closed_loop_error_trace(spec, ir: ControllerIR, n: int = 40_000, seed: int = 0, freq_hz: float = 10.0,
+                            amplitude_counts: float = 100.0, noise_level: float = 0.01,
+                            disturbance_level: float = 0.1) -> np.ndarray:
+    """Error counts the controller sees in a closed-loop run of ``n`` samples (a sine reference with
+    noise and disturbance: many zero crossings, hence many resets): test vectors for verification.
+
+    Returns an int64 array of length ``n``.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise SpecError("closed_loop.n", f"must be a positive integer, got {n!r}", ">= 1")
+    cfg = loop_config_from_spec(spec)
+    sc = Scenario(amplitude_m=amplitude_counts * cfg.encoder_resolution_m, freq_hz=freq_hz, noise_level=noise_level,
+                  disturbance_level=disturbance_level, seed=seed, duration_s=n / cfg.rate_hz, t_ss_s=0.0)
+    tr = simulate(ir, cfg, sc, record=True).trace
+    e = tr.error_counts[:n]
+    if e.shape[0] < n:
+        e = np.concatenate([e, np.zeros(n - e.shape[0], dtype=np.int64)])
+    return e.astype(np.int64)

@@ -321,7 +321,7 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
             gamma_fmt = QFormat(policy.coef_bits, policy.coef_bits - 2)
             gamma_int = quantise_value(b.gamma, gamma_fmt, Rounding.HALF_UP, Overflow.SATURATE)
             if b.gamma != 1.0 and n:
-                rops = tuple(_make_node(x, [(b.gamma, x)], regs, replace(policy, coef_bits=policy.coef_bits), 
+                rops = tuple(_make_node(x, [(b.gamma, x)], regs, policy,
                                         f"{b.name}: reset x <- gamma x", rnd, Overflow.SATURATE, when=flag) for x in xs)
                 steps.append(Step(rops, f"{b.name}: reset jump"))
         ops = [_make_node(y, [(C[0, j], xs[j]) for j in range(n)] + [(D[0, 0], u)], regs, policy,

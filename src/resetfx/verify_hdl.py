@@ -126,7 +126,7 @@ def default_workdir() -> Path:
 
 
 def _workdir(workdir) -> Path:
-    d = Path(workdir) if workdir is not None else default_workdir()
+    d = (Path(workdir) if workdir is not None else default_workdir()).resolve()
     d.mkdir(parents=True, exist_ok=True)
     return d
 
@@ -144,14 +144,17 @@ def _module_of(sources: dict[str, str]) -> str:
 # ---------------------------------------------------------------------------------------------
 
 def lint_verilog(design: ControllerIR | dict[str, str], workdir=None, module: str | None = None) -> list[str]:
-    """``verilator --lint-only -Wall`` on the rendered controller; returns the warning/error
-    messages (empty list = lint clean).  ``design``: an IR (rendered here) or rendered sources."""
+    """``verilator --lint-only -Wall --default-language 1364-2001`` on the rendered controller;
+    returns the warning/error messages (empty list = lint clean).  ``design``: an IR (rendered
+    here) or rendered sources ``{"<module>.v": text}``."""
     sources = render_verilog(design, module) if isinstance(design, ControllerIR) else dict(design)
     top = _module_of(sources)
     with tempfile.TemporaryDirectory(dir=_workdir(workdir), prefix="lint-") as tmp:
         for name, text in sources.items():
             (Path(tmp) / name).write_text(text)
-        proc = _run([*verilator_command(), "--lint-only", "-Wall", "--top-module", top, *sorted(sources)],
+        # Verilog-2001 as the language: SystemVerilog constructs would be errors here
+        proc = _run([*verilator_command(), "--lint-only", "-Wall", "--default-language", "1364-2001",
+                     "--top-module", top, *sorted(sources)],
                     Path(tmp), "verilator --lint-only", ok_codes=(0, 1))
     messages = [ln for ln in (proc.stdout + proc.stderr).splitlines() if ln.startswith(("%Warning", "%Error"))]
     if proc.returncode != 0 and not messages:
@@ -185,7 +188,9 @@ def _pch_make_flags() -> tuple[str, ...]:
 def _build(workdir: Path, label: str, files: dict[str, str], jobs: int) -> tuple[Path, bool, float]:
     """Build the Verilator simulator of ``files`` once per content: the folder name holds the IR
     digest(s) (``label``) and a hash of every source, the tool version and the flags."""
-    flags = ["--cc", "--exe", "--build", "-Wall", "--top-module", TB_TOP, "-Mdir", "obj", "-o", "sim",
+    # Lint is lint_verilog's job; the build only has to simulate what it is given (a hand-edited
+    # or deliberately broken module must give a mismatch report, not a build failure).
+    flags = ["--cc", "--exe", "--build", "-Wno-fatal", "--top-module", TB_TOP, "-Mdir", "obj", "-o", "sim",
              *_pch_make_flags()]
     h = hashlib.sha256()
     for part in [verilator_version(), *flags] + [f"{k}\0{files[k]}" for k in sorted(files)]:
@@ -222,8 +227,11 @@ class HdlVerifyResult:
 
     ``latency_cycles_measured``: rising edges from the strobe edge (counted as 1) until valid is
     seen high; the common value when constant over all samples, else the largest, -1 when valid
-    never came.  ``first_mismatch``: the first sample where latency, protocol, DAC code or any
-    persisting register differ, with both sides' values.
+    never came.  ``n_resets``: reset events (all reset elements) and ``n_dac_saturations``:
+    samples whose DAC node clamped, both from the emulator run (equal to the HDL's when ``ok``).
+    ``first_mismatch``: the first sample where latency, protocol flags, DAC code or any persisting
+    register differ: ``sample``, ``input``, ``fields`` (what differs), ``emulator`` and ``hdl``
+    (every compared value), ``protocol`` (violations in words), ``previous_sample_ok``.
     """
 
     ok: bool
@@ -367,10 +375,15 @@ def verify_verilog_many(cases: Sequence, workdir=None, jobs: int | None = None) 
         if arr.ndim != 1 or arr.size == 0:
             raise SpecError(f"cases[{i}].vectors", f"need a non-empty 1-D sequence, got shape {arr.shape}",
                             "1-D int32 error counts")
-        traces.append(emulate.run_controller(ir, arr, record_states=True))
-        inputs.append(emulate._check_input(ir, arr).astype(np.int32))
+        traces.append(emulate.run_controller(ir, arr, record_states=True))   # raises on bad inputs
+        # run_controller accepted them: integers within the raw input format (int32, checked
+        # when rendering), so the conversion is exact
+        inputs.append(arr.astype(np.int64).astype(np.int32))
 
-    label = irs[0].digest() if len(irs) == 1 else f"multi{len(irs)}_{hashlib.sha256(''.join(ir.digest() for ir in irs).encode()).hexdigest()[:8]}"
+    if len(irs) == 1:
+        label = irs[0].digest()
+    else:
+        label = f"multi{len(irs)}_{hashlib.sha256(''.join(ir.digest() for ir in irs).encode()).hexdigest()[:8]}"
     exe, cached, build_s = _build(wd, label, files, jobs)
 
     with tempfile.TemporaryDirectory(dir=wd, prefix="run-") as tmp:

@@ -15,11 +15,18 @@ Width rules (why the Verilog is exact)
   operand of a context-determined expression to ``A`` bits (sign extension, since all operands
   are signed), and the true value of every partial sum is below ``2**(A-1)`` in magnitude, so
   arithmetic modulo ``2**A`` is exact;
-* ``shift_round`` for ``s > 0`` takes ``q = acc[A-1:s]`` (the arithmetic shift) and adds the
-  rounding increment in ``A - s + 1`` bits (``q + 1`` cannot overflow there); ``s < 0`` appends
-  ``-s`` zero bits; ``s == 0`` passes ``acc`` on;
-* ``fit`` compares the rounded value against the destination's min/max at the rounded width
-  (saturate) or keeps its low ``W`` bits (wrap, which is two's-complement reduction modulo 2**W).
+* ``shift_round`` for ``s > 0`` is ``q = acc >>> s`` (arithmetic shift of a signed net, still
+  ``A`` bits, so ``acc`` is widened to at least ``s + 2`` bits) plus the rounding increment,
+  formed from bits of ``acc`` exactly as the :mod:`resetfx.fixedpoint` table says; ``q + 1``
+  cannot overflow ``A`` bits because ``|q| <= 2**(A-1-s)``.  ``s < 0`` appends ``-s`` zero bits
+  (an exact left shift); ``s == 0`` passes ``acc`` on;
+* ``fit`` knows the range the rounded value can really take and emits only the checks that range
+  needs: saturate compares at the rounded width against the destination's min/max, wrap keeps
+  the low ``W`` bits (two's-complement reduction modulo ``2**W``; a narrower value is sign
+  extended, which is the same reduction);
+* bits the arithmetic discards on purpose (wrapped-off high bits, registers nothing reads) are
+  collected in one ``unused_bits`` net, Verilator's convention for deliberate non-use, so that
+  ``-Wall`` lint is clean without pragmas.
 """
 from __future__ import annotations
 
@@ -118,10 +125,6 @@ def _max_abs(reg: Register) -> int:
     return max(abs(f.min_int), abs(f.max_int))
 
 
-def _decl(reg_width: int) -> str:
-    return f"[{reg_width - 1}:0]"
-
-
 # ---------------------------------------------------------------------------------------------
 # Context
 # ---------------------------------------------------------------------------------------------
@@ -173,20 +176,21 @@ def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tu
            "acc_zero": signed_literal(0, A), "terms": terms, "shift": s, "rounding": node.rounding.value,
            "overflow": node.overflow.value, "acc": f"{nid}_acc"}
     # -- shift_round ---------------------------------------------------------------------------
+    # R = width of the rounded net; [vlo, vhi] = the values it can really take (decides which
+    # overflow checks are needed: a net wider than its values is fine, synthesis drops the
+    # redundant sign bits)
     if s > 0:
-        Q = A - s
-        ctx.update(q=f"{nid}_q", q_width=Q, q_msb=Q - 1)
+        R = A
+        qlo, qhi = -(1 << (A - 1 - s)), (1 << (A - 1 - s)) - 1
+        ctx.update(q=f"{nid}_q")
         if node.rounding is Rounding.FLOOR:
-            R = Q
+            vlo, vhi = qlo, qhi
             ctx.update(round_kind="floor", rnd=f"{nid}_q")
-            unused.append({"net": ctx["acc"], "msb": s - 1, "lsb": 0})
         else:
-            R = Q + 1
-            ctx.update(round_kind="increment", rnd=f"{nid}_rnd", inc=f"{nid}_inc", inc_pad=Q)
+            vlo, vhi = qlo, qhi + 1       # q + 1 cannot overflow A bits: |q| <= 2**(A-1-s)
+            ctx.update(round_kind="increment", rnd=f"{nid}_rnd", inc=f"{nid}_inc", inc_pad=A - 1)
             if node.rounding is Rounding.HALF_UP:
                 ctx.update(inc_kind="half_up", half_bit=s - 1)
-                if s >= 2:
-                    unused.append({"net": ctx["acc"], "msb": s - 2, "lsb": 0})
             elif node.rounding is Rounding.TRUNC:
                 ctx.update(inc_kind="trunc", low_msb=s - 1)
             elif node.rounding is Rounding.HALF_EVEN:
@@ -195,34 +199,31 @@ def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tu
                 raise FormatError(f"unknown rounding {node.rounding!r}")
     elif s < 0:
         R = A - s
+        vlo, vhi = -(1 << (R - 1)), ((1 << (A - 1)) - 1) << -s
         ctx.update(round_kind="left", rnd=f"{nid}_rnd", left=-s)
     else:
         R = A
+        vlo, vhi = -(1 << (A - 1)), (1 << (A - 1)) - 1
         ctx.update(round_kind="none", rnd=ctx["acc"])
     ctx.update(rnd_width=R, rnd_msb=R - 1)
     # -- fit -----------------------------------------------------------------------------------
-    rmin, rmax = -(1 << (R - 1)), (1 << (R - 1)) - 1
-    fits = dst.fmt.min_int <= rmin and rmax <= dst.fmt.max_int
-    if fits:
-        # rounded range inside the destination: a sign extension, no overflow possible
-        ctx.update(fit_kind="extend", pad=W - R)
+    need_hi, need_lo = vhi > dst.fmt.max_int, vlo < dst.fmt.min_int
+    # the value once in range: the low W bits of the net, or its sign extension when the net is
+    # narrower (then two's-complement reduction modulo 2**W is exactly the sign extension)
+    ctx.update(pad=max(0, W - R))
+    if R > W and (not (need_hi or need_lo) or node.overflow is Overflow.WRAP):
+        unused.append({"net": ctx["rnd"], "msb": R - 1, "lsb": W})   # compares use the whole net
+    if not (need_hi or need_lo):
+        ctx.update(fit_kind="fits")
     elif node.overflow is Overflow.SATURATE:
-        # compare only against the limits the rounded range can pass (an unsigned destination
-        # fed by a narrow value needs the lower clamp only); the in-range value is the low W bits,
-        # or, when R < W (then it is >= 0 here), its extension
-        sat_hi, sat_lo = rmax > dst.fmt.max_int, rmin < dst.fmt.min_int
-        ctx.update(fit_kind="saturate", sat_hi=sat_hi, sat_lo=sat_lo, pad=max(0, W - R),
-                   max_cmp=signed_literal(dst.fmt.max_int, R) if sat_hi else "",
-                   min_cmp=signed_literal(dst.fmt.min_int, R) if sat_lo else "",
+        # compare only against the limits the value can pass (an unsigned destination fed by a
+        # narrow value needs the lower clamp only)
+        ctx.update(fit_kind="saturate", sat_hi=need_hi, sat_lo=need_lo,
+                   max_cmp=signed_literal(dst.fmt.max_int, R) if need_hi else "",
+                   min_cmp=signed_literal(dst.fmt.min_int, R) if need_lo else "",
                    max_lit=literal(dst.fmt.max_int, W, dsigned), min_lit=literal(dst.fmt.min_int, W, dsigned))
     elif node.overflow is Overflow.WRAP:
-        if R > W:
-            ctx.update(fit_kind="wrap")
-            unused.append({"net": ctx["rnd"], "msb": R - 1, "lsb": W})
-        elif R == W:
-            ctx.update(fit_kind="wrap")
-        else:  # unsigned destination wider than the signed value: modulo 2**W = sign extension
-            ctx.update(fit_kind="wrap_extend", pad=W - R)
+        ctx.update(fit_kind="wrap")
     else:  # pragma: no cover
         raise FormatError(f"unknown overflow {node.overflow!r}")
     ctx["val"] = f"{nid}_val"
@@ -354,7 +355,3 @@ def tb_wrapper_context(instances: list[dict], top: str) -> dict:
         ports += [{"dir": "output", "signed": s["signed"], "msb": s["msb"], "name": f"state_{i}_{s['index']}",
                    "comment": s["name"]} for s in c["states"]]
     return {"top": top, "instances": insts, "ports": ports}
-
-
-def render_tb_wrapper(instances: list[dict], top: str = "rfx_tb_top") -> str:
-    return render("verilog/tb_top.v.j2", tb_wrapper_context(instances, top))

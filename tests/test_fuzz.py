@@ -1,0 +1,378 @@
+"""Three-way equivalence under random designs (resetfx.fuzz): emulator = C = Verilog, bit for bit.
+
+* Hypothesis draws random valid designs (1-4 linear blocks, 1-2 FORE/Clegg reset elements with
+  partial reset and optional shaping filter, corners 0.1-5 kHz at 20 kHz, random word lengths,
+  every rounding and overflow mode, adversarial input families) and checks the generated C (>= 50
+  designs) and the generated Verilog (>= 10 designs in one Verilator build) against the emulator
+  on every sample and every persisting register; the numba kernel is checked against the Python
+  reference interpreter on a prefix of every design.
+* Deliberately too-narrow formats (WordLengthPolicy.overrides): the emulator reports overflow
+  events and C (and Verilog) still agree sample for sample.
+* The range analysis' own formats never overflow on adversarial inputs, except at the
+  anti-windup-clamped integrators (can_saturate), the input conditioning "e" and the DAC.
+* The fuzz loop itself: reproducers for failing designs (a one-LSB fault in the C is caught),
+  replay, the ``resetfx fuzz`` CLI.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, assume, given, note, settings, strategies as st
+
+from resetfx import emulate, fuzz, model, vectors
+from resetfx import ir as irmod
+from resetfx.discretise import DiscreteController, FloatController
+from resetfx.errors import FormatError, OutputDirError, SpecError
+from resetfx.quantise import prove_bounds
+
+HAVE_GCC = shutil.which("gcc") is not None
+needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
+N = 20_000
+
+try:
+    from resetfx import verify_hdl as _verify_hdl  # noqa: F401
+    try:
+        _verify_hdl.verilator_command()
+        HDL_SKIP = ""
+    except Exception as exc:  # ToolError: Verilator missing
+        HDL_SKIP = f"Verilator not available: {exc}"
+except ImportError as exc:
+    HDL_SKIP = f"resetfx.verify_hdl is not importable (Verilog back-end absent): {exc}"
+
+COMMON = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
+                                                                       HealthCheck.data_too_large])
+
+
+def _overflows(trace_events: dict, reg: str) -> int:
+    return trace_events.get(reg, 0) + trace_events.get(f"{reg}(reset)", 0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The generator
+# ---------------------------------------------------------------------------------------------
+
+def test_generator_is_deterministic_valid_and_round_trips():
+    kinds_seen, resets_seen, gammas = set(), set(), []
+    for i in range(300):
+        a = fuzz.random_design(np.random.default_rng([7, i]), name=f"fz{i}")
+        b = fuzz.random_design(np.random.default_rng([7, i]), name=f"fz{i}")
+        assert a == b
+        assert fuzz.FuzzDesign.from_dict(json.loads(json.dumps(a.to_dict(), sort_keys=True))) == a
+        lin = [blk for blk in a.blocks if not blk.is_reset]
+        rst = [blk for blk in a.blocks if blk.is_reset]
+        assert 1 <= len(lin) <= 4 and 1 <= len(rst) <= 2
+        assert 16 <= a.signal_bits <= 48 and 16 <= a.state_bits <= 48 and 8 <= a.coef_bits
+        assert a.coef_bits + max(a.signal_bits, a.state_bits) <= 64 or a.coef_bits == 8
+        assert a.fs_hz == 20_000.0
+        for blk in a.blocks + tuple(r.shaping for r in rst if r.shaping is not None):
+            for k, v in blk.params:
+                if k.endswith("_hz"):
+                    assert fuzz.F_LO_HZ <= v <= fuzz.F_HI_HZ < a.fs_hz / 2, (blk, k, v)
+            kinds_seen.add(blk.kind)
+        for r in rst:
+            resets_seen.add((r.kind, r.shaping is not None))
+            gammas.append(r.p("gamma"))
+        a.controller()  # every block factory accepts the parameters
+    assert kinds_seen >= set(fuzz.LINEAR_KINDS) | set(fuzz.RESET_KINDS)
+    assert resets_seen == {(k, s) for k in fuzz.RESET_KINDS for s in (False, True)}
+    assert min(gammas) == -1.0 and max(gammas) == 1.0 and 0.0 in gammas
+    assert any(-1 < g < 0 for g in gammas) and any(0 < g < 1 for g in gammas)
+
+
+def test_input_families_hit_the_edges():
+    ib = 14
+    hi, lo = (1 << (ib - 1)) - 1, -(1 << (ib - 1))
+    for kind in fuzz.INPUT_KINDS:
+        e = fuzz.make_input(kind, 20_000, ib, seed=3)
+        assert e.shape == (20_000,) and e.dtype == np.int64
+        assert np.array_equal(e, fuzz.make_input(kind, 20_000, ib, seed=3))
+        assert e.min() >= -(2**31) and e.max() <= 2**31 - 1
+    z = fuzz.make_input("zeros", 20_000, ib, 1)
+    assert np.mean(z == 0) > 0.9
+    s = fuzz.make_input("steps", 20_000, ib, 1)
+    assert s.max() == hi and s.min() == lo
+    f = fuzz.make_input("flip", 20_000, ib, 1)
+    assert np.all(np.sign(f[1:]) == -np.sign(f[:-1]))
+    b = fuzz.make_input("beyond", 20_000, ib, 1)
+    assert b.max() == 2**31 - 1 and b.min() == -(2**31)
+    with pytest.raises(SpecError, match="fuzz.input_kind"):
+        fuzz.make_input("sawtooth", 10, ib, 0)
+
+
+def test_second_order_block_with_real_poles_is_not_rejected_by_the_rate_check():
+    """A stable 2nd-order tf block (real poles at 0.3 and 1.2 kHz) must pass the fs/2 check.
+
+    discretise._fastest_corner_hz takes the roots of ss.tf()'s numerator; the tf2ss/ss2tf round
+    trip leaves a ~1e-12 leading coefficient, whose root is a spurious zero at ~1e18 Hz, so the
+    design is refused with "sampling rate 20000 Hz is below twice the highest corner frequency
+    2e+18 Hz" (a bug in discretise.py; see the report)."""
+    wn = 2 * np.pi * 600.0
+    blk = model.custom_tf([wn * wn], [1.0, 2 * 1.25 * wn, wn * wn], name="lp2")
+    ctrl = model.Controller("c2", (blk, model.fore(200.0, 0.0, name="r")))
+    from resetfx.discretise import discretise
+    discretise(ctrl, 20_000.0)   # must not raise
+
+
+# ---------------------------------------------------------------------------------------------
+# Emulator vs C (and the numba kernel vs the reference interpreter)
+# ---------------------------------------------------------------------------------------------
+
+@needs_gcc
+@pytest.mark.tools
+@settings(max_examples=50, **COMMON)
+@given(design=fuzz.design_strategy(name="fzh", narrow_prob=0.25))
+def test_random_designs_c_is_bit_exact(design, tmp_path_factory):
+    note(design.describe())
+    r = fuzz.check_design(design, N, ("c",), workdir=tmp_path_factory.mktemp("fz"))
+    assume(r.status != "rejected")
+    assert r.status == "equal", r.describe()
+    assert r.samples_compared["c"] == N
+    assert r.samples_compared["reference"] == fuzz.REFERENCE_PREFIX
+
+
+@needs_gcc
+@pytest.mark.tools
+@settings(max_examples=15, **COMMON)
+@given(design=fuzz.design_strategy(name="fzn", force_narrow="any", input_kind="mixed"))
+def test_too_narrow_formats_overflow_and_c_agrees_sample_for_sample(design, tmp_path_factory):
+    note(design.describe())
+    r = fuzz.check_design(design, N, ("c",), workdir=tmp_path_factory.mktemp("fzn"))
+    assume(r.status != "rejected" and r.narrow_format is not None)
+    reg = design.narrow[0]
+    note(f"{reg} forced to {r.narrow_format}; overflow events {r.overflow_events}")
+    assert r.ir.reg(reg).fmt == r.narrow_format
+    assert _overflows(r.overflow_events, reg) > 0, r.describe()
+    # the whole state (every persisting register) and the DAC agree on every sample, so C wraps or
+    # saturates at exactly the samples the emulator does
+    assert r.status == "equal", r.describe()
+    assert r.samples_compared["c"] == N
+
+
+@needs_gcc
+@pytest.mark.tools
+@pytest.mark.parametrize("overflow", ["wrap", "saturate"])
+def test_narrow_state_wraps_and_saturates_identically_in_c(overflow, tmp_path):
+    """A state register forced 6 integer bits short: the recursion itself wraps (or saturates);
+    the state trace is compared directly, sample for sample."""
+    base = fuzz.random_design(np.random.default_rng([11, 0]), name="fzw", narrow_prob=0.0, input_kind="steps")
+    lp = fuzz.BlockSpec("lowpass", "lp", (("wf_hz", 300.0),))
+    rs = fuzz.BlockSpec("fore", "rs", (("wr_hz", 800.0), ("gamma", -0.5)))
+    d = replace(base, blocks=(fuzz.BlockSpec("gain", "g", (("k", 3.0),)), lp, rs), overflow=overflow,
+                narrow=("lp_x0", 12, 6), method="tustin", input_bits=14)
+    r = fuzz.check_design(d, N, ("c",), workdir=tmp_path)
+    assert r.status == "equal", r.describe()
+    tr = emulate.run_controller(r.ir, r.vector, record_states=True)
+    j = tr.state_names.index("lp_x0")
+    n_ovf = _overflows(tr.overflow_events, "lp_x0")
+    assert n_ovf > 100
+    fmt = r.ir.reg("lp_x0").fmt
+    x = tr.states[:, j]
+    if overflow == "saturate":
+        assert np.count_nonzero((x == fmt.max_int) | (x == fmt.min_int)) > 100
+    else:  # wrapped: the sign of the state flips although the step input does not
+        assert np.any((x < 0) & (r.vector > 0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Emulator vs Verilog (one Verilator build for all designs)
+# ---------------------------------------------------------------------------------------------
+
+N_VERILOG_DESIGNS = 12
+
+
+@needs_gcc
+@pytest.mark.tools
+@pytest.mark.skipif(bool(HDL_SKIP), reason=HDL_SKIP or "ok")
+@settings(max_examples=1, phases=[Phase.explicit, Phase.generate], **COMMON)
+@given(data=st.data())
+def test_random_designs_verilog_and_c_are_bit_exact(data, tmp_path_factory):
+    """12 random designs (4 of them with a too-narrow register) in one Verilator build."""
+    designs, tries = [], 0
+    while len(designs) < N_VERILOG_DESIGNS and tries < 80:
+        tries += 1
+        kw = dict(force_narrow="any") if len(designs) < 4 else dict(narrow_prob=0.25)
+        d = data.draw(fuzz.design_strategy(name=f"fzv{len(designs)}", **kw))
+        try:
+            d.build_ir()
+        except (SpecError, FormatError):
+            continue
+        designs.append(d)
+    assert len(designs) == N_VERILOG_DESIGNS, f"only {len(designs)} accepted designs in {tries} draws"
+    for d in designs:
+        note(d.describe())
+    results = fuzz.check_designs(designs, N, ("c", "verilog"), workdir=tmp_path_factory.mktemp("fzv"))
+    for r in results:
+        assert r.status == "equal", r.describe()
+        assert r.samples_compared["verilog"] == N and r.samples_compared["c"] == N
+    narrowed = [r for r in results[:4] if r.narrow_format is not None]
+    assert narrowed and all(_overflows(r.overflow_events, r.design.narrow[0]) > 0 for r in narrowed)
+
+
+# ---------------------------------------------------------------------------------------------
+# The range analysis' own formats do not overflow
+# ---------------------------------------------------------------------------------------------
+
+def _linear_impulse(dc: DiscreteController, upto: int, n: int) -> np.ndarray:
+    """Impulse response from e to the output of block ``upto`` with every reset disabled."""
+    sub = DiscreteController(dc.name, tuple(replace(b, gamma=1.0) for b in dc.blocks[:upto + 1]), dc.fs_hz, dc.method)
+    fc = FloatController(sub)
+    x = np.zeros(n)
+    x[0] = 1.0
+    return fc.run(x)[0]
+
+
+def test_most_negative_input_is_inside_the_proven_range():
+    """The input node saturates e to [-2^(b-1), 2^(b-1)-1], but analyse_ranges/prove_bounds use
+    |e| <= 2^(b-1)-1.  A gain whose bound sits just below a power of two then overflows at
+    e = -2^(b-1): with wrap, -129 becomes +127 (the controller output flips sign).  Found by the
+    adversarial test below (bug in quantise.py; see the report)."""
+    from resetfx.discretise import discretise
+    from resetfx.fixedpoint import Overflow
+    from resetfx.quantise import WordLengthPolicy, build_ir
+    k = 128 / 127 * (1 - 1e-4)
+    ctrl = model.Controller("g1", (model.gain(k, name="g"), model.fore(100.0, 0.0, name="r")))
+    ir = build_ir(discretise(ctrl, 20_000.0), WordLengthPolicy(input_bits=8, overflow=Overflow.WRAP))
+    e = np.array([-128] * 50 + [127] * 50 + [-(2**31)] * 10, dtype=np.int64)
+    tr = emulate.run_controller(ir, e, probes=("g_y",))
+    B = prove_bounds(ir)
+    assert int(np.max(np.abs(tr.probes["g_y"]))) <= B["g_y"]
+    assert tr.overflow_events["g_y"] == 0
+    assert np.all(tr.probes["g_y"][e < 0] < 0), "the negative full-scale input must not wrap to a positive output"
+
+
+@settings(max_examples=30, **COMMON)
+@given(design=fuzz.design_strategy(name="fzr", narrow_prob=0.0))
+def test_range_analysis_formats_never_overflow_on_adversarial_inputs(design):
+    note(design.describe())
+    try:
+        dc = design.discrete()
+        ir = design.build_ir()
+    except (SpecError, FormatError):
+        assume(False)
+    B = prove_bounds(ir)
+    emax = ir.reg("e").fmt.max_int
+    inputs = [vectors.random_full_range(ir, 20_000, seed=1), vectors.edge_cases(ir, seed=2),
+              fuzz.make_input("steps", 20_000, design.input_bits, 3), fuzz.make_input("flip", 4_000, design.input_bits, 4),
+              fuzz.make_input("beyond", 5_000, design.input_bits, 5)]
+    for i in range(len(dc.blocks)):   # sign of the reversed impulse response: maximises |y_i|
+        h = _linear_impulse(dc, i, 3000)
+        if np.all(np.isfinite(h)) and np.any(h):
+            inputs.append((emax * np.sign(h[::-1])).astype(np.int64))
+    names = tuple(r.name for r in ir.registers if r.role in ("state", "signal", "trigger"))
+    allowed = {"e", "dac"} | {r.name for r in ir.registers if r.can_saturate}
+    for e in inputs:
+        tr = emulate.run_controller(ir, e, probes=names)
+        bad = {k: v for k, v in tr.overflow_events.items() if v and k.replace("(reset)", "") not in allowed}
+        assert not bad, f"overflow outside the clamped integrators / input / DAC: {bad}"
+        for name in names:
+            r = ir.reg(name)
+            peak = int(np.max(np.abs(tr.probes[name])))
+            assert peak <= max(-r.fmt.min_int, r.fmt.max_int)
+            if not r.can_saturate:
+                assert peak <= B[name] + 1e-9, (name, peak, B[name])
+
+
+# ---------------------------------------------------------------------------------------------
+# The fuzz loop: failing designs are caught and stored; replay; CLI
+# ---------------------------------------------------------------------------------------------
+
+def _lsb_fault(monkeypatch):
+    """Make the C target compile a rendering whose largest coefficient is one LSB off."""
+    from resetfx import verify_c
+    from resetfx.codegen import c_lang
+    real_build = verify_c.build_c
+
+    def faulty_build(ir, workdir, sanitize=False, sources=None, prefix=None, cc=None):
+        nodes = [(si, oi, op) for si, s in enumerate(ir.steps) for oi, op in enumerate(s.ops)
+                 if isinstance(op, irmod.Node) and op.terms and op.dst != "e"]
+        si, oi, nd = max(nodes, key=lambda t: max(abs(x.coef) for x in t[2].terms))
+        k = max(range(len(nd.terms)), key=lambda j: abs(nd.terms[j].coef))
+        terms = list(nd.terms)
+        terms[k] = replace(terms[k], coef=terms[k].coef + 1)
+        steps = list(ir.steps)
+        ops = list(steps[si].ops)
+        ops[oi] = replace(nd, terms=tuple(terms))
+        steps[si] = replace(steps[si], ops=tuple(ops))
+        bad = replace(ir, steps=tuple(steps))
+        return real_build(ir, workdir, sanitize, c_lang.render_c(bad, prefix), prefix, cc)
+
+    monkeypatch.setattr(verify_c, "build_c", faulty_build)
+
+
+def _cli(argv):
+    p = argparse.ArgumentParser(prog="resetfx fuzz")
+    fuzz.setup_cli(p)
+    args = p.parse_args(argv)
+    return args.func(args)
+
+
+@needs_gcc
+@pytest.mark.tools
+def test_one_lsb_fault_in_c_is_caught_stored_and_replayable(monkeypatch, tmp_path, capsys):
+    out = tmp_path / "fz"
+    _lsb_fault(monkeypatch)
+    rc = _cli(["--seed", "5", "--designs", "3", "--samples", "5000", "-o", str(out), "-q"])
+    assert rc == 1
+    summary = json.loads((out / "fuzz_summary.json").read_text())
+    assert summary["failed"] >= 1 and summary["designs"] == 3
+    assert summary["reproducers"]
+    rep_path = out / summary["reproducers"][0]
+    rep = json.loads(rep_path.read_text())
+    assert rep["format"] == fuzz.REPRODUCER_FORMAT and rep["seed"] == 5
+    assert rep["status"] == "mismatch" and "c" in rep["failures"]
+    assert "MISMATCH" in rep["failures"]["c"]
+    assert len(rep["input"]) == 5000
+    ir = irmod.from_dict(rep["ir"])
+    assert ir.digest() == rep["ir_digest"]
+    assert fuzz.FuzzDesign.from_dict(rep["design"]) == fuzz.random_design(np.random.default_rng([5, rep["index"]]),
+                                                                           name=f"fz{rep['index']}")
+    err = capsys.readouterr().err
+    assert "failing design" in err and "--replay" in err
+    # with the fault still in place the replay fails; without it the stored design is bit-exact
+    assert fuzz.replay(rep_path).status == "mismatch"
+    monkeypatch.undo()
+    res = fuzz.replay(rep_path)
+    assert res.status == "equal", res.describe()
+    assert _cli(["--replay", str(rep_path)]) == 0
+
+
+@needs_gcc
+@pytest.mark.tools
+def test_fuzz_cli_run_summary_and_output_folder_rules(tmp_path, capsys):
+    out = tmp_path / "fz"
+    rc = _cli(["--minutes", "0.05", "--seed", "1", "--designs", "4", "--samples", "3000", "-o", str(out), "-q"])
+    assert rc == 0
+    s = json.loads((out / "fuzz_summary.json").read_text())
+    assert s["designs"] == 4 and s["failed"] == 0 and s["checked"] + s["rejected"] == 4
+    assert s["samples_compared"]["c"] == 3000 * s["checked"]
+    assert s["designs_per_s"] > 0
+    assert "designs/s" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == [".resetfx", "fuzz_summary.json"]
+    # a folder with the user's files is refused, and the files are left alone
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "notes.txt").write_text("keep me")
+    with pytest.raises(OutputDirError, match="--force"):
+        _cli(["--designs", "1", "--samples", "1000", "-o", str(user), "-q"])
+    assert sorted(p.name for p in user.iterdir()) == ["notes.txt"]
+    assert (user / "notes.txt").read_text() == "keep me"
+    with pytest.raises(SpecError, match="out"):
+        _cli(["--designs", "1"])
+
+
+def test_fuzz_subcommand_is_registered_in_the_cli(tmp_path):
+    """`resetfx fuzz` must exist once the lead registers fuzz.setup_cli in cli_commands.py."""
+    from resetfx import cli
+    from resetfx import cli_commands  # noqa: F401
+    names = [n for n, _, _ in cli._EXTRA_COMMANDS]
+    if "fuzz" not in names:
+        pytest.skip("fuzz.setup_cli is not registered in resetfx/cli_commands.py yet "
+                    "(add: cli.register('fuzz', '...')(fuzz.setup_cli))")
+    if not HAVE_GCC:
+        pytest.skip("gcc not installed")
+    assert cli.main(["fuzz", "--designs", "1", "--samples", "1000", "-o", str(tmp_path / "f"), "-q"]) == 0
