@@ -19,6 +19,7 @@ def test_generated_folder_is_up_to_date():
 
 
 def test_rendering_is_deterministic():
-    a = paper_set_files()
-    b = paper_set_files()
-    assert a == b
+    from resetfx import ir as irmod
+    from resetfx.generate import render_all
+    ir = irmod.from_json((ROOT / "picglp_seq1_shaping" / "ir.json").read_text())
+    assert render_all(ir, "picglp_seq1_shaping") == render_all(irmod.from_json(irmod.to_json(ir)), "picglp_seq1_shaping")

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -182,21 +183,55 @@ def test_float_kernel_matches_floatcontroller(setup):
 # ---------------------------------------------------------------------------------------------
 # fixed point vs float64 with a very wide policy
 # ---------------------------------------------------------------------------------------------
+# The reset loop is sensitive to single-LSB events: with the real 100 nm encoder and 16-bit DAC, one
+# DAC code rounded differently moves a count, which moves a reset instant, and the two trajectories
+# separate (both valid).  Sample-by-sample agreement is therefore checked (a) on a harness loop with
+# negligible quantisation (1 pm encoder counts, 0.1 mV DAC codes, P read as V -> 100 nm counts),
+# and (b) at the controller level, replaying a hardware closed-loop error sequence; (c) on the
+# hardware loop the statistics the paper reports must agree.
+
+VERY_WIDE = replace(quantise.POLICIES["wide"], signal_bits=36, state_bits=36, coef_bits=26)
+FINE_CFG = LoopConfig(plant=PlantSpec(input_unit="V", output_unit="counts"), encoder_resolution_m=1e-12,
+                      dac_bits=31, dac_lsb_v=1e-4)
+
+
+@pytest.mark.parametrize("sequence", [1, 2, 4])
+def test_very_wide_policy_matches_float_closed_loop(sequence):
+    st = PaperSetup(FINE_CFG, policy=replace(VERY_WIDE, input_bits=28, dac_bits=31))
+    sc = Scenario(amplitude_m=10e-6, freq_hz=10.0, noise_level=0.01, noise_model="uniform",
+                  disturbance_level=0.1, seed=0, duration_s=0.5, t_ss_s=0.25)
+    br = loop.run_batch([Job(st.ir(sequence), sc), Job(st.float_controller(sequence), sc)], FINE_CFG, record=True)
+    fx, fl = br.traces
+    amp_counts = 10e-6 / 1e-12
+    assert np.max(np.abs(fx.position_m - fl.position_m)) < 1e-4 * 10e-6
+    assert np.max(np.abs(fx.counts - fl.counts)) < 1e-4 * amp_counts
+    assert np.max(np.abs(fx.dac - fl.dac)) < 1e-4 * np.max(np.abs(fl.dac))
+    np.testing.assert_array_equal(fx.resets, fl.resets)
+    assert fx.resets.sum() > 50
+    assert br.summary[0, loop._F["overflow_events"]] == 0 and br.summary[0, loop._F["dac_saturated"]] == 0
+    assert br.summary[0, 0] == pytest.approx(br.summary[1, 0], rel=1e-4)
+
+
+def test_controller_replay_of_hardware_loop_matches_float(setup):
+    """Default policy on the real loop: the IR and the float controller fed the same closed-loop error
+    sequence agree within the DAC rounding (and fire the same resets)."""
+    for sequence in (1, 2, 3, 4):
+        sc = Scenario(amplitude_m=10e-6, freq_hz=100.0, noise_level=0.01, disturbance_level=0.1, seed=4,
+                      duration_s=0.3, t_ss_s=0.1)
+        tr = loop.simulate(setup.ir(sequence), setup.cfg, sc, record=True).trace
+        u, rs = discretise.FloatController(setup.discrete(sequence)).run(tr.error_counts.astype(float))
+        assert np.max(np.abs(tr.dac - np.clip(u, -32768, 32767))) < 1.0
+        np.testing.assert_array_equal(tr.resets, rs.sum(axis=1))
+
 
 @pytest.mark.parametrize("sequence", [1, 3])
-def test_wide_policy_matches_float_loop(sequence):
-    wide = PaperSetup(policy=quantise.POLICIES["wide"])
-    sc = Scenario(amplitude_m=10e-6, freq_hz=10.0, noise_level=0.01, noise_model="uniform",
-                  disturbance_level=0.1, seed=1, duration_s=0.4, t_ss_s=0.2)
-    br = loop.run_batch([Job(wide.ir(sequence), sc), Job(wide.float_controller(sequence), sc)], wide.cfg, record=True)
-    fx, fl = br.traces
-    amp_counts = 100
-    # positions within 1 % of the reference amplitude; encoder counts within one count almost always
-    assert np.max(np.abs(fx.position_m - fl.position_m)) < 0.01 * 10e-6
-    assert np.mean(fx.counts != fl.counts) < 0.02
-    assert np.max(np.abs(fx.counts - fl.counts)) <= 1
-    assert np.max(np.abs(fx.dac.astype(float) - fl.dac)) < 0.02 * np.max(np.abs(fl.dac)) + 2
-    assert abs(br.summary[0, 0] - br.summary[1, 0]) <= 0.02 * amp_counts
+def test_hardware_loop_statistics_fixed_vs_float(setup, sequence):
+    sc = Scenario(amplitude_m=10e-6, freq_hz=10.0, noise_level=0.01, noise_model="uniform", disturbance_level=0.1,
+                  seed=1, settle_periods=3, measure_periods=5)
+    br = loop.run_batch([Job(setup.ir(sequence), sc), Job(setup.float_controller(sequence), sc)], setup.cfg)
+    F = loop._F
+    assert br.summary[0, F["max_abs_e_counts"]] == pytest.approx(br.summary[1, F["max_abs_e_counts"]], rel=0.15)
+    assert br.summary[0, F["max_abs_dac"]] == pytest.approx(br.summary[1, F["max_abs_dac"]], rel=0.15)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,7 +312,8 @@ def test_disturbance_is_sized_to_ten_percent_open_loop_deviation(setup):
 def test_closed_loop_error_trace_for_spec():
     from resetfx import pipeline, spec
     s = spec.default_spec()
-    e = loop.closed_loop_error_trace(s, pipeline.design_from_spec(s).ir, 5000)
+    ir = quantise.build_ir(pipeline.discrete_controller(s), s.fixed_point.policy)
+    e = loop.closed_loop_error_trace(s, ir, 5000)
     assert e.dtype == np.int64 and e.shape == (5000,)
     assert np.sum(np.diff(np.sign(e)) != 0) > 20
 

@@ -255,23 +255,23 @@ class SweepRow:
     error: str = ""
 
 
+def _sweep_row(dc, w, base, signals, floats) -> SweepRow:
+    pol = uniform_policy(w, base)
+    try:
+        ir = build_ir(dc, pol)
+    except FormatError as exc:
+        return SweepRow(w, 0, math.inf, math.inf, 0, str(exc))
+    rep = compare(dc, ir, signals, floats=floats)
+    total = sum(r.fmt.word_bits for r in ir.registers if r.role in ("state", "signal", "trigger"))
+    return SweepRow(w, total, rep.max_dev_counts, max(s.rms_dev_counts for s in rep.signals),
+                    sum(s.reset_instants_differing for s in rep.signals))
+
+
 def wordlength_sweep(dc: DiscreteController, words=range(16, 49, 2), base: WordLengthPolicy = WordLengthPolicy(),
                      signals: dict[str, np.ndarray] | None = None) -> list[SweepRow]:
     signals = signals if signals is not None else budget_signals(dc.fs_hz)
     floats = float_runs(dc, signals)
-    rows = []
-    for w in words:
-        pol = uniform_policy(w, base)
-        try:
-            ir = build_ir(dc, pol)
-        except FormatError as exc:
-            rows.append(SweepRow(w, 0, math.inf, math.inf, 0, str(exc)))
-            continue
-        rep = compare(dc, ir, signals, floats=floats)
-        total = sum(r.fmt.word_bits for r in ir.registers if r.role in ("state", "signal", "trigger"))
-        rows.append(SweepRow(w, total, rep.max_dev_counts, max(s.rms_dev_counts for s in rep.signals),
-                             sum(s.reset_instants_differing for s in rep.signals)))
-    return rows
+    return [_sweep_row(dc, w, base, signals, floats) for w in words]
 
 
 def choose_policy(dc: DiscreteController, budget_counts: float = 1.0, base: WordLengthPolicy = WordLengthPolicy(),
@@ -281,9 +281,10 @@ def choose_policy(dc: DiscreteController, budget_counts: float = 1.0, base: Word
     if not (isinstance(budget_counts, (int, float)) and budget_counts > 0 and math.isfinite(budget_counts)):
         raise SpecError("fixed_point.error_budget_counts", f"{budget_counts!r} is not a positive number", "> 0 DAC counts")
     signals = signals if signals is not None else budget_signals(dc.fs_hz)
+    floats = float_runs(dc, signals)
     rows = []
     for w in words:
-        row = wordlength_sweep(dc, [w], base, signals)[0]
+        row = _sweep_row(dc, w, base, signals, floats)
         rows.append(row)
         if row.max_dev_counts <= budget_counts:
             return uniform_policy(w, base), rows

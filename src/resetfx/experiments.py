@@ -31,10 +31,9 @@ import csv
 import functools
 import json
 import math
-import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Sequence
 
@@ -70,9 +69,10 @@ class PaperSetup:
     policy: quantise.WordLengthPolicy = field(default_factory=lambda: quantise.POLICIES["default"])
     method: str = "tustin"
     design: model.PiCgLpDesign = field(default_factory=model.PiCgLpDesign)
-    _cache: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
+    _cache: dict = field(default=None, init=False, compare=False, hash=False, repr=False)
 
     def __post_init__(self):
+        object.__setattr__(self, "_cache", {})     # per instance; dataclasses.replace() starts afresh
         if not isinstance(self.cfg, LoopConfig):
             raise SpecError("setup.cfg", f"expected a LoopConfig, got {type(self.cfg).__name__}", "a LoopConfig")
         if isinstance(self.policy, str):

@@ -62,10 +62,13 @@ def write_generated(ir: ControllerIR, out: OutputDir, name: str | None = None, v
 
 
 def _synth_dict(rep) -> dict:
+    """The synthesis figures, without what varies from run to run (time, temp folder, cache hit)."""
     if hasattr(rep, "to_dict"):
-        return rep.to_dict()
-    from dataclasses import asdict, is_dataclass
-    return asdict(rep) if is_dataclass(rep) else dict(rep.__dict__)
+        d = rep.to_dict()
+    else:
+        from dataclasses import asdict, is_dataclass
+        d = asdict(rep) if is_dataclass(rep) else dict(rep.__dict__)
+    return {k: v for k, v in d.items() if k not in ("seconds", "workdir", "cached", "log")}
 
 
 #: The committed defaults in ``generated/``: the paper's four sequences, and 1 and 4 with the shaping filter.

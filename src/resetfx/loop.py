@@ -20,8 +20,9 @@ Signals (all deterministic functions of :attr:`Scenario.seed`, via ``numpy.rando
 * reference: ``ref_counts[k] = round(r(kT) / resolution)`` for a sine ``r = A sin(2 pi f t + phase)``
   or a step of height ``A`` (the FPGA's reference generator works in encoder counts);
 * measurement noise (paper Fig. ``Block diagram``, ``n``, added to the measured position): white,
-  one independent value per loop period, ``gaussian`` with standard deviation ``level * A`` or
-  ``uniform`` on ``[-level * A, level * A]``; ``Scenario.noise_m`` gives it in metres instead;
+  one independent value per loop period, ``uniform`` on ``[-level * A, level * A]`` (default: the
+  paper gives noise as an amplitude) or ``gaussian`` with standard deviation ``level * A``;
+  ``Scenario.noise_m`` gives the amplitude in metres instead;
 * disturbance (Fig. ``Block diagram``, ``d``, summed between C(z) and the plant, i.e. at the
   plant input, in plant-input units): band-limited white noise, flat spectrum on
   ``disturbance_band_hz`` (0.5-30 Hz, "floor vibration"), made by zeroing the FFT of white noise
@@ -30,8 +31,9 @@ Signals (all deterministic functions of :attr:`Scenario.seed`, via ``numpy.rando
   "can cause 10 % positioning deviation").  It is held constant over each loop period.
 
 Steady state (paper eq. ``new sensitivity``): statistics are taken over ``t >= t_ss`` with
-``t_ss = max(settle_periods / f, settle_min_s)`` and a measurement window of
-``max(measure_periods / f, measure_min_s)`` after it (both overridable).
+``t_ss = max(settle_periods / f, settle_min_s)`` (default 3 periods and at least 0.5 s) and a
+measurement window of ``max(measure_periods / f, measure_min_s)`` after it (default 3 periods and
+at least 0.25 s); ``Scenario.t_ss_s`` / ``duration_s`` override the rule.
 
 The whole loop runs in one numba kernel (no per-sample Python); :func:`run_batch` runs many
 configurations over both cores (``numba.prange`` over simulations, dynamic scheduling) and returns
@@ -44,8 +46,8 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field, replace
-from typing import Callable, Sequence, Union
+from dataclasses import dataclass, field
+from typing import Sequence, Union
 
 import numpy as np
 
@@ -201,7 +203,7 @@ class Scenario:
     phase_rad: float = 0.0
     noise_level: float = 0.0
     noise_m: float | None = None
-    noise_model: str = "gaussian"
+    noise_model: str = "uniform"
     disturbance_level: float = 0.0
     disturbance_band_hz: tuple[float, float] = (0.5, 30.0)
     seed: int = 0

@@ -285,8 +285,8 @@ def step_claims(steps: dict) -> list[Claim]:
     st = {s: rows[s]["settling_time_2pct_s"] for s in rows}
     out = [
         Claim("ST-sserr", "a steady-state error remains when the integrator precedes the reset element (No.2, No.4: "
-              "residual > 2 % of the step) and not otherwise (No.1, No.3: <= 2 %)", "Fig. stepresponse",
-              tail[2] > 2 and tail[4] > 2 and tail[1] <= 2 and tail[3] <= 2,
+              "residual > 3 % of the step and >= 3x that of No.1 and No.3)", "Fig. stepresponse",
+              min(tail[2], tail[4]) > 3 and min(tail[2], tail[4]) >= 3 * max(tail[1], tail[3]),
               ", ".join(f"No.{s} residual {tail[s]:.1f} %" for s in sorted(tail))),
         Claim("ST-overshoot", "overshoot occurs when the lead follows the reset element (No.2, No.3 overshoot more than "
               "No.1, No.4)", "Fig. stepresponse", min(os_[2], os_[3]) > max(os_[1], os_[4]),
@@ -422,13 +422,17 @@ def kp_candidates() -> dict[str, float]:
 
 
 def units_study(outdir, settings: ReproSettings | None = None, quiet: bool = False, readings=UNIT_READINGS,
-                print_report: bool = True) -> list[dict]:
-    """Every plant-units reading x Kp reading (x DAC LSB for volt inputs) against TABLES 1 and 2."""
+                print_report: bool = True, kp_readings: dict[str, float] | None = None) -> list[dict]:
+    """Every plant-units reading x Kp reading (x DAC LSB for volt inputs) against TABLES 1 and 2.
+
+    Rows are sorted best first by (DAC factor) x (error factor); ``units_study.md`` and
+    ``units_study.csv`` are written into ``outdir``."""
     settings = settings or replace(ReproSettings(), seeds=(0, 1, 2))
+    kps = kp_readings if kp_readings is not None else kp_candidates()
     rows = []
     for (iu, ou) in readings:
         lsbs = (loop.DAC_LSB_20V, loop.DAC_LSB_NI9263) if iu == "V" else (loop.DAC_LSB_20V,)
-        for kname, kv in kp_candidates().items():
+        for kname, kv in kps.items():
             try:
                 fc = analysis.crossover_hz(model.PiCgLpDesign(kp=kv).controller(1), model.paper_plant_ss())
                 pm = analysis.phase_margin_deg(model.PiCgLpDesign(kp=kv).controller(1), model.paper_plant_ss(), fc)

@@ -15,7 +15,7 @@ from .ir import ControllerIR
 
 def input_limits(ir: ControllerIR) -> tuple[int, int]:
     """Range of the conditioned error input (the raw int32 input saturates into it)."""
-    f = ir.reg("e").fmt
+    f = next(r for r in ir.registers if r.role == "input").fmt
     return f.min_int, f.max_int
 
 
