@@ -160,3 +160,85 @@ def cmd_optimise(args) -> int:
     plot_orderings(parts, plant, scores, tuple(args.band), out)
     _say(args, table, f"best: {scores[0].name}; wrote {out.path}/ranking.md and orderings_l3.png")
     return EXIT_OK
+
+
+@register("reproduce", "the paper's TABLES 1experiment, 2experiment and 3experiment on the fixed-point loop emulator")
+def _setup_reproduce(p):
+    _common(p)
+    p.add_argument("--fast", action="store_true", help="fewer seeds and shorter runs")
+    p.add_argument("--units-study", action="store_true", help="also rank the readings of the plant's units (docs/units.md)")
+    p.set_defaults(func=cmd_reproduce)
+
+
+def cmd_reproduce(args) -> int:
+    from .build_experiments import setup_from_spec
+    from .outputs import OutputDir
+    from .reproduce import reproduce, units_study
+    from .spec import load_spec
+    spec = load_spec(args.spec)
+    if spec.design is None:
+        from .errors import SpecError
+        raise SpecError("controller.type", "the paper's tables need the PI+CgLp structure", "pi_cglp")
+    out = OutputDir(args.out, args.force)
+    res = reproduce(out.path, setup=setup_from_spec(spec), fast=args.fast, quiet=args.quiet, print_report=not args.quiet)
+    if args.units_study:
+        units_study(out.path / "units")
+    held = sum(c.holds for c in res.claims)
+    print(f"{held}/{len(res.claims)} qualitative claims reproduced; report {res.report_path}")
+    return EXIT_OK
+
+
+@register("sweep", "pseudo-sensitivity and max control input over frequency x sequence x noise (paper Fig. S and C)")
+def _setup_sweep(p):
+    _common(p)
+    p.add_argument("--freqs", type=int, default=20, help="number of log-spaced frequencies, 1-1000 Hz")
+    p.add_argument("--shaping", action="store_true", help="also the shaping-filter sweep of sequences 1 and 4 at 3 % noise")
+    p.set_defaults(func=cmd_sweep)
+
+
+def cmd_sweep(args) -> int:
+    from . import experiments
+    from .build_experiments import setup_from_spec
+    from .outputs import OutputDir
+    from .spec import load_spec
+    spec = load_spec(args.spec)
+    if spec.design is None:
+        from .errors import SpecError
+        raise SpecError("controller.type", "the sweep compares the four sequences of a PI+CgLp", "pi_cglp")
+    if not 2 <= args.freqs <= 200:
+        from .errors import SpecError
+        raise SpecError("--freqs", f"{args.freqs} is out of range", "2..200")
+    out = OutputDir(args.out, args.force)
+    setup = setup_from_spec(spec)
+    freqs = experiments.default_freqs_hz(args.freqs)
+    experiments.sensitivity_sweep(out.path, setup, freqs, quiet=args.quiet)
+    if args.shaping:
+        experiments.shaping_sweep(out.path, setup, freqs, quiet=args.quiet)
+    _say(args, f"wrote the sweep to {out.path}/")
+    return EXIT_OK
+
+
+@register("step", "step responses of the four sequences on the emulated stage")
+def _setup_step(p):
+    _common(p)
+    p.add_argument("--amplitude-um", type=float, default=10.0)
+    p.set_defaults(func=cmd_step)
+
+
+def cmd_step(args) -> int:
+    from . import experiments
+    from .build_experiments import setup_from_spec
+    from .outputs import OutputDir
+    from .spec import load_spec
+    spec = load_spec(args.spec)
+    if spec.design is None:
+        from .errors import SpecError
+        raise SpecError("controller.type", "step compares the four sequences of a PI+CgLp; use build for custom designs", "pi_cglp")
+    if not (0 < args.amplitude_um <= 1e4):
+        from .errors import SpecError
+        raise SpecError("--amplitude-um", f"{args.amplitude_um} is out of range", "0 < A <= 10000 um")
+    out = OutputDir(args.out, args.force)
+    st = experiments.step_responses(out.path, setup_from_spec(spec), amplitude_m=args.amplitude_um * 1e-6, quiet=args.quiet)
+    for r in st["rows"]:
+        _say(args, "  " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()))
+    return EXIT_OK
