@@ -1,0 +1,56 @@
+"""The CLI's happy paths: analyse, compare, init, generate (bad input lives in test_bad_input.py)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from resetfx import cli
+from resetfx.spec import default_spec, load_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "resetfx", *args], capture_output=True, text=True,
+                          env={"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin"}, timeout=600)
+
+
+def test_analyse_default(tmp_path):
+    r = run("analyse", "-o", str(tmp_path / "a"))
+    assert r.returncode == 0, r.stderr
+    a = json.loads((tmp_path / "a" / "analysis.json").read_text())
+    assert abs(a["crossover_hz"] - 100.0) < 0.5
+    assert abs(a["phase_margin_deg"] - 29.3) < 0.5
+    assert abs(a["kp"] - 43.48) < 0.05 and a["kp_paper"] == 3980
+    for f in ("df_bode.png", "df_bode.csv", "l3_sequences.png", "l3_sequences.csv"):
+        assert (tmp_path / "a" / f).stat().st_size > 500
+    assert "Kp" in r.stdout and "3980" in r.stdout
+
+
+def test_compare_default_meets_budget(tmp_path):
+    r = run("compare", "-o", str(tmp_path / "c"), "-q")
+    assert r.returncode == 0, r.stderr
+    c = json.loads((tmp_path / "c" / "compare.json").read_text())
+    assert max(s["max_dev_counts"] for s in c["signals"]) <= c["budget_counts"]
+    assert "lag_x0" in c["saturating_nodes"]
+    for f in ("block_responses.png", "wordlength_sweep.png", "wordlength_sweep.csv", "fixed_point_hosidf.png", "compare.md"):
+        assert (tmp_path / "c" / f).exists()
+
+
+def test_init_writes_the_default_spec(tmp_path):
+    p = tmp_path / "s.toml"
+    assert cli.main(["init", str(p)]) == 0
+    s = load_spec(p)
+    d = default_spec()
+    assert s.controller == d.controller and s.plant == d.plant and s.loop == d.loop
+    assert cli.main(["init", str(p)]) == 2      # refuses to overwrite
+
+
+def test_output_folder_with_user_files_is_refused(tmp_path):
+    (tmp_path / "mine.txt").write_text("precious")
+    r = run("generate", "-o", str(tmp_path), "--no-verilog")
+    assert r.returncode == 2 and "--force" in r.stderr and "Traceback" not in r.stderr
+    assert (tmp_path / "mine.txt").read_text() == "precious"
+    assert not any(p.suffix == ".c" for p in tmp_path.iterdir())
