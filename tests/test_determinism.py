@@ -165,7 +165,7 @@ def _cli_files(out: Path, argv: list[str], threads: int) -> dict[str, str]:
             for p in sorted(out.rglob("*")) if p.is_file()}
 
 
-@pytest.mark.parametrize("command", ["analyse", "compare"])
+@pytest.mark.parametrize("command", ["analyse", "compare", "generate"])
 def test_cli_output_files_are_byte_identical_on_one_and_two_cores(command, tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text('name = "det_ctrl"\n[controller]\nsequence = 2\nshaping = true\ngamma = -0.2\n'

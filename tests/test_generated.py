@@ -1,4 +1,8 @@
-"""The committed generated/ folder is exactly what the current code renders (byte for byte)."""
+"""The committed generated/ folder is exactly what the current code renders (byte for byte).
+
+Yosys figures (``synth.json`` and the manifest's ``resources``) come from a slow synthesis run;
+they are compared separately: present, and consistent with the Verilog they describe."""
+import json
 from pathlib import Path
 
 from resetfx.generate import paper_set_files
@@ -13,7 +17,18 @@ def test_generated_folder_is_up_to_date():
     for folder, files in fresh.items():
         for name, text in files.items():
             path = ROOT / folder / name
-            if not path.exists() or path.read_text() != text:
+            if not path.exists():
+                stale.append(f"{folder}/{name}")
+                continue
+            committed = path.read_text()
+            if name == "manifest.json":
+                committed_doc = json.loads(committed)
+                res = committed_doc.pop("resources")
+                assert res and res["lut"] > 0 and res["ff"] > 0 and res["dsp"] > 0, folder
+                assert json.loads(text) == {**committed_doc, "resources": None}, f"{folder}/manifest.json"
+                synth = json.loads((ROOT / folder / "synth.json").read_text())
+                assert synth["lut"] == res["lut"] and synth["module"] == folder
+            elif committed != text:
                 stale.append(f"{folder}/{name}")
     assert not stale, f"generated/ is stale ({stale}); run: resetfx generate --paper-set --synth --force -o generated"
 

@@ -44,17 +44,10 @@ def _generate_paper_set(args) -> int:
         from .errors import SpecError
         raise SpecError("--paper-set", "takes no spec", "resetfx generate --paper-set -o DIR")
     root = OutputDir(args.out, args.force)
-    for folder, files in paper_set_files(verilog=not args.no_verilog).items():
+    for folder, files in paper_set_files(verilog=not args.no_verilog, synth=args.synth).items():
         sub = root.sub(folder)
         for fname, text in files.items():
             sub.write_text(fname, text)
-        if args.synth:
-            import json
-            from .generate import _synth_dict
-            from .ir import from_json
-            from .verify_hdl import synthesise
-            sub.write_text("synth.json", json.dumps(_synth_dict(synthesise(from_json(files["ir.json"]))), indent=1,
-                                                    sort_keys=True) + "\n")
         _say(args, f"  {folder}: {len(files)} files")
     _say(args, f"wrote the paper set to {root.path}/")
     return EXIT_OK
@@ -241,4 +234,36 @@ def cmd_step(args) -> int:
     st = experiments.step_responses(out.path, setup_from_spec(spec), amplitude_m=args.amplitude_um * 1e-6, quiet=args.quiet)
     for r in st["rows"]:
         _say(args, "  " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()))
+    return EXIT_OK
+
+
+@register("float-vs-fixed", "the same closed-loop scenarios with the fixed-point IR and the float64 controller, side by side")
+def _setup_fvf(p):
+    _common(p)
+    p.add_argument("--freqs", nargs="+", type=float, default=(1.0, 10.0, 100.0), help="reference frequencies (Hz)")
+    p.add_argument("--noise", type=float, default=1.0, help="measurement noise, %% of the reference amplitude")
+    p.set_defaults(func=cmd_fvf)
+
+
+def cmd_fvf(args) -> int:
+    from . import experiments, model
+    from .build_experiments import setup_from_spec
+    from .errors import SpecError
+    from .outputs import OutputDir
+    from .spec import load_spec
+    spec = load_spec(args.spec)
+    if spec.design is None:
+        raise SpecError("controller.type", "float-vs-fixed runs the PI+CgLp sequences; use build for custom designs", "pi_cglp")
+    for f in args.freqs:
+        if not (0 < f < spec.loop.rate_hz / 2):
+            raise SpecError("--freqs", f"{f} Hz is out of range", f"0 < f < {spec.loop.rate_hz / 2:g} Hz")
+    if not (0 <= args.noise <= 100):
+        raise SpecError("--noise", f"{args.noise} %% is out of range", "0..100 %")
+    out = OutputDir(args.out, args.force)
+    n = model.sequence_number(spec.sequence) or 1
+    rows = experiments.float_vs_fixed(out.path, setup_from_spec(spec), freqs_hz=tuple(args.freqs), sequences=(n,),
+                                      noise_level=args.noise / 100, quiet=args.quiet)
+    for r in rows:
+        _say(args, f"  {r['freq_hz']:g} Hz: max|e| fixed {r['fixed_max_abs_e_counts']:g} / float {r['float_max_abs_e_counts']:g} counts, "
+                   f"max DAC fixed {r['fixed_max_abs_dac_code']:g} / float {r['float_max_abs_dac_code']:g}")
     return EXIT_OK

@@ -15,7 +15,11 @@ reset law and the schedule all come from the IR.  The closed loop (plant, encode
 """
 from __future__ import annotations
 
+import os
+import tempfile
+import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -94,73 +98,83 @@ def flatten(ir: ControllerIR) -> FlatIR:
 # The kernel: one control sample.  Written once; compiled by numba when available.
 # ---------------------------------------------------------------------------------------------
 
-def _make_kernel(shift_round, fit):
-    def controller_sample(regs, res, ops, coef, src, align, step_start, ovf_count):
-        n_steps = step_start.shape[0] - 1
-        for s in range(n_steps):
-            a, b = step_start[s], step_start[s + 1]
-            # evaluate every op of the step from the registers as they were at the step's start
-            for i in range(a, b):
-                kind = ops[i, K_KIND]
-                if kind == KIND_NODE:
-                    when = ops[i, K_WHEN]
-                    if when >= 0 and regs[when] == 0:
-                        res[i, 0] = regs[ops[i, K_DST]]
-                        continue
-                    acc = 0
-                    t0 = ops[i, K_T0]
-                    for t in range(t0, t0 + ops[i, K_NT]):
-                        acc += (coef[t] * regs[src[t]]) << align[t]
-                    v = shift_round(acc, ops[i, K_SHIFT], ops[i, K_RND])
-                    out = fit(v, ops[i, K_MIN], ops[i, K_MAX], ops[i, K_OVF])
-                    if out != v:
-                        ovf_count[i] += 1
-                    res[i, 0] = out
-                else:
-                    trig = regs[ops[i, K_TRIG]]
-                    prev = regs[ops[i, K_PSIGN]]
-                    last = regs[ops[i, K_DST]]
-                    sgn = 1 if trig > 0 else (-1 if trig < 0 else 0)
-                    cond = (trig > 0 and prev < 0) or (trig < 0 and prev > 0)
-                    if ops[i, K_ZERO] == 1 and trig == 0:
-                        cond = True
-                    if ops[i, K_ZENO] == 1 and last != 0:
-                        cond = False
-                    res[i, 0] = 1 if cond else 0
-                    res[i, 1] = sgn
-            # commit
-            for i in range(a, b):
-                regs[ops[i, K_DST]] = res[i, 0]
-                if ops[i, K_KIND] == KIND_RESET:
-                    regs[ops[i, K_PSIGN]] = res[i, 1]
+if _HAVE_NUMBA:
+    # The arithmetic the kernel calls: resetfx.fixedpoint's functions compiled for int64 (also what
+    # the specialised kernels of resetfx.codegen.python_lang import: the single definitions).
+    _shift_round_nb = numba.njit(cache=True, inline="always")(fixedpoint.shift_round)
+    _fit_nb = numba.njit(cache=True, inline="always")(fixedpoint.fit)
+    _shift_round_k, _fit_k = _shift_round_nb, _fit_nb
+else:  # pragma: no cover
+    _shift_round_nb = _fit_nb = None
+    _shift_round_k, _fit_k = fixedpoint.shift_round, fixedpoint.fit
+#: Public names of the compiled arithmetic (imported by the generated kernel modules).
+shift_round_nb, fit_nb = _shift_round_nb, _fit_nb
 
-    return controller_sample
+
+# The kernel and its runner are module-level functions that reach the arithmetic through module
+# globals, not closures: numba's on-disk cache keys a closure by its pickled cell contents, which for
+# a dispatcher include a per-process random id, so a closure was recompiled (about 2 s) in every
+# process and its cache index grew by one entry per run.
+def controller_sample(regs, res, ops, coef, src, align, step_start, ovf_count):
+    """One control sample of the flattened IR (see :func:`flatten`); ``res`` is scratch."""
+    n_steps = step_start.shape[0] - 1
+    for s in range(n_steps):
+        a, b = step_start[s], step_start[s + 1]
+        # evaluate every op of the step from the registers as they were at the step's start
+        for i in range(a, b):
+            kind = ops[i, K_KIND]
+            if kind == KIND_NODE:
+                when = ops[i, K_WHEN]
+                if when >= 0 and regs[when] == 0:
+                    res[i, 0] = regs[ops[i, K_DST]]
+                    continue
+                acc = 0
+                t0 = ops[i, K_T0]
+                for t in range(t0, t0 + ops[i, K_NT]):
+                    acc += (coef[t] * regs[src[t]]) << align[t]
+                v = _shift_round_k(acc, ops[i, K_SHIFT], ops[i, K_RND])
+                out = _fit_k(v, ops[i, K_MIN], ops[i, K_MAX], ops[i, K_OVF])
+                if out != v:
+                    ovf_count[i] += 1
+                res[i, 0] = out
+            else:
+                trig = regs[ops[i, K_TRIG]]
+                prev = regs[ops[i, K_PSIGN]]
+                last = regs[ops[i, K_DST]]
+                sgn = 1 if trig > 0 else (-1 if trig < 0 else 0)
+                cond = (trig > 0 and prev < 0) or (trig < 0 and prev > 0)
+                if ops[i, K_ZERO] == 1 and trig == 0:
+                    cond = True
+                if ops[i, K_ZENO] == 1 and last != 0:
+                    cond = False
+                res[i, 0] = 1 if cond else 0
+                res[i, 1] = sgn
+        # commit
+        for i in range(a, b):
+            regs[ops[i, K_DST]] = res[i, 0]
+            if ops[i, K_KIND] == KIND_RESET:
+                regs[ops[i, K_PSIGN]] = res[i, 1]
+
+
+def _run_generic(regs, ops, coef, src, align, step_start, raw_idx, out_idx, e_raw, out, state_idx, states,
+                 record, flag_idx, flags, ovf_count, probe_idx, probe):
+    res = np.zeros((ops.shape[0], 2), dtype=np.int64)
+    for k in range(e_raw.shape[0]):
+        regs[raw_idx] = e_raw[k]
+        controller_sample_nb(regs, res, ops, coef, src, align, step_start, ovf_count)
+        out[k] = regs[out_idx]
+        for j in range(probe_idx.shape[0]):
+            probe[k, j] = regs[probe_idx[j]]
+        for j in range(flag_idx.shape[0]):
+            flags[k, j] = regs[flag_idx[j]]
+        if record:
+            for j in range(state_idx.shape[0]):
+                states[k, j] = regs[state_idx[j]]
 
 
 if _HAVE_NUMBA:
-    _shift_round_nb = numba.njit(cache=True, inline="always")(fixedpoint.shift_round)
-    _fit_nb = numba.njit(cache=True, inline="always")(fixedpoint.fit)
-    controller_sample_nb = numba.njit(cache=True)(_make_kernel(_shift_round_nb, _fit_nb))
-
-    def _bind():
-        sample = controller_sample_nb
-
-        def run(regs, ops, coef, src, align, step_start, raw_idx, out_idx, e_raw, out, state_idx, states,
-                record, flag_idx, flags, ovf_count, probe_idx, probe):
-            res = np.zeros((ops.shape[0], 2), dtype=np.int64)
-            for k in range(e_raw.shape[0]):
-                regs[raw_idx] = e_raw[k]
-                sample(regs, res, ops, coef, src, align, step_start, ovf_count)
-                out[k] = regs[out_idx]
-                for j in range(probe_idx.shape[0]):
-                    probe[k, j] = regs[probe_idx[j]]
-                for j in range(flag_idx.shape[0]):
-                    flags[k, j] = regs[flag_idx[j]]
-                if record:
-                    for j in range(state_idx.shape[0]):
-                        states[k, j] = regs[state_idx[j]]
-        return numba.njit(cache=True)(run)
-    _run_nb = _bind()
+    controller_sample_nb = numba.njit(cache=True)(controller_sample)
+    _run_nb = numba.njit(cache=True)(_run_generic)
 else:  # pragma: no cover
     controller_sample_nb = None
     _run_nb = None
@@ -209,17 +223,206 @@ def _overflow_dict(ir: ControllerIR, counts) -> dict[str, int]:
     return out
 
 
+# ---------------------------------------------------------------------------------------------
+# Fast path: a kernel specialised per IR, rendered from it (resetfx.codegen.python_lang), compiled by
+# numba and called through its C address from loops compiled once (this module's runner and
+# resetfx.loop's closed loop).  Same arithmetic functions, same schedule semantics: tests hold it
+# bit-exact against reference_run and the generic kernel.
+# ---------------------------------------------------------------------------------------------
+
+#: Environment variable naming the folder of the generated kernel modules (and their numba cache).
+KERNEL_CACHE_ENV = "RESETFX_KERNEL_CACHE"
+
+
+if _HAVE_NUMBA:
+    from llvmlite import ir as _llir
+    from numba.core import types as _nbtypes
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def call_sample(typingctx, fn_addr, regs, ovf):
+        """``((void (*)(int64_t *, int64_t *)) fn_addr)(regs.data, ovf.data)`` inside compiled code:
+        one control sample of a specialised kernel (its ``step`` cfunc) on ``regs`` and ``ovf``."""
+        if not (isinstance(fn_addr, _nbtypes.Integer) and isinstance(regs, _nbtypes.Array)
+                and isinstance(ovf, _nbtypes.Array)):
+            return None
+        sig = _nbtypes.void(fn_addr, regs, ovf)
+
+        def codegen(context, builder, signature, args):
+            addr, r, o = args
+            ra = context.make_array(signature.args[1])(context, builder, r)
+            oa = context.make_array(signature.args[2])(context, builder, o)
+            i8p = _llir.IntType(8).as_pointer()
+            fnty = _llir.FunctionType(_llir.VoidType(), [i8p, i8p])
+            fn = builder.inttoptr(addr, fnty.as_pointer())
+            builder.call(fn, [builder.bitcast(ra.data, i8p), builder.bitcast(oa.data, i8p)])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    @numba.njit(cache=True)
+    def _run_fast(fn_addr, regs, raw_idx, out_idx, e_raw, out, state_idx, states, record, flag_idx, flags,
+                  ovf_count, probe_idx, probe):
+        for k in range(e_raw.shape[0]):
+            regs[raw_idx] = e_raw[k]
+            call_sample(fn_addr, regs, ovf_count)
+            out[k] = regs[out_idx]
+            for j in range(probe_idx.shape[0]):
+                probe[k, j] = regs[probe_idx[j]]
+            for j in range(flag_idx.shape[0]):
+                flags[k, j] = regs[flag_idx[j]]
+            if record:
+                for j in range(state_idx.shape[0]):
+                    states[k, j] = regs[state_idx[j]]
+else:  # pragma: no cover
+    call_sample = None
+    _run_fast = None
+
+
+@dataclass(frozen=True)
+class FastKernel:
+    """A compiled specialised kernel: the generated module, its file and the C address of ``step``."""
+
+    digest: str          # IR digest
+    key: str             # content hash of the generated source (module name suffix)
+    path: Path
+    module: object
+    address: int
+
+    @property
+    def sample(self):
+        """The numba function ``sample(regs, ovf)`` (callable from Python and from njit code)."""
+        return self.module.sample
+
+
+_FAST_KERNELS: dict[str, FastKernel] = {}   # process-level cache by source key
+_FAST_LOCK = threading.Lock()
+
+
+def kernel_cache_dir() -> Path | None:
+    """Folder for the generated kernel modules: ``$RESETFX_KERNEL_CACHE``, else
+    ``$XDG_CACHE_HOME/resetfx/kernels`` (``~/.cache/resetfx/kernels``), else a per-user folder in the
+    temporary directory; None when none is writable."""
+    env = os.environ.get(KERNEL_CACHE_ENV)
+    cands = [Path(env)] if env else []
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    cands.append((Path(xdg) if xdg else Path.home() / ".cache") / "resetfx" / "kernels")
+    cands.append(Path(tempfile.gettempdir()) / f"resetfx-kernels-{os.getuid() if hasattr(os, 'getuid') else 'u'}")
+    for c in cands:
+        try:
+            c.mkdir(parents=True, exist_ok=True)
+            if os.access(c, os.W_OK):
+                return c
+        except OSError:
+            continue
+    return None
+
+
+def _kernel_source(ir: ControllerIR) -> tuple[str, str]:
+    from .codegen import python_lang
+    src = python_lang.render_kernel(ir)
+    import hashlib
+    return src, hashlib.sha256(src.encode()).hexdigest()[:20]
+
+
+def fast_kernel_available(ir: ControllerIR) -> bool:
+    """True when the specialised kernel of ``ir`` is loaded in this process or its module is on disk
+    (so using it costs at most a cache load, not a compile)."""
+    if not _HAVE_NUMBA:  # pragma: no cover
+        return False
+    try:
+        src, key = _kernel_source(ir)
+    except Exception:  # noqa: BLE001 - an IR the template cannot spell simply has no fast kernel
+        return False
+    if key in _FAST_KERNELS:
+        return True
+    d = kernel_cache_dir()
+    return d is not None and (d / f"resetfx_kernel_{key}.ok").exists()
+
+
+def fast_kernel(ir: ControllerIR, strict: bool = False) -> FastKernel | None:
+    """The specialised kernel of ``ir``: rendered from the IR through ``templates/python/kernel.py.j2``,
+    written to :func:`kernel_cache_dir` under a name made of its content hash, imported with
+    importlib (so numba's ``cache=True`` stores the machine code beside it: a later process loads it
+    instead of compiling, about 1 s per IR saved) and kept for the process.
+
+    Returns None (the caller falls back to the generic interpreter) when numba is missing, no cache
+    folder is writable or the compile fails, with a :class:`RuntimeWarning`; ``strict=True``
+    raises instead.
+    """
+    import importlib.util
+    import sys
+    import warnings
+
+    if not _HAVE_NUMBA:  # pragma: no cover
+        if strict:
+            raise RuntimeError("the specialised kernel needs numba")
+        return None
+    src, key = _kernel_source(ir)
+    hit = _FAST_KERNELS.get(key)
+    if hit is not None:
+        return hit
+    with _FAST_LOCK:
+        hit = _FAST_KERNELS.get(key)
+        if hit is not None:
+            return hit
+        name = f"resetfx_kernel_{key}"
+        try:
+            d = kernel_cache_dir()
+            if d is None:
+                raise OSError("no writable folder for generated kernels (set RESETFX_KERNEL_CACHE)")
+            path = d / f"{name}.py"
+            if not path.exists() or path.read_text() != src:
+                # atomic: a concurrent process sees either no file or the whole file (and an
+                # unchanged file keeps its mtime, which numba's cache index checks)
+                tmp = d / f".{name}.{os.getpid()}.{threading.get_ident()}.tmp"
+                tmp.write_text(src)
+                os.replace(tmp, path)
+            mod = sys.modules.get(name)
+            if mod is None:
+                spec = importlib.util.spec_from_file_location(name, path)
+                mod = importlib.util.module_from_spec(spec)
+                sys.modules[name] = mod
+                try:
+                    spec.loader.exec_module(mod)
+                except BaseException:
+                    sys.modules.pop(name, None)
+                    raise
+            if mod.IR_DIGEST != ir.digest() or mod.N_REGS != len(ir.registers):
+                raise RuntimeError(f"generated kernel {path} does not match IR {ir.digest()}")
+            fk = FastKernel(ir.digest(), key, path, mod, int(mod.step.address))
+            (d / f"{name}.ok").touch()
+        except Exception as exc:  # noqa: BLE001 - graceful fallback is the contract
+            if strict:
+                raise
+            warnings.warn(f"specialised kernel for {ir.name} unavailable ({type(exc).__name__}: {exc}); "
+                          f"using the generic interpreter", RuntimeWarning, stacklevel=2)
+            return None
+        _FAST_KERNELS[key] = fk
+        return fk
+
+
 def run_controller(ir: ControllerIR, e_raw, record_states: bool = False, regs: np.ndarray | None = None,
-                   probes: tuple[str, ...] = ()) -> ControllerTrace:
+                   probes: tuple[str, ...] = (), fast: bool = False) -> ControllerTrace:
     """Run the IR over ``e_raw`` (int error counts) with the compiled kernel.  ``regs`` (the register
     file, modified in place) lets a caller continue a run in chunks; ``probes`` names registers
-    (e.g. the last block's output signal) whose value after every sample is returned."""
+    (e.g. the last block's output signal) whose value after every sample is returned.
+
+    ``fast=True`` runs the kernel specialised for this IR (:func:`fast_kernel`: straight-line code
+    per step, compiled once per IR and cached on disk) instead of the generic interpreter; the
+    results are bit-identical, the generic interpreter is used when it is unavailable."""
     e = _check_input(ir, e_raw)
     if not _HAVE_NUMBA:  # pragma: no cover
         return reference_run(ir, e, record_states)
     f = flatten(ir)
     if regs is None:
         regs = initial_registers(ir)
+    fk = fast_kernel(ir) if fast else None
+    if fk is not None and not (isinstance(regs, np.ndarray) and regs.dtype == np.int64
+                               and regs.shape == (len(ir.registers),) and regs.flags.c_contiguous):
+        from .errors import SpecError
+        raise SpecError("regs", f"register file must be a contiguous int64 array of {len(ir.registers)} values",
+                        "emulate.initial_registers(ir) or a copy of it")
     n = e.shape[0]
     out = np.zeros(n, dtype=np.int64)
     states = np.zeros((n if record_states else 0, f.state_idx.shape[0]), dtype=np.int64)
@@ -227,8 +430,12 @@ def run_controller(ir: ControllerIR, e_raw, record_states: bool = False, regs: n
     ovf = np.zeros(f.ops.shape[0], dtype=np.int64)
     probe_idx = np.array([ir.reg_index(p) for p in probes], dtype=np.int64)
     probe = np.zeros((n, probe_idx.shape[0]), dtype=np.int64)
-    _run_nb(regs, f.ops, f.coef, f.src, f.align, f.step_start, f.raw_input, f.output, e, out, f.state_idx,
-            states, record_states, f.flag_idx, flags, ovf, probe_idx, probe)
+    if fk is not None:
+        _run_fast(fk.address, regs, f.raw_input, f.output, e, out, f.state_idx, states, record_states, f.flag_idx,
+                  flags, ovf, probe_idx, probe)
+    else:
+        _run_nb(regs, f.ops, f.coef, f.src, f.align, f.step_start, f.raw_input, f.output, e, out, f.state_idx,
+                states, record_states, f.flag_idx, flags, ovf, probe_idx, probe)
     return ControllerTrace(out, flags, states if record_states else None,
                            tuple(r.name for r in ir.state_registers), _overflow_dict(ir, ovf),
                            {p: probe[:, j].copy() for j, p in enumerate(probes)})

@@ -16,19 +16,21 @@ from .ir import ControllerIR
 from .outputs import OutputDir
 
 
-def render_all(ir: ControllerIR, name: str | None = None, verilog: bool = True) -> dict[str, str]:
-    """Every generated file of one design, name -> text."""
+def render_all(ir: ControllerIR, name: str | None = None, verilog: bool = True,
+               resources: dict | None = None) -> dict[str, str]:
+    """Every generated file of one design, name -> text.  ``resources`` (Yosys figures) go into the
+    manifest when given."""
     files = dict(render_c(ir, name))
     if verilog:
         from .codegen.verilog_lang import render_verilog
         files.update(render_verilog(ir, name))
     files["ir.json"] = irmod.to_json(ir) + "\n"
     files["ir.txt"] = irmod.to_text(ir)
-    files["manifest.json"] = manifest(ir, files, name)
+    files["manifest.json"] = manifest(ir, files, name, resources)
     return files
 
 
-def manifest(ir: ControllerIR, files: dict[str, str], name: str | None = None) -> str:
+def manifest(ir: ControllerIR, files: dict[str, str], name: str | None = None, resources: dict | None = None) -> str:
     regs = [{"name": r.name, "role": r.role, "block": r.block, "q": r.fmt.q(), "labview": r.fmt.labview(),
              "word_bits": r.fmt.word_bits, "frac_bits": r.fmt.frac_bits, "signed": r.fmt.signed,
              "bound": r.bound, "can_saturate": r.can_saturate} for r in ir.registers]
@@ -45,19 +47,25 @@ def manifest(ir: ControllerIR, files: dict[str, str], name: str | None = None) -
         "registers": regs,
         "nodes": nodes,
         "files": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in sorted(files.items()) if k != "manifest.json"},
+        # LUT/FF/DSP48E1 and longest path from Yosys synth_xilinx (None unless synthesised: --synth)
+        "resources": None if resources is None else {k: resources[k] for k in
+                                                     ("family", "lut", "ff", "dsp", "carry", "bram", "longest_path_cells",
+                                                      "longest_path_method") if k in resources},
     }
     return json.dumps(doc, indent=1, sort_keys=True) + "\n"
 
 
 def write_generated(ir: ControllerIR, out: OutputDir, name: str | None = None, verilog: bool = True,
                     synth: bool = False) -> dict[str, str]:
-    files = render_all(ir, name, verilog)
-    for fname, text in files.items():
-        out.write_text(fname, text)
+    resources = None
     if synth and verilog:
         from .verify_hdl import synthesise
-        rep = synthesise(ir)
-        out.write_text("synth.json", json.dumps(_synth_dict(rep), indent=1, sort_keys=True) + "\n")
+        resources = _synth_dict(synthesise(ir))
+    files = render_all(ir, name, verilog, resources)
+    if resources is not None:
+        files["synth.json"] = json.dumps(resources, indent=1, sort_keys=True) + "\n"
+    for fname, text in files.items():
+        out.write_text(fname, text)
     return files
 
 
@@ -75,13 +83,21 @@ def _synth_dict(rep) -> dict:
 PAPER_SET = ((1, False), (2, False), (3, False), (4, False), (1, True), (4, True))
 
 
-def paper_set_files(verilog: bool = True) -> dict[str, dict[str, str]]:
-    """folder name -> files, for every design of :data:`PAPER_SET` (embedded default spec otherwise)."""
+def paper_set_files(verilog: bool = True, synth: bool = False) -> dict[str, dict[str, str]]:
+    """folder name -> files, for every design of :data:`PAPER_SET` (embedded default spec otherwise);
+    with ``synth`` the Yosys figures go into the manifest and ``synth.json``."""
     from .pipeline import design_from_spec
     from .spec import parse_spec
     out = {}
     for seq, shaping in PAPER_SET:
         spec = parse_spec({"controller": {"sequence": seq, "shaping": shaping}})
         design = design_from_spec(spec)
-        out[spec.name] = render_all(design.ir, spec.name, verilog)
+        resources = None
+        if synth and verilog:
+            from .verify_hdl import synthesise
+            resources = _synth_dict(synthesise(design.ir))
+        files = render_all(design.ir, spec.name, verilog, resources)
+        if resources is not None:
+            files["synth.json"] = json.dumps(resources, indent=1, sort_keys=True) + "\n"
+        out[spec.name] = files
     return out

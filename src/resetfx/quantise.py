@@ -274,6 +274,8 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
     def add(name, fmt, role, block="", bound=0.0, can_sat=False):
         if name in overrides:
             fmt = overrides[name]
+            # a user format narrower than the proven range: the node can overflow (and is reported)
+            can_sat = can_sat or bound > fmt.max_value
         regs[name] = Register(name, fmt, role, block, float(bound), can_sat)
         order.append(name)
 
@@ -336,6 +338,10 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
     add("dac", QFormat(policy.dac_bits, 0), "output", bound=policy.dac_max)
     steps.append(Step((_make_node("dac", [(1.0, u)], regs, policy, "controller output to DAC code (saturating)",
                                   rnd, Overflow.SATURATE),), "DAC code"))
+    unknown = sorted(set(overrides) - set(regs))
+    if unknown:
+        raise SpecError(f"fixed_point.overrides.{unknown[0]}", "no register of that name in this design",
+                        ", ".join(n for n in order if regs[n].role in ("state", "signal", "trigger")))
     meta = (("method", dc.method), ("policy", policy.label()), ("prewarp_hz", str(dc.prewarp_hz)),
             ("input_max_counts", str(policy.input_max)), ("dac_max_code", str(policy.dac_max)),
             ("sequence", "-".join(b.name for b in dc.blocks)))

@@ -382,7 +382,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     # --- fixed point ---
     ft = _table(data, "fixed_point")
     _unknown_keys(ft, {"policy", "signal_bits", "state_bits", "coef_bits", "rounding", "overflow", "input_bits",
-                       "error_budget_counts", "integrator_headroom", "zeno_guard"}, "fixed_point")
+                       "error_budget_counts", "integrator_headroom", "zeno_guard", "overrides"}, "fixed_point")
     pol_name = _str(ft, "policy", "fixed_point", "auto", ("auto",) + tuple(POLICIES))
     base = POLICIES["default"] if pol_name == "auto" else POLICIES[pol_name]
     kw = {}
@@ -400,8 +400,21 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     if "zeno_guard" in ft:
         kw["zeno_guard"] = _bool(ft, "zeno_guard", "fixed_point", True)
     kw["dac_bits"] = loop.dac_bits
+    ot = _table(ft, "overrides", "fixed_point")
+    overrides = []
+    for reg, fmt in ot.items():
+        where = f"fixed_point.overrides.{reg}"
+        check_identifier(reg, where)
+        if not isinstance(fmt, dict):
+            raise SpecTypeError(where, "a table {word_bits = W, frac_bits = F}", fmt)
+        _unknown_keys(fmt, {"word_bits", "frac_bits"}, where)
+        from .fixedpoint import QFormat
+        overrides.append((reg, QFormat(int(_num(fmt, "word_bits", where, integer=True, lo=2, hi=48)),
+                                       int(_num(fmt, "frac_bits", where, integer=True, lo=-64, hi=96)))))
+    if overrides:
+        kw["overrides"] = tuple(overrides)
     policy = replace(base, **kw)
-    auto = pol_name == "auto" and not any(k in ft for k in ("signal_bits", "state_bits", "coef_bits"))
+    auto = pol_name == "auto" and not any(k in ft for k in ("signal_bits", "state_bits", "coef_bits", "overrides"))
     budget = float(_num(ft, "error_budget_counts", "fixed_point", 1.0, positive=True))
     fixed = FixedPointConfig(policy, auto, budget)
 

@@ -1,0 +1,107 @@
+"""The specialised-emulator back-end: render context and Python spelling of the quantised IR.
+
+Owns everything specific to the generated Python kernel module (``templates/python/kernel.py.j2``):
+local variable names of the registers (``r<index>``), temporaries (``t<step>_<index>``), literal
+spelling (Python ints are exact, so a literal is ``repr(int)``), comment escaping, and the flat op
+index each node's overflow counter uses (the same index as :func:`resetfx.emulate.flatten`, so the
+generic and the specialised kernels report overflow events identically).  The *shape* of the code
+(one straight-line block per step: temporaries, then the commit) lives in the template; this
+module never assembles Python statements, it only spells single tokens.
+
+The generated module defines
+
+* ``sample(regs, ovf)``: one control sample of this IR, numba ``@njit(cache=True)``: loads the
+  registers into locals, runs the schedule straight-line (each step evaluates every op into
+  temporaries from the values at the step's start, then commits them: the IR's parallel
+  assignment), writes the registers back and counts overflow events per op in ``ovf``;
+* ``step``: the same as a C-callable numba ``cfunc`` ``void(int64 *regs, int64 *ovf)``, whose
+  address :mod:`resetfx.emulate` and :mod:`resetfx.loop` call from their compiled loops.
+
+The arithmetic is *imported*, never re-derived: every node calls ``shift_round`` and ``fit``, the
+numba compilations of :func:`resetfx.fixedpoint.shift_round` and :func:`resetfx.fixedpoint.fit`
+that the generic interpreter uses (``resetfx.emulate.shift_round_nb`` / ``fit_nb``).  With the
+shift, rounding mode and limits written as literals, LLVM folds their branches away after
+inlining.
+"""
+from __future__ import annotations
+
+from ..errors import FormatError
+from ..ir import ControllerIR, Node, ResetTest
+from . import render
+
+#: Template of the generated kernel module.
+KERNEL_TEMPLATE = "python/kernel.py.j2"
+#: Bumped when the generated module's interface changes (part of the cache key).
+KERNEL_ABI = 1
+
+
+def comment_text(text) -> str:
+    """Text safe on one ``#`` comment line."""
+    return " ".join(str(text).split())
+
+
+def int_literal(value: int) -> str:
+    """A Python int literal (exact at any size; the IR keeps every value inside int64)."""
+    value = int(value)
+    if not (-(1 << 63) <= value < (1 << 63)):
+        raise FormatError(f"integer literal {value} does not fit int64")
+    return repr(value)
+
+
+def kernel_context(ir: ControllerIR) -> dict:
+    """Render context of the specialised kernel of ``ir`` (plain data: names and literals)."""
+    var = {r.name: f"r{i}" for i, r in enumerate(ir.registers)}
+    registers = [{"index": i, "var": var[r.name], "name": comment_text(r.name), "role": r.role,
+                  "fmt": f"{r.fmt.q()} {r.fmt.labview()}"} for i, r in enumerate(ir.registers)]
+    steps = []
+    op_index = 0
+    for si, step in enumerate(ir.steps):
+        ops = []
+        for op in step.ops:
+            if isinstance(op, Node):
+                d = ir.reg(op.dst)
+                if not -62 <= op.shift <= 62:
+                    raise FormatError(f"node {op.dst}: shift {op.shift} outside -62..62")
+                ops.append({
+                    "kind": "node", "index": op_index, "label": comment_text(op.label or op.dst),
+                    "dst": var[op.dst], "dst_name": comment_text(op.dst), "tmp": f"t{si}_{ir.reg_index(op.dst)}",
+                    "when": var[op.when] if op.when else "", "when_name": comment_text(op.when),
+                    "terms": [{"coef": int_literal(t.coef), "src": var[t.src], "src_name": comment_text(t.src),
+                               "align": t.align} for t in op.terms],
+                    "shift": op.shift, "rounding": op.rounding.code, "rounding_name": op.rounding.value,
+                    "overflow": op.overflow.code, "overflow_name": op.overflow.value,
+                    "min": int_literal(d.fmt.min_int), "max": int_literal(d.fmt.max_int),
+                })
+            elif isinstance(op, ResetTest):
+                ops.append({
+                    "kind": "reset_test", "index": op_index, "label": comment_text(op.label or f"reset test of {op.trigger}"),
+                    "flag": var[op.flag], "flag_name": comment_text(op.flag),
+                    "sign": var[op.prev_sign], "sign_name": comment_text(op.prev_sign),
+                    "trigger": var[op.trigger], "trigger_name": comment_text(op.trigger),
+                    "tmp_flag": f"t{si}_{ir.reg_index(op.flag)}", "tmp_sign": f"t{si}_{ir.reg_index(op.prev_sign)}",
+                    "zero_test": bool(op.zero_test), "zeno_guard": bool(op.zeno_guard),
+                })
+            else:  # pragma: no cover - the IR has two op kinds
+                raise FormatError(f"step {si}: unknown op {type(op).__name__}")
+            op_index += 1
+        steps.append({"index": si, "label": comment_text(step.label), "ops": ops})
+    written = sorted({ir.reg_index(op.dst) for s in ir.steps for op in s.ops if isinstance(op, Node)}
+                     | {ir.reg_index(n) for s in ir.steps for op in s.ops if isinstance(op, ResetTest)
+                        for n in (op.flag, op.prev_sign)})
+    return {
+        "ir_name": comment_text(ir.name),
+        "digest": ir.digest(),
+        "abi": KERNEL_ABI,
+        "n_regs": len(ir.registers),
+        "n_ops": op_index,
+        "registers": registers,
+        "written": [registers[i] for i in written],
+        "steps": steps,
+        "raw_input": ir.reg_index(ir.raw_input),
+        "output": ir.reg_index(ir.output),
+    }
+
+
+def render_kernel(ir: ControllerIR) -> str:
+    """Source of the specialised kernel module of ``ir`` (deterministic text)."""
+    return render(KERNEL_TEMPLATE, kernel_context(ir))
