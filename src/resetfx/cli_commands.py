@@ -127,6 +127,8 @@ def _setup_optimise(p):
     p.add_argument("--band", nargs=2, type=float, default=(1.0, 1000.0), metavar=("F_LO_HZ", "F_HI_HZ"))
     p.add_argument("--harmonics", nargs="+", type=int, default=(3, 5, 7))
     p.add_argument("--no-plant", action="store_true", help="rank by the controller's harmonics alone")
+    p.add_argument("--simulate", action="store_true",
+                   help="also rank by closed-loop simulation (pseudo-sensitivity on the fixed-point loop emulator)")
     p.set_defaults(func=cmd_optimise)
 
 
@@ -152,6 +154,16 @@ def cmd_optimise(args) -> int:
     out.write_text("ranking.json", json.dumps([s.__dict__ for s in scores], indent=1, default=str) + "\n")
     plot_orderings(parts, plant, scores, tuple(args.band), out)
     _say(args, table, f"best: {scores[0].name}; wrote {out.path}/ranking.md and orderings_l3.png")
+    if args.simulate:
+        from .optimise import rank_by_simulation
+        sim = rank_by_simulation(spec, parts)
+        rows = ["| rank | ordering | paper No. | mean pseudo-sensitivity | max DAC code |", "|---:|---|---:|---:|---:|"]
+        for i, s in enumerate(sim, 1):
+            rows.append(f"| {i} | {s.name} | {s.paper_number or ''} | {s.mean_pseudo_sensitivity:.4g} | {s.max_dac_code:.0f} |")
+        out.write_text("ranking_simulated.md", "# closed-loop ranking (fixed-point loop emulator, 0.1 % noise)\n\n"
+                       + "\n".join(rows) + "\n")
+        out.write_text("ranking_simulated.json", json.dumps([s.__dict__ for s in sim], indent=1, default=str) + "\n")
+        _say(args, "\n".join(rows), f"best in closed loop: {sim[0].name}")
     return EXIT_OK
 
 

@@ -103,3 +103,44 @@ def plot_orderings(parts, plant, scores, band_hz, path_or_out, name="orderings_l
     fig.tight_layout()
     path_or_out.savefig(fig, name)
     plt.close(fig)
+
+
+@dataclass(frozen=True)
+class SimulatedScore:
+    order: tuple[str, ...]
+    name: str
+    mean_pseudo_sensitivity: float
+    max_dac_code: float
+    paper_number: int | None
+
+
+def rank_by_simulation(spec, parts: dict[str, model.Block], freqs_hz=(1.0, 5.0, 10.0, 20.0, 50.0),
+                       amplitude_m: float = 10e-6, noise_level: float = 0.001, seeds=(0, 1)) -> list[SimulatedScore]:
+    """Closed-loop ranking on the fixed-point loop emulator: mean pseudo-sensitivity (eq. ``new
+    sensitivity``) over ``freqs_hz`` and seeds, each ordering quantised with the same policy."""
+    from dataclasses import replace as _replace
+    from .compare import uniform_policy
+    from .discretise import discretise
+    from .loop import Job, Scenario, loop_config_from_spec, run_batch
+    from .quantise import build_ir
+    from .spec import counts_controller
+
+    cfg = loop_config_from_spec(spec)
+    policy = _replace(uniform_policy(36, spec.fixed_point.policy), dac_bits=spec.loop.dac_bits)
+    jobs, orders = [], distinct_orderings(parts)
+    for oi, order in enumerate(orders):
+        c = model.build_controller(parts, order, name=f"cand{oi}")
+        ir = build_ir(discretise(counts_controller(_replace(spec, controller=c)), spec.loop.rate_hz, spec.method), policy)
+        for f in freqs_hz:
+            for s in seeds:
+                jobs.append(Job(ir, Scenario(amplitude_m=amplitude_m, freq_hz=float(f), noise_level=noise_level,
+                                             disturbance_level=0.1, seed=int(s)), tag=(oi,)))
+    br = run_batch(jobs, cfg)
+    e = br.field("max_abs_e_counts") * cfg.encoder_resolution_m / amplitude_m
+    dac = br.field("max_abs_dac")
+    out = []
+    for oi, order in enumerate(orders):
+        sel = [i for i, j in enumerate(jobs) if j.tag[0] == oi]
+        out.append(SimulatedScore(order, "-".join(p.capitalize() for p in order), float(np.mean(e[sel])),
+                                  float(np.max(dac[sel])), _paper_number(parts, order)))
+    return sorted(out, key=lambda s: s.mean_pseudo_sensitivity)
