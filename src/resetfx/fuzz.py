@@ -606,6 +606,13 @@ def check_irs(cases: Sequence[tuple[ControllerIR, np.ndarray]], targets: Sequenc
             continue
         res.overflow_events = {k: v for k, v in trace.overflow_events.items() if v}
         res.n_resets = int(trace.resets.sum())
+        try:  # the reproducer stores the IR as JSON: the round trip must be lossless
+            if irmod.from_json(irmod.to_json(ir)) != ir:
+                res.status = "mismatch"
+                res.failures["ir_json"] = "the IR changes in a JSON round trip (ir.to_json / ir.from_json)"
+        except Exception as exc:
+            res.status = "error"
+            res.failures["ir_json"] = f"IR JSON round trip raised: {_error_text(exc)}"
         if reference_prefix:
             k = min(int(e.shape[0]), int(reference_prefix))
             try:
