@@ -170,6 +170,16 @@ SPEC_CASES = [
     ("input_bits_40", "[fixed_point]\ninput_bits = 40\n", [r"^fixed_point\.input_bits: 40 is out of range", r"2 \.\. 32"]),
     ("headroom_below_1", "[fixed_point]\nintegrator_headroom = 0.5\n", [r"^fixed_point\.integrator_headroom: 0\.5 is out of range"]),
     ("error_budget_zero", "[fixed_point]\nerror_budget_counts = 0\n", [r"^fixed_point\.error_budget_counts: must be positive"]),
+    ("override_word_bits_out_of_range", "[fixed_point.overrides]\nlead_y = {word_bits = 60, frac_bits = 0}\n",
+     [r"^fixed_point\.overrides\.lead_y\.word_bits: 60 is out of range", r"2 \.\. 48"]),
+    ("override_frac_bits_out_of_range", "[fixed_point.overrides]\nlead_y = {word_bits = 16, frac_bits = 200}\n",
+     [r"^fixed_point\.overrides\.lead_y\.frac_bits: 200 is out of range", r"-64 \.\. 96"]),
+    ("override_not_a_table", "[fixed_point.overrides]\nlead_y = 5\n",
+     [r"^fixed_point\.overrides\.lead_y: expected a table \{word_bits = W, frac_bits = F\}, got int 5"]),
+    ("override_unknown_key", "[fixed_point.overrides]\nlead_y = {word_bits = 16, frac = 3}\n",
+     [r"^fixed_point\.overrides\.lead_y\.frac: unknown key; did you mean 'frac_bits'\?"]),
+    ("override_name_injection", '[fixed_point.overrides]\n"x;y" = {word_bits = 16, frac_bits = 0}\n',
+     [r"^fixed_point\.overrides\.x;y: 'x;y' is not a valid identifier"]),
     ("verify_samples_too_few", "[experiments]\nverify_samples_c = 10\n", [r"^experiments\.verify_samples_c: 10 is out of range"]),
     # -- names that would inject code into generated files, keywords, reserved nets
     ("name_injection_c", 'name = "x; system(\\"rm -rf /\\")"\n', [r"^name: .* is not a valid identifier", r"a letter followed by letters, digits or _"]),
@@ -222,6 +232,10 @@ PIPELINE_CASES = [
      [r"^discretisation\.prewarp_hz: 15000\.0 Hz is not below fs/2", r"0 < f < 10000"]),
     ("latency_budget_too_short", "[loop]\nlatency_budget_cycles = 2\n" + FIXED,
      [r"^loop\.latency_budget_cycles: the datapath needs (\d+) cycles, more than the budget of 2", r"allowed: >= \d+"]),
+    ("override_unknown_register", FIXED + "[fixed_point.overrides]\nlead_yy = {word_bits = 16, frac_bits = 0}\n",
+     [r"^fixed_point\.overrides\.lead_yy: no register of that name in this design", r"allowed: .*\blead_y\b"]),
+    ("override_needs_more_than_64_bits", FIXED + "[fixed_point.overrides]\nlead_y = {word_bits = 48, frac_bits = 96}\n",
+     [r"lead_y: left shift by \d+ bits would exceed the 64-bit accumulator; use a coarser format for lead_y"]),
     ("coefficients_too_short_for_the_poles", "[fixed_point]\nsignal_bits = 16\nstate_bits = 16\ncoef_bits = 4\n",
      [r"fixed_point\.coef_bits"]),
 ]
@@ -248,6 +262,19 @@ def test_formats_needing_more_than_64_bit_products_are_refused_with_the_register
         QFormat(70, 0)
     with pytest.raises(SpecError, match=r"^fixed_point\.signal_bits: word length 64 out of range \(allowed: 4\.\.48\)"):
         quantise.WordLengthPolicy(signal_bits=64)
+
+
+def test_state_override_narrower_than_its_range_generates_without_a_crash(tmp_path, capsys):
+    """A user format narrower than the proven range is allowed (the node saturates and is reported).
+    Today the builder stores ``can_saturate`` as numpy.bool_ and ir.to_json raises TypeError: a
+    traceback and exit status 1 (bug in quantise._build_once; see the report)."""
+    text = FIXED + "[fixed_point.overrides]\nreset_x0 = {word_bits = 10, frac_bits = 2}\n"
+    rc, err, out_txt, out = run_main(tmp_path, capsys, text, command="generate")
+    assert "Traceback" not in err and rc == 0, err[-2000:]
+    import json
+    ir = json.loads((out / "ir.json").read_text())
+    reg = next(r for r in ir["registers"] if r["name"] == "reset_x0")
+    assert reg["fmt"] == {"word_bits": 10, "frac_bits": 2, "signed": True} and reg["can_saturate"] is True
 
 
 # ---------------------------------------------------------------------------------------------

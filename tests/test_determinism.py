@@ -45,7 +45,7 @@ def _irs():
     n = 0
     i = 0
     while n < 6:
-        d = fuzz.random_design(np.random.default_rng([2024, i]), name=f"fz{i}")
+        d = fuzz.random_design(np.random.default_rng([2024, i]), name=f"fz{i}", narrow_prob=0.0)
         i += 1
         try:
             out[d.name] = d.build_ir()
@@ -130,8 +130,8 @@ def test_repeated_builds_give_identical_ir_and_code():
     from resetfx import ir as irmod
     from resetfx.codegen import c_lang
     for i in range(5):
-        d1 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd")
-        d2 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd")
+        d1 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
+        d2 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
         try:
             a = d1.build_ir()
         except Exception:

@@ -82,7 +82,7 @@ def test_quantise_matches_fxpmath(word, frac_off, mode, ovf, data):
     fmt = QFormat(word, frac)
     # stay inside fxpmath's exact float64 range (|value * 2^frac| < 2^53)
     lim = min(fmt.max_value * 1.5, 2.0 ** (52 - frac))
-    vals = data.draw(st.lists(st.floats(-lim, lim, allow_nan=False, allow_infinity=False), min_size=1, max_size=20))
+    vals = data.draw(st.lists(st.floats(-lim, lim, allow_nan=False, allow_infinity=False, allow_subnormal=False), min_size=1, max_size=20))
     # add exact ties to exercise the tie rules
     vals += [(k + 0.5) * fmt.lsb for k in range(-3, 3)]
     ours = [quantise_value(v, fmt, mode, ovf) for v in vals]

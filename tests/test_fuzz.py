@@ -104,18 +104,27 @@ def test_input_families_hit_the_edges():
         fuzz.make_input("sawtooth", 10, ib, 0)
 
 
-def test_second_order_block_with_real_poles_is_not_rejected_by_the_rate_check():
-    """A stable 2nd-order tf block (real poles at 0.3 and 1.2 kHz) must pass the fs/2 check.
+@pytest.mark.parametrize("method", ["tustin", "zoh", "matched"])
+def test_second_order_block_with_real_poles_discretises_and_quantises(method):
+    """A stable 2nd-order tf block (real poles near 0.3 and 1.2 kHz, constant numerator) must pass
+    the fs/2 check and quantise.
 
-    discretise._fastest_corner_hz takes the roots of ss.tf()'s numerator; the tf2ss/ss2tf round
-    trip leaves a ~1e-12 leading coefficient, whose root is a spurious zero at ~1e18 Hz, so the
-    design is refused with "sampling rate 20000 Hz is below twice the highest corner frequency
-    2e+18 Hz" (a bug in discretise.py; see the report)."""
+    StateSpace.tf() (scipy ss2tf) leaves a ~1e-12 leading numerator coefficient where the true one
+    is 0; its root is a spurious zero near 1e19 rad/s.  Today discretise._fastest_corner_hz then
+    refuses the block ("sampling rate 20000 Hz is below twice the highest corner frequency
+    2e+18 Hz"); with only that check relaxed, the matched method overflows exp(s T) and the
+    builder crashes with a NaN ValueError (found by resetfx fuzz).  Fix in model.StateSpace.tf."""
+    from resetfx.discretise import discretise
+    from resetfx.quantise import build_ir
     wn = 2 * np.pi * 600.0
     blk = model.custom_tf([wn * wn], [1.0, 2 * 1.25 * wn, wn * wn], name="lp2")
     ctrl = model.Controller("c2", (blk, model.fore(200.0, 0.0, name="r")))
-    from resetfx.discretise import discretise
-    discretise(ctrl, 20_000.0)   # must not raise
+    dc = discretise(ctrl, 20_000.0, method)   # must not raise
+    assert all(np.all(np.isfinite(m)) for b in dc.blocks for m in b.ss.matrices())
+    ir = build_ir(dc)
+    tr = emulate.run_controller(ir, np.full(4000, 1000, dtype=np.int64))
+    gain = ir.reg("dac").fmt.lsb * tr.dac[-1] / 1000.0   # DC gain 1 through lp2 and the FORE
+    assert abs(gain - 1.0) < 0.01
 
 
 # ---------------------------------------------------------------------------------------------
@@ -156,26 +165,26 @@ def test_too_narrow_formats_overflow_and_c_agrees_sample_for_sample(design, tmp_
 @needs_gcc
 @pytest.mark.tools
 @pytest.mark.parametrize("overflow", ["wrap", "saturate"])
-def test_narrow_state_wraps_and_saturates_identically_in_c(overflow, tmp_path):
-    """A state register forced 6 integer bits short: the recursion itself wraps (or saturates);
-    the state trace is compared directly, sample for sample."""
+def test_narrow_signal_wraps_or_saturates_identically_in_c(overflow, tmp_path):
+    """The gain output forced 6 integer bits short of its peak: with ``wrap`` it changes sign
+    although the input does not, with ``saturate`` it sits at the format limits; the low-pass and
+    FORE states it feeds (compared on every sample) and the DAC code agree with C."""
     base = fuzz.random_design(np.random.default_rng([11, 0]), name="fzw", narrow_prob=0.0, input_kind="steps")
-    lp = fuzz.BlockSpec("lowpass", "lp", (("wf_hz", 300.0),))
-    rs = fuzz.BlockSpec("fore", "rs", (("wr_hz", 800.0), ("gamma", -0.5)))
-    d = replace(base, blocks=(fuzz.BlockSpec("gain", "g", (("k", 3.0),)), lp, rs), overflow=overflow,
-                narrow=("lp_x0", 12, 6), method="tustin", input_bits=14)
+    d = replace(base, blocks=(fuzz.BlockSpec("gain", "g", (("k", 3.0),)), fuzz.BlockSpec("lowpass", "lp", (("wf_hz", 300.0),)),
+                              fuzz.BlockSpec("fore", "rs", (("wr_hz", 800.0), ("gamma", -0.5)))),
+                overflow=overflow, narrow=("g_y", 12, 6), method="tustin", input_bits=14)
     r = fuzz.check_design(d, N, ("c",), workdir=tmp_path)
     assert r.status == "equal", r.describe()
-    tr = emulate.run_controller(r.ir, r.vector, record_states=True)
-    j = tr.state_names.index("lp_x0")
-    n_ovf = _overflows(tr.overflow_events, "lp_x0")
-    assert n_ovf > 100
-    fmt = r.ir.reg("lp_x0").fmt
-    x = tr.states[:, j]
+    assert r.narrow_format is not None and r.ir.reg("g_y").fmt == r.narrow_format
+    tr = emulate.run_controller(r.ir, r.vector, probes=("g_y", "e"))
+    assert _overflows(tr.overflow_events, "g_y") > 100
+    g, e = tr.probes["g_y"], tr.probes["e"]
+    fmt = r.narrow_format
     if overflow == "saturate":
-        assert np.count_nonzero((x == fmt.max_int) | (x == fmt.min_int)) > 100
-    else:  # wrapped: the sign of the state flips although the step input does not
-        assert np.any((x < 0) & (r.vector > 0))
+        assert np.count_nonzero((g == fmt.max_int) | (g == fmt.min_int)) > 100
+        assert np.all(np.sign(g[e != 0]) == np.sign(e[e != 0]))
+    else:
+        assert np.any((g < 0) & (e > 0)) or np.any((g > 0) & (e < 0))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -279,3 +279,9 @@ def cmd_fvf(args) -> int:
         _say(args, f"  {r['freq_hz']:g} Hz: max|e| fixed {r['fixed_max_abs_e_counts']:g} / float {r['float_max_abs_e_counts']:g} counts, "
                    f"max DAC fixed {r['fixed_max_abs_dac_code']:g} / float {r['float_max_abs_dac_code']:g}")
     return EXIT_OK
+
+
+@register("fuzz", "random designs: emulator vs C (vs Verilog) bit for bit; failing designs saved as JSON reproducers")
+def _setup_fuzz(p):
+    from .fuzz import setup_cli
+    setup_cli(p)

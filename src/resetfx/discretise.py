@@ -173,6 +173,8 @@ def discretise_ss(ss: StateSpace, fs_hz: float, method: str = "tustin", prewarp_
         gd = np.polyval(numd, z0) / np.polyval(dend, z0)
         numd = numd * abs(gc) / abs(gd) * (np.sign(np.real(gc / gd)) or 1.0)
         Ad, Bd, Cd, Dd = signal.tf2ss(numd, dend)
+    if not all(np.all(np.isfinite(m)) for m in (Ad, Bd, Cd, Dd)):
+        raise SpecError(field, f"{method} discretisation gave non-finite coefficients", "a block with moderate coefficients")
     return _modal(DiscreteSS.from_matrices(Ad, Bd, Cd, Dd, dt))
 
 

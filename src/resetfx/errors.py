@@ -21,6 +21,7 @@ class SpecError(ResetfxError, ValueError):
     def __init__(self, field: str, message: str, allowed: str | None = None):
         self.field = field
         self.allowed = allowed
+        self.message = message
         text = f"{field}: {message}"
         if allowed:
             text += f" (allowed: {allowed})"

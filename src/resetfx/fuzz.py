@@ -576,6 +576,65 @@ def _require_tools(targets: Sequence[str]) -> None:
         verilator_command()
 
 
+def _check_one(ir: ControllerIR, e: np.ndarray, res: FuzzResult, targets, wd: Path, reference_prefix: int,
+               keep: bool) -> emulate.ControllerTrace | None:
+    """Emulator, IR JSON round trip, reference interpreter and C for one IR; fills ``res``."""
+    try:
+        trace = emulate.run_controller(ir, e, record_states=True)
+    except Exception as exc:  # the emulator must run every IR the builder made
+        res.status, res.reason = "error", f"emulator: {_error_text(exc)}"
+        return None
+    res.overflow_events = {k: v for k, v in trace.overflow_events.items() if v}
+    res.n_resets = int(trace.resets.sum())
+    try:  # the reproducer stores the IR as JSON: the round trip must be lossless
+        if irmod.from_json(irmod.to_json(ir)) != ir:
+            res.status = "mismatch"
+            res.failures["ir_json"] = "the IR changes in a JSON round trip (ir.to_json / ir.from_json)"
+    except Exception as exc:
+        res.status = "error"
+        res.failures["ir_json"] = f"IR JSON round trip raised: {_error_text(exc)}"
+    if reference_prefix:
+        k = min(int(e.shape[0]), int(reference_prefix))
+        try:
+            ref = emulate.reference_run(ir, e[:k], record_states=True)
+            ker = emulate.run_controller(ir, e[:k], record_states=True)
+            diff = _compare_traces(ker, ref)
+            if diff is None and not (np.array_equal(ker.dac, trace.dac[:k])
+                                     and np.array_equal(ker.states, trace.states[:k])):
+                diff = "a prefix run differs from the same samples of the whole run"
+        except Exception as exc:
+            diff = f"reference interpreter raised: {_error_text(exc)}"
+        if diff is None:
+            res.samples_compared["reference"] = k
+        else:
+            res.status = "mismatch"
+            res.failures["reference"] = diff
+    if "c" in targets:
+        from .verify_c import build_c, verify_build
+        try:
+            cdir = wd / f"c_{ir.name}_{_safe_digest(ir)}"
+            build = build_c(ir, cdir)
+            cres = verify_build(build, e, trace)
+            if cres.ok:
+                res.samples_compared["c"] = cres.n_samples
+                if not keep:
+                    shutil.rmtree(cdir, ignore_errors=True)
+            else:
+                res.status = "mismatch"
+                res.failures["c"] = cres.describe()
+        except Exception as exc:  # compile error, crash, sanitizer report, codegen refusing the IR
+            res.status = "error" if res.status != "mismatch" else res.status
+            res.failures["c"] = _error_text(exc)
+    return trace
+
+
+def _safe_digest(ir: ControllerIR) -> str:
+    try:
+        return ir.digest()
+    except Exception:  # reported by the JSON round-trip check
+        return f"nodigest{id(ir):x}"
+
+
 def check_irs(cases: Sequence[tuple[ControllerIR, np.ndarray]], targets: Sequence[str] = ("c",),
               workdir: str | Path | None = None, reference_prefix: int = REFERENCE_PREFIX,
               keep: bool = False) -> list[FuzzResult]:
@@ -598,53 +657,11 @@ def check_irs(cases: Sequence[tuple[ControllerIR, np.ndarray]], targets: Sequenc
         e = np.asarray(vec, dtype=np.int64)
         res = FuzzResult(None, "equal", n_samples=int(e.shape[0]), ir=ir, vector=e)
         try:
-            trace = emulate.run_controller(ir, e, record_states=True)
-        except Exception as exc:  # the emulator must run every IR the builder made
-            res.status, res.reason = "error", f"emulator: {_error_text(exc)}"
-            results.append(res)
-            traces.append(None)
-            continue
-        res.overflow_events = {k: v for k, v in trace.overflow_events.items() if v}
-        res.n_resets = int(trace.resets.sum())
-        try:  # the reproducer stores the IR as JSON: the round trip must be lossless
-            if irmod.from_json(irmod.to_json(ir)) != ir:
-                res.status = "mismatch"
-                res.failures["ir_json"] = "the IR changes in a JSON round trip (ir.to_json / ir.from_json)"
-        except Exception as exc:
+            trace = _check_one(ir, e, res, targets, wd, reference_prefix, keep)
+        except Exception as exc:  # nothing about one design may stop the run: it is a finding
             res.status = "error"
-            res.failures["ir_json"] = f"IR JSON round trip raised: {_error_text(exc)}"
-        if reference_prefix:
-            k = min(int(e.shape[0]), int(reference_prefix))
-            try:
-                ref = emulate.reference_run(ir, e[:k], record_states=True)
-                ker = emulate.run_controller(ir, e[:k], record_states=True)
-                diff = _compare_traces(ker, ref)
-                if diff is None and not (np.array_equal(ker.dac, trace.dac[:k])
-                                         and np.array_equal(ker.states, trace.states[:k])):
-                    diff = "a prefix run differs from the same samples of the whole run"
-            except Exception as exc:
-                diff = f"reference interpreter raised: {_error_text(exc)}"
-            if diff is None:
-                res.samples_compared["reference"] = k
-            else:
-                res.status = "mismatch"
-                res.failures["reference"] = diff
-        if "c" in targets:
-            from .verify_c import build_c, verify_build
-            cdir = wd / f"c_{ir.name}_{ir.digest()}"
-            try:
-                build = build_c(ir, cdir)
-                cres = verify_build(build, e, trace)
-                if cres.ok:
-                    res.samples_compared["c"] = cres.n_samples
-                    if not keep:
-                        shutil.rmtree(cdir, ignore_errors=True)
-                else:
-                    res.status = "mismatch"
-                    res.failures["c"] = cres.describe()
-            except Exception as exc:  # compile error, crash, sanitizer report, codegen refusing the IR
-                res.status = "error" if res.status != "mismatch" else res.status
-                res.failures["c"] = _error_text(exc)
+            res.reason = f"check crashed: {_error_text(exc)}"
+            trace = None
         res.seconds = time.perf_counter() - t0
         results.append(res)
         traces.append(trace)
@@ -728,11 +745,16 @@ def reproducer(result: FuzzResult, seed: int | None = None, index: int | None = 
         "status": result.status, "reason": result.reason, "targets": list(targets),
         "failures": dict(result.failures), "design": result.design.to_dict() if result.design else None,
         "design_text": result.design.describe() if result.design else "",
-        "ir_digest": result.ir.digest() if result.ir is not None else None,
-        "ir": json.loads(irmod.to_json(result.ir)) if result.ir is not None else None,
+        "ir_digest": None, "ir": None,
         "n_samples": result.n_samples,
         "input": [int(v) for v in result.vector] if result.vector is not None else None,
     }
+    if result.ir is not None:
+        try:
+            d["ir"] = json.loads(irmod.to_json(result.ir))
+            d["ir_digest"] = result.ir.digest()
+        except Exception as exc:  # the failure may be the JSON itself; the design still rebuilds it
+            d["ir_error"] = _error_text(exc)
     return d
 
 
@@ -875,6 +897,7 @@ def run_fuzz(minutes: float | None, seed: int, outdir: str | Path, targets: Sequ
             if now - last_report >= 10.0:
                 last_report = now
                 say(summ.line())
+                out.write_text("fuzz_summary.json", json.dumps(summ.to_dict(), indent=1, sort_keys=True) + "\n")
     finally:
         summ.seconds = time.monotonic() - t_start
         if own_tmp is not None:

@@ -90,15 +90,27 @@ class StateSpace:
             raise SpecError(field_name, f"improper transfer function (numerator degree {num.size - 1} > "
                             f"denominator degree {den.size - 1})", "proper blocks: deg(num) <= deg(den)")
         if den.size == 1:
-            return StateSpace((), (), (), float(num[-1] / den[0]))
-        A, B, C, D = signal.tf2ss(num, den)
+            d = float(num[-1] / den[0])
+            if not math.isfinite(d):
+                raise SpecError(field_name, "the gain num/den is not finite", "finite coefficients")
+            return StateSpace((), (), (), d)
+        with np.errstate(all="ignore"):
+            A, B, C, D = signal.tf2ss(num, den)
+        if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
+            raise SpecError(field_name, "the realisation of num/den has non-finite coefficients (overflow in "
+                            "normalising by the leading denominator coefficient)", "finite coefficients of moderate range")
         return StateSpace.from_matrices(A, B, C, D)
 
     def tf(self) -> tuple[np.ndarray, np.ndarray]:
         if self.order == 0:
             return np.array([self.D]), np.array([1.0])
         num, den = signal.ss2tf(*self.matrices())
-        return np.asarray(num[0]), np.asarray(den)
+        num = np.asarray(num[0], dtype=float)
+        # ss2tf leaves round-off (~1e-16 relative) where leading numerator coefficients are exactly
+        # zero (e.g. a constant numerator over a 2nd-order denominator); their roots would be
+        # spurious zeros near 1e19 rad/s (rate check refuses the block, matched z = exp(s T) overflows)
+        num = np.where(np.abs(num) <= 1e-12 * np.max(np.abs(num), initial=0.0), 0.0, num)
+        return num, np.asarray(den)
 
     def freq_response(self, omega_rad_s) -> np.ndarray:
         """G(j omega) for an array of angular frequencies."""
@@ -257,6 +269,8 @@ def clegg(gamma: float = 0.0, shaping: LinearBlock | None = None, name: str = "r
     """Clegg integrator ki/s with A_rho = gamma."""
     g = _check_gamma(f"{name}.gamma", gamma)
     ki = float(ki)
+    if not math.isfinite(ki) or ki == 0.0:
+        raise SpecError(f"{name}.ki", f"must be finite and non-zero, got {ki!r}", "a non-zero number")
     ss = StateSpace(((0.0,),), (ki,), (1.0,), 0.0)
     return ResetElement(name, "clegg", ss, g, shaping, (("ki", ki), ("gamma", g)))
 
@@ -266,6 +280,10 @@ def reset_element(A, B, C, D, gamma: float, shaping: LinearBlock | None = None, 
     g = _check_gamma(f"{name}.gamma", gamma)
     try:
         ss = StateSpace.from_matrices(A, B, C, D)
+        if not all(np.all(np.isfinite(m)) for m in ss.matrices()):
+            raise SpecError(f"{name}", "state-space matrices must be finite", "finite numbers")
+    except SpecError:
+        raise
     except Exception as exc:  # shape errors from numpy
         raise SpecError(f"{name}", f"inconsistent state-space matrices: {exc}", "A n x n, B n, C n, D scalar") from None
     return ResetElement(name, "reset", ss, g, shaping, (("gamma", g),))

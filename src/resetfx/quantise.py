@@ -168,9 +168,9 @@ def _block_ranges(ss: DiscreteSS, U: float, name: str, reset: bool, sat_limits: 
 
 def analyse_ranges(dc: DiscreteController, policy: WordLengthPolicy) -> RangeReport:
     """Guaranteed bound of every signal of ``dc`` for |e| <= policy.input_max (see module doc)."""
-    bounds: list[tuple[str, float]] = [("e", float(policy.input_max))]
+    U = float(policy.input_max + 1)     # the input node saturates to [-2^(b-1), 2^(b-1) - 1]
+    bounds: list[tuple[str, float]] = [("e", U)]
     saturating: list[str] = []
-    U = float(policy.input_max)
     for i, b in enumerate(dc.blocks):
         if b.is_reset and b.shaping is not None:
             Xs, Ys, _ = _block_ranges(b.shaping, U, f"{b.name}.shaping", False, None)
@@ -254,14 +254,18 @@ def build_ir(dc: DiscreteController, policy: WordLengthPolicy = WordLengthPolicy
         ir = _build_once(dc, policy, extra)
         proven = prove_bounds(ir)
         bumped = False
+        bumped_names = set()
         for r in ir.registers:
             if r.role in ("state", "signal", "trigger") and not r.can_saturate and r.name not in dict(policy.overrides):
                 if proven[r.name] > r.fmt.max_int:
                     extra[r.name] = extra.get(r.name, 0) + 1
                     bumped = True
+                    bumped_names.add(r.name)
         if not bumped:
             return ir
-    raise FormatError("range analysis did not converge (formats keep growing); the design may be unstable")
+    raise FormatError(f"range analysis did not converge: {', '.join(sorted(bumped_names))} keep growing; with "
+                          f"fixed_point.coef_bits = {policy.coef_bits} a quantised pole may sit on or outside the unit "
+                          f"circle: raise fixed_point.coef_bits (or the block itself is unstable)")
 
 
 def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[str, int]) -> ControllerIR:
@@ -275,7 +279,7 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
         if name in overrides:
             fmt = overrides[name]
             # a user format narrower than the proven range: the node can overflow (and is reported)
-            can_sat = can_sat or bound > fmt.max_value
+            can_sat = bool(can_sat or bound > fmt.max_value)
         regs[name] = Register(name, fmt, role, block, float(bound), can_sat)
         order.append(name)
 
@@ -362,7 +366,7 @@ def prove_bounds(ir: ControllerIR, max_passes: int = 10_000) -> dict[str, float]
     B[ir.raw_input] = float(2 ** 31)
     for r in ir.registers:
         if r.role == "input":
-            B[r.name] = float(r.fmt.max_int)
+            B[r.name] = float(max(-r.fmt.min_int, r.fmt.max_int))
         if r.role in ("sign", "flag"):
             B[r.name] = 1.0
         if r.can_saturate:

@@ -40,6 +40,7 @@ release repeat rnmos rpmos rtran rtranif0 rtranif1 scalared small specify specpa
 supply1 table task time tran tranif0 tranif1 tri tri0 tri1 triand trior trireg vectored wait wand weak0 weak1 wire
 wor xnor xor generate endgenerate genvar localparam logic bit byte shortint longint int unsigned signed
 clk rst strobe valid error_counts dac_code main state entity architecture process signal variable
+start busy stage unused_bits
 """.split())
 
 
@@ -326,11 +327,19 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         for bname, bt in blocks_t.items():
             where = f"controller.blocks.{bname}"
             check_identifier(bname, where)
+            if re.match(r"n\d+_\d+(_|$)", bname):
+                raise SpecError(where, f"{bname!r} looks like an internal net of the generated Verilog (n<k>_<k>_...)",
+                                "another name")
             if not isinstance(bt, dict):
                 raise SpecTypeError(where, "a table", bt)
             kind = _str(bt, "kind", where, None, tuple(BLOCK_KINDS))
             _unknown_keys(bt, BLOCK_KINDS[kind], where)
-            parts[bname] = _block(kind, bname, bt, where)
+            try:
+                parts[bname] = _block(kind, bname, bt, where)
+            except SpecError as exc:
+                if exc.field == bname or exc.field.startswith(bname + "."):
+                    raise SpecError(f"controller.blocks.{exc.field}", exc.message, exc.allowed) from None
+                raise
             if "shaping" in bt:
                 shaping_refs[bname] = _str(bt, "shaping", where)
         for bname, sref in shaping_refs.items():
