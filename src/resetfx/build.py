@@ -61,7 +61,7 @@ def _md_table(md: str) -> Table:
 
 
 def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool | None = None,
-          n_c: int | None = None, n_verilog: int | None = None) -> BuildResult:
+          n_c: int | None = None, n_verilog: int | None = None, design=None) -> BuildResult:
     from .generate import write_generated
     from .pipeline import design_from_spec
     from .report_analysis import analyse
@@ -88,7 +88,7 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     prog.step("analysis")
 
     # 2. formats
-    design = design_from_spec(spec)
+    design = design if design is not None else design_from_spec(spec)
     ir = design.ir
     prog.step("formats chosen")
     s = Section(SECTION_TITLES[1])

@@ -108,9 +108,11 @@ def cmd_compare(args) -> int:
     from .outputs import OutputDir
     from .spec import load_spec
     from .report_compare import run_compare
+    from .pipeline import design_from_spec
     spec = load_spec(args.spec)
+    design = design_from_spec(spec)          # validate fully before creating the output folder
     out = OutputDir(args.out, args.force)
-    summary = run_compare(spec, out, quiet=args.quiet)
+    summary = run_compare(spec, out, quiet=args.quiet, design=design)
     _say(args, summary, f"wrote {len(out.written)} files to {out.path}/")
     return EXIT_OK
 

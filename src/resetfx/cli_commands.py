@@ -113,10 +113,12 @@ def cmd_build(args) -> int:
     from .build import build
     from .outputs import OutputDir
     from .spec import load_spec
+    from .pipeline import design_from_spec
     spec = load_spec(args.spec)
+    design = design_from_spec(spec)          # validate fully before creating the output folder
     out = OutputDir(args.out, args.force)
     res = build(spec, out, quiet=args.quiet, verify_verilog=False if args.no_verilog else None,
-                n_c=args.samples_c, n_verilog=args.samples_verilog)
+                n_c=args.samples_c, n_verilog=args.samples_verilog, design=design)
     print(res.summary)
     return EXIT_OK if res.ok else EXIT_FAIL
 
