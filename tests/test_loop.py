@@ -9,7 +9,8 @@
 * with a very wide word-length policy, the fixed-point loop against the float64 discrete loop;
 * a linear PI + lead design: measured pseudo-sensitivity against 1/|1 + L(e^{jwT})| of the exact
   discrete loop (controller x sampled plant with the sub-sample DAC update) within 1 %;
-* batched and parallel runs against single runs: bit-identical;
+* batched and parallel runs against single runs: bit-identical (both kernels: generic and
+  specialised per IR, see also tests/test_fast_kernel.py);
 * configuration validation raises SpecError naming the field.
 """
 from __future__ import annotations
@@ -153,17 +154,20 @@ def python_loop(ir, cfg: LoopConfig, sig: loop.Signals):
     return np.array(out_pos), np.array(out_cnt), np.array(out_dac)
 
 
+@pytest.mark.parametrize("fast", [False, True], ids=["generic", "specialised"])
 @pytest.mark.parametrize("sequence", [1, 2])
-def test_fixed_loop_matches_python_loop_bit_for_bit(setup, sequence):
+def test_fixed_loop_matches_python_loop_bit_for_bit(setup, sequence, fast):
+    """Both closed-loop kernels: the generic one and the one specialised for the IR."""
     cfg = setup.cfg
     ir = setup.ir(sequence)
     sc = Scenario(amplitude_m=10e-6, freq_hz=50.0, noise_level=0.01, noise_model="uniform",
                   disturbance_level=0.1, seed=3, duration_s=0.06, t_ss_s=0.0)
     sig = loop.make_signals(sc, cfg)
-    tr = loop.simulate(ir, cfg, sc, record=True).trace
+    tr = loop.simulate(ir, cfg, sc, record=True, fast=fast).trace
     pos, cnt, dac = python_loop(ir, cfg, sig)
     np.testing.assert_array_equal(tr.counts, cnt)
     np.testing.assert_array_equal(tr.dac, dac)
+    np.testing.assert_array_equal(tr.dac_command, dac)          # no DAC fault: written = put out
     np.testing.assert_allclose(tr.position_m, pos, rtol=1e-12, atol=1e-18)
     assert np.sum(tr.resets) > 5
 

@@ -1,15 +1,20 @@
 """The bit-true emulator of the quantised controller IR (the Python back-end of the IR).
 
 Owns: interpreting a :class:`resetfx.ir.ControllerIR` sample by sample, exactly as the C and
-Verilog back-ends execute it.  Two interpreters of the same IR exist:
+Verilog back-ends execute it.  Three executors of the same IR exist:
 
 * :func:`reference_run`: plain Python ints, op by op, calling :func:`resetfx.fixedpoint.shift_round`
   and :func:`resetfx.fixedpoint.fit` directly: slow (microseconds per op) and obviously right;
 * :func:`run_controller`: the IR flattened into integer arrays (:class:`FlatIR`) and interpreted by
   a numba-compiled kernel that calls the *same* two functions compiled for int64; tens of
-  nanoseconds per sample.  Tests check the two agree bit for bit.
+  nanoseconds per sample.  Tests check the two agree bit for bit;
+* ``run_controller(..., fast=True)``: a kernel *specialised* for one IR (:func:`fast_kernel`): the
+  schedule rendered straight-line from the IR through ``templates/python/kernel.py.j2``
+  (:mod:`resetfx.codegen.python_lang`), calling the same two compiled functions, cached on disk by
+  content; about 5 times faster than the flat interpreter, bit-exact with both (tests on every
+  rounding and overflow mode, the paper's designs and random fuzz designs).
 
-Neither interpreter decides any arithmetic: coefficients, shifts, rounding and overflow modes, the
+None of them decides any arithmetic: coefficients, shifts, rounding and overflow modes, the
 reset law and the schedule all come from the IR.  The closed loop (plant, encoder, DAC) lives in
 :mod:`resetfx.loop`.
 """
@@ -108,7 +113,7 @@ else:  # pragma: no cover
     _shift_round_nb = _fit_nb = None
     _shift_round_k, _fit_k = fixedpoint.shift_round, fixedpoint.fit
 #: Public names of the compiled arithmetic (imported by the generated kernel modules).
-shift_round_nb, fit_nb = _shift_round_nb, _fit_nb
+shift_round_nb, fit_nb = (numba.njit(cache=True)(fixedpoint.shift_round), numba.njit(cache=True)(fixedpoint.fit)) if _HAVE_NUMBA else (None, None)
 
 
 # The kernel and its runner are module-level functions that reach the arithmetic through module
@@ -224,75 +229,40 @@ def _overflow_dict(ir: ControllerIR, counts) -> dict[str, int]:
 
 
 # ---------------------------------------------------------------------------------------------
-# Fast path: a kernel specialised per IR, rendered from it (resetfx.codegen.python_lang), compiled by
-# numba and called through its C address from loops compiled once (this module's runner and
-# resetfx.loop's closed loop).  Same arithmetic functions, same schedule semantics: tests hold it
-# bit-exact against reference_run and the generic kernel.
+# Fast path: a kernel module specialised per IR, rendered from it (resetfx.codegen.python_lang,
+# templates/python/kernel.py.j2) and compiled by numba: the schedule straight-line on one local
+# variable per register, inside the sample loop (run) and inside the closed loop (sim, used by
+# resetfx.loop).  Same arithmetic functions, same schedule semantics: tests hold it bit-exact
+# against reference_run and the generic kernel.
 # ---------------------------------------------------------------------------------------------
 
 #: Environment variable naming the folder of the generated kernel modules (and their numba cache).
 KERNEL_CACHE_ENV = "RESETFX_KERNEL_CACHE"
 
 
-if _HAVE_NUMBA:
-    from llvmlite import ir as _llir
-    from numba.core import types as _nbtypes
-    from numba.extending import intrinsic as _intrinsic
-
-    @_intrinsic
-    def call_sample(typingctx, fn_addr, regs, ovf):
-        """``((void (*)(int64_t *, int64_t *)) fn_addr)(regs.data, ovf.data)`` inside compiled code:
-        one control sample of a specialised kernel (its ``step`` cfunc) on ``regs`` and ``ovf``."""
-        if not (isinstance(fn_addr, _nbtypes.Integer) and isinstance(regs, _nbtypes.Array)
-                and isinstance(ovf, _nbtypes.Array)):
-            return None
-        sig = _nbtypes.void(fn_addr, regs, ovf)
-
-        def codegen(context, builder, signature, args):
-            addr, r, o = args
-            ra = context.make_array(signature.args[1])(context, builder, r)
-            oa = context.make_array(signature.args[2])(context, builder, o)
-            i8p = _llir.IntType(8).as_pointer()
-            fnty = _llir.FunctionType(_llir.VoidType(), [i8p, i8p])
-            fn = builder.inttoptr(addr, fnty.as_pointer())
-            builder.call(fn, [builder.bitcast(ra.data, i8p), builder.bitcast(oa.data, i8p)])
-            return context.get_dummy_value()
-
-        return sig, codegen
-
-    @numba.njit(cache=True)
-    def _run_fast(fn_addr, regs, raw_idx, out_idx, e_raw, out, state_idx, states, record, flag_idx, flags,
-                  ovf_count, probe_idx, probe):
-        for k in range(e_raw.shape[0]):
-            regs[raw_idx] = e_raw[k]
-            call_sample(fn_addr, regs, ovf_count)
-            out[k] = regs[out_idx]
-            for j in range(probe_idx.shape[0]):
-                probe[k, j] = regs[probe_idx[j]]
-            for j in range(flag_idx.shape[0]):
-                flags[k, j] = regs[flag_idx[j]]
-            if record:
-                for j in range(state_idx.shape[0]):
-                    states[k, j] = regs[state_idx[j]]
-else:  # pragma: no cover
-    call_sample = None
-    _run_fast = None
-
-
 @dataclass(frozen=True)
 class FastKernel:
-    """A compiled specialised kernel: the generated module, its file and the C address of ``step``."""
+    """A compiled specialised kernel: the generated module (``sample``, ``run``, ``sim``) and its file."""
 
     digest: str          # IR digest
     key: str             # content hash of the generated source (module name suffix)
     path: Path
     module: object
-    address: int
 
     @property
     def sample(self):
-        """The numba function ``sample(regs, ovf)`` (callable from Python and from njit code)."""
+        """``sample(regs, ovf)``: one control sample on a register file (numba; from Python or njit code)."""
         return self.module.sample
+
+    @property
+    def run(self):
+        """``run(e_raw, regs, out, record, states, flags, ovf, probe_idx, probe)`` (numba)."""
+        return self.module.run
+
+    @property
+    def sim(self):
+        """The closed loop with this controller inlined (see :mod:`resetfx.loop`)."""
+        return self.module.sim
 
 
 _FAST_KERNELS: dict[str, FastKernel] = {}   # process-level cache by source key
@@ -318,33 +288,56 @@ def kernel_cache_dir() -> Path | None:
     return None
 
 
+_SOURCE_CACHE: dict[int, tuple] = {}    # id(ir) -> (weakref to ir, source, key): renders once per IR object
+
+
 def _kernel_source(ir: ControllerIR) -> tuple[str, str]:
+    """Rendered kernel module of ``ir`` and its content key (sha256 prefix)."""
+    import hashlib
+    import weakref
+    hit = _SOURCE_CACHE.get(id(ir))
+    if hit is not None and hit[0]() is ir:
+        return hit[1], hit[2]
     from .codegen import python_lang
     src = python_lang.render_kernel(ir)
-    import hashlib
-    return src, hashlib.sha256(src.encode()).hexdigest()[:20]
+    key = hashlib.sha256(src.encode()).hexdigest()[:20]
+    if len(_SOURCE_CACHE) > 512:
+        _SOURCE_CACHE.clear()
+    _SOURCE_CACHE[id(ir)] = (weakref.ref(ir), src, key)
+    return src, key
 
 
-def fast_kernel_available(ir: ControllerIR) -> bool:
-    """True when the specialised kernel of ``ir`` is loaded in this process or its module is on disk
-    (so using it costs at most a cache load, not a compile)."""
+def fast_kernel_available(ir: ControllerIR, entry: str = "run") -> bool:
+    """True when the function ``entry`` (``"run"`` or ``"sim"``) of the specialised kernel of ``ir``
+    has been compiled, in this process or by an earlier one into the on-disk cache (so using it
+    costs at most a cache load, not a compile)."""
     if not _HAVE_NUMBA:  # pragma: no cover
         return False
     try:
         src, key = _kernel_source(ir)
     except Exception:  # noqa: BLE001 - an IR the template cannot spell simply has no fast kernel
         return False
-    if key in _FAST_KERNELS:
+    fk = _FAST_KERNELS.get(key)
+    if fk is not None and getattr(fk.module, entry).signatures:
         return True
     d = kernel_cache_dir()
-    return d is not None and (d / f"resetfx_kernel_{key}.ok").exists()
+    return d is not None and (d / f"resetfx_kernel_{key}.{entry}.ok").exists()
+
+
+def mark_compiled(fk: FastKernel, entry: str) -> None:
+    """Record that ``entry`` of ``fk`` is compiled (numba has cached it beside the module)."""
+    try:
+        fk.path.with_name(f"{fk.path.stem}.{entry}.ok").touch()
+    except OSError:  # pragma: no cover - only a hint for fast_kernel_available
+        pass
 
 
 def fast_kernel(ir: ControllerIR, strict: bool = False) -> FastKernel | None:
     """The specialised kernel of ``ir``: rendered from the IR through ``templates/python/kernel.py.j2``,
-    written to :func:`kernel_cache_dir` under a name made of its content hash, imported with
-    importlib (so numba's ``cache=True`` stores the machine code beside it: a later process loads it
-    instead of compiling, about 1 s per IR saved) and kept for the process.
+    written to :func:`kernel_cache_dir` under a name made of its content hash (which covers the IR,
+    the template and the modules compiled into it), imported with importlib (so numba's
+    ``cache=True`` stores the machine code beside it: a later process loads it instead of compiling
+    it, a few seconds per IR) and kept for the process.
 
     Returns None (the caller falls back to the generic interpreter) when numba is missing, no cache
     folder is writable or the compile fails, with a :class:`RuntimeWarning`; ``strict=True``
@@ -358,7 +351,14 @@ def fast_kernel(ir: ControllerIR, strict: bool = False) -> FastKernel | None:
         if strict:
             raise RuntimeError("the specialised kernel needs numba")
         return None
-    src, key = _kernel_source(ir)
+    try:
+        src, key = _kernel_source(ir)
+    except Exception as exc:  # noqa: BLE001 - an IR the template cannot spell falls back
+        if strict:
+            raise
+        warnings.warn(f"specialised kernel for {ir.name} unavailable ({type(exc).__name__}: {exc}); "
+                      f"using the generic interpreter", RuntimeWarning, stacklevel=2)
+        return None
     hit = _FAST_KERNELS.get(key)
     if hit is not None:
         return hit
@@ -390,8 +390,7 @@ def fast_kernel(ir: ControllerIR, strict: bool = False) -> FastKernel | None:
                     raise
             if mod.IR_DIGEST != ir.digest() or mod.N_REGS != len(ir.registers):
                 raise RuntimeError(f"generated kernel {path} does not match IR {ir.digest()}")
-            fk = FastKernel(ir.digest(), key, path, mod, int(mod.step.address))
-            (d / f"{name}.ok").touch()
+            fk = FastKernel(ir.digest(), key, path, mod)
         except Exception as exc:  # noqa: BLE001 - graceful fallback is the contract
             if strict:
                 raise
@@ -431,8 +430,8 @@ def run_controller(ir: ControllerIR, e_raw, record_states: bool = False, regs: n
     probe_idx = np.array([ir.reg_index(p) for p in probes], dtype=np.int64)
     probe = np.zeros((n, probe_idx.shape[0]), dtype=np.int64)
     if fk is not None:
-        _run_fast(fk.address, regs, f.raw_input, f.output, e, out, f.state_idx, states, record_states, f.flag_idx,
-                  flags, ovf, probe_idx, probe)
+        fk.run(e, regs, out, record_states, states, flags, ovf, probe_idx, probe)
+        mark_compiled(fk, "run")
     else:
         _run_nb(regs, f.ops, f.coef, f.src, f.align, f.step_start, f.raw_input, f.output, e, out, f.state_idx,
                 states, record_states, f.flag_idx, flags, ovf, probe_idx, probe)

@@ -5,10 +5,12 @@ ticks, 2000 at 40 MHz / 20 kHz) of iteration ``k`` is:
 
 ====================  ==========================================================================
 tick 0                the encoder count is latched: ``count = Q((y(kT) + n_k) / resolution)``,
-                      ``Q`` = floor (an incremental encoder) or round; ``n_k`` measurement noise
+                      ``Q`` = floor (an incremental encoder) or round; ``n_k`` measurement noise;
+                      plus the persistent offset of encoder glitches (lost/extra edges)
 tick 0                ``e_k = ref_counts[k] - count`` (integers, as the FPGA holds them; int32)
-ticks 0 .. L          the controller IR's integer schedule runs (``emulate.controller_sample_nb``)
-tick L                the new DAC code (16-bit signed, saturating) is written
+ticks 0 .. L          the controller IR's integer schedule runs
+tick L                the new DAC code (16-bit signed, saturating) is written; a stuck DAC keeps
+                      putting out the previous code, a saturated actuator full scale
 [0, L) and [L, N)     the plant integrates exactly (ZOH, :class:`resetfx.plant.SplitZoh`) with
                       the previous code, then with the new one, plus the disturbance ``d_k``
 ====================  ==========================================================================
@@ -17,8 +19,9 @@ tick L                the new DAC code (16-bit signed, saturating) is written
 
 Signals (all deterministic functions of :attr:`Scenario.seed`, via ``numpy.random.Generator``):
 
-* reference: ``ref_counts[k] = round(r(kT) / resolution)`` for a sine ``r = A sin(2 pi f t + phase)``
-  or a step of height ``A`` (the FPGA's reference generator works in encoder counts);
+* reference: ``ref_counts[k] = round(r(kT) / resolution)`` for a sine ``r = A sin(2 pi f t + phase)``,
+  a step of height ``A`` or user samples ``Scenario.reference_m`` (the FPGA's reference generator
+  works in encoder counts);
 * measurement noise (paper Fig. ``Block diagram``, ``n``, added to the measured position): white,
   one independent value per loop period, ``uniform`` on ``[-level * A, level * A]`` (default: the
   paper gives noise as an amplitude) or ``gaussian`` with standard deviation ``level * A``;
@@ -35,25 +38,40 @@ Steady state (paper eq. ``new sensitivity``): statistics are taken over ``t >= t
 measurement window of ``max(measure_periods / f, measure_min_s)`` after it (default 3 periods and
 at least 0.25 s); ``Scenario.t_ss_s`` / ``duration_s`` override the rule.
 
-The whole loop runs in one numba kernel (no per-sample Python); :func:`run_batch` runs many
-configurations over both cores (``numba.prange`` over simulations, dynamic scheduling) and returns
-summary statistics (:data:`SUMMARY_FIELDS`), optionally the full traces.  The same kernel runs a
-float64 controller (:class:`FloatLoopController`, the arithmetic of
-:class:`resetfx.discretise.FloatController`) with the identical plant, encoder and DAC, for
-float-versus-fixed comparisons.
+Faults (:class:`Scenario.faults <resetfx.faults.Faults>`: encoder glitches, stuck DAC,
+saturated actuator) act inside the kernel; ``docs/faults.md`` gives what the controller does.
+
+The whole loop runs in compiled numba code (no per-sample Python), written once from the
+building blocks below (encoder latch, error, DAC output with its faults, plant step, statistics)
+in two kernels that are bit-identical:
+
+* the generic kernel (``_sim_one``): any controller, the IR through the flat-array interpreter
+  ``emulate.controller_sample_nb`` or a float64 controller (:class:`FloatLoopController`, the
+  arithmetic of :class:`resetfx.discretise.FloatController`) with the identical plant, encoder
+  and DAC, for float-versus-fixed comparisons; ``numba.prange`` over simulations;
+* the kernel specialised per IR (``sim`` of :func:`resetfx.emulate.fast_kernel`'s module, rendered
+  from ``templates/python/kernel.py.j2``): the same loop with the IR's schedule inlined
+  straight-line on local variables, 3-4 times faster and within 1.1x of a gcc -O2 build of the
+  same loop around the generated C (``benchmarks/bench_loop.py``); jobs spread over threads.
+
+:func:`run_batch` picks per controller (``fast``) and returns summary statistics
+(:data:`SUMMARY_FIELDS`), optionally the full traces.
 """
 from __future__ import annotations
 
 import functools
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Sequence, Union
 
 import numpy as np
 
+from . import emulate
 from .discretise import DiscreteController
 from .emulate import controller_sample_nb, flatten, initial_registers
 from .errors import SpecError
+from .faults import Faults, as_faults, check_reference
 from .ir import ControllerIR
 from .plant import ENCODER_RESOLUTION_M, ENCODER_ROUNDINGS, PlantSpec, SplitZoh
 
@@ -84,7 +102,7 @@ _F = {name: i for i, name in enumerate(SUMMARY_FIELDS)}
 N_SUMMARY = len(SUMMARY_FIELDS)
 
 NOISE_MODELS = ("gaussian", "uniform")
-REFERENCES = ("sine", "step", "zero")
+REFERENCES = ("sine", "step", "zero", "user")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -195,6 +213,14 @@ class Scenario:
     ``noise_level`` and ``disturbance_level`` are fractions of ``amplitude_m`` (0.01 = 1 %).
     ``noise_m`` (metres) overrides ``noise_level`` (the experiments' 100 nm).
     ``t_ss_s`` / ``duration_s`` override the steady-state rule (module docstring).
+
+    ``reference_m``: a user-supplied reference in metres, one value per loop sample (it sets
+    ``reference="user"``; the run is ``len(reference_m)`` samples unless ``duration_s`` is shorter).
+    NaN or infinite values are refused with :class:`SpecError` naming the element
+    (``scenario.reference_m[123]: not finite``).  Stored as a tuple (hashable, comparable).
+
+    ``faults``: a :class:`resetfx.faults.Faults` (encoder glitches, stuck DAC, saturated actuator),
+    injected inside the loop kernel; see :mod:`resetfx.faults` and ``docs/faults.md``.
     """
 
     reference: str = "sine"
@@ -214,10 +240,24 @@ class Scenario:
     t_ss_s: float | None = None
     duration_s: float | None = None
     step_time_s: float = 0.0
+    reference_m: tuple[float, ...] | None = field(default=None, repr=False)
+    faults: Faults | None = None
 
     def __post_init__(self):
         if self.reference not in REFERENCES:
             raise SpecError("scenario.reference", f"unknown reference {self.reference!r}", ", ".join(REFERENCES))
+        if self.reference_m is not None:
+            if self.reference not in ("sine", "user"):      # "sine" is the default: a given reference_m wins
+                raise SpecError("scenario.reference_m", f"given together with reference={self.reference!r}",
+                                "reference='user' (or left at its default) with reference_m")
+            arr = check_reference(self.reference_m, "scenario.reference_m")
+            object.__setattr__(self, "reference_m", tuple(arr.tolist()))
+            object.__setattr__(self, "reference", "user")
+        elif self.reference == "user":
+            raise SpecError("scenario.reference_m", "missing: reference='user' needs the reference samples",
+                            "a sequence of finite values in metres, one per loop sample")
+        f = as_faults(self.faults, "scenario.faults")
+        object.__setattr__(self, "faults", f if f else None)
         _nonneg("scenario.amplitude_m", self.amplitude_m)
         if self.reference == "sine":
             _pos("scenario.freq_hz", self.freq_hz)
@@ -252,10 +292,20 @@ class Scenario:
 
     @property
     def total_s(self) -> float:
+        """Run length in seconds (for a user reference without ``duration_s``: NaN, the length is
+        ``len(reference_m)`` samples, see :meth:`n_samples`)."""
         if self.duration_s is not None:
             return float(self.duration_s)
+        if self.reference == "user":
+            return math.nan
         per = 1.0 / self.freq_hz if self.reference == "sine" else 0.0
         return self.steady_state_s + max(self.measure_periods * per, self.measure_min_s)
+
+    def n_samples(self, rate_hz: float) -> int:
+        """Loop samples of the run at ``rate_hz``."""
+        if self.reference == "user" and self.duration_s is None:
+            return len(self.reference_m)
+        return int(round(self.total_s * rate_hz))
 
     @property
     def noise_amplitude_m(self) -> float:
@@ -314,7 +364,7 @@ def _bandlimited(seed_seq, n: int, fs: float, band, plant: PlantSpec, target_dev
 def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
     """Reference counts, measurement noise and disturbance of one scenario (vectorised numpy)."""
     fs = cfg.rate_hz
-    n = int(round(sc.total_s * fs))
+    n = sc.n_samples(fs)
     k_ss = int(math.ceil(sc.steady_state_s * fs - 1e-9))
     t = np.arange(n) / fs
     res = cfg.encoder_resolution_m
@@ -322,6 +372,19 @@ def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
         r_m = sc.amplitude_m * np.sin(2 * np.pi * sc.freq_hz * t + sc.phase_rad)
     elif sc.reference == "step":
         r_m = np.where(t >= sc.step_time_s, sc.amplitude_m, 0.0)
+    elif sc.reference == "user":
+        if n > len(sc.reference_m):
+            raise SpecError("scenario.duration_s", f"{sc.duration_s:g} s = {n} samples is longer than reference_m "
+                            f"({len(sc.reference_m)} samples)", f"<= {len(sc.reference_m) / fs:g} s")
+        if k_ss >= n:
+            raise SpecError("scenario.t_ss_s", f"steady state starts at sample {k_ss}, after the {n} samples of "
+                            "reference_m", "t_ss_s shorter than the reference")
+        r_m = np.asarray(sc.reference_m[:n], dtype=np.float64)
+        big = np.abs(r_m / res) >= 2.0 ** 31 - 1
+        if big.any():
+            k = int(np.argmax(big))
+            raise SpecError(f"scenario.reference_m[{k}]", f"{r_m[k]!r} m is outside the int32 range of "
+                            f"{res:g} m encoder counts", f"|value| < {(2.0 ** 31 - 1) * res:g} m")
     else:
         r_m = np.zeros(n)
     ref_counts = np.floor(r_m / res + 0.5).astype(np.int64)
@@ -477,17 +540,153 @@ def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
     return u, fired_n
 
 
+# -- building blocks of one loop period ---------------------------------------------------------
+# The closed loop is written once from these helpers: the generic kernel below (_sim_one, any
+# controller) and the kernels specialised per IR (templates/python/kernel.py.j2, which inline the
+# controller and call these same functions for everything else).  Keep their semantics here.
+
+#: Statistics accumulators of a run (float64 array indices).
+_A_MAX_E, _A_MAX_DAC, _A_MAX_ERR, _A_SUM_E2, _A_N_SS, _A_N_RES, _A_MAX_DAC_ALL, _A_N_SAT, _A_MAX_Y = range(9)
+N_ACC = 9
+
+
+@njit(cache=True)
+def _glitches_at(glitches, gp, k, enc_off):
+    """Encoder glitches taking effect at sample k (table sorted by sample): (next row, offset)."""
+    while gp < glitches.shape[0] and glitches[gp, 0] <= k:
+        enc_off += glitches[gp, 1]
+        gp += 1
+    return gp, enc_off
+
+
+@njit(cache=True)
+def _latch(x, cvec, dfeed, code_prev, in_per_code, dk, out_to_counts, noise_k, inv_res, enc_round, enc_off):
+    """Tick 0: plant output y = C x + D u_prev and the latched encoder count (int32 register, plus the
+    persistent offset of lost/extra edges).  Returns (y, count, y is finite)."""
+    y = dfeed * (code_prev * in_per_code + dk)
+    for i in range(x.shape[0]):
+        y += cvec[i] * x[i]
+    if not math.isfinite(y):
+        return y, np.int64(0), False
+    pc = y * out_to_counts + noise_k * inv_res
+    if enc_round == 1:
+        pc = pc + 0.5
+    pf = math.floor(pc)
+    if enc_off != 0:
+        pf = pf + enc_off
+    if pf > 2147483647:
+        pf = 2147483647.0
+    elif pf < -2147483648:
+        pf = -2147483648.0
+    return y, np.int64(pf), True
+
+
+@njit(cache=True)
+def _loop_error(ref_k, cnt, feedback):
+    """e_k = ref - count (the reference itself when the loop is open), as the FPGA's int32."""
+    e = ref_k - cnt if feedback == 1 else ref_k
+    if e > 2147483647:
+        e = 2147483647
+    elif e < -2147483648:
+        e = -2147483648
+    return e
+
+
+@njit(cache=True)
+def _dac_output(windows, wp, k, cmd, code_prev, dac_min, dac_max):
+    """The code the DAC puts out at tick L: the commanded one unless a DAC fault window (sorted,
+    non-overlapping) covers sample k.  Returns (next window, code)."""
+    while wp < windows.shape[0] and k >= windows[wp, 1]:
+        wp += 1
+    if wp < windows.shape[0] and k >= windows[wp, 0]:
+        m = windows[wp, 2]
+        if m == 0:
+            return wp, code_prev          # stuck: holds the previous output
+        if m == 1:
+            return wp, dac_max
+        return wp, dac_min
+    return wp, cmd
+
+
+@njit(cache=True)
+def _plant_step(x, xm, phi1, gam1, phi2, gam2, u1, u2):
+    """Exact split ZOH over one period: u1 on [0, L), u2 on [L, N)."""
+    n = x.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += phi1[i, j] * x[j]
+        xm[i] = acc + gam1[i] * u1
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += phi2[i, j] * xm[j]
+        x[i] = acc + gam2[i] * u2
+
+
+@njit(cache=True)
+def _stats_sample(st, k, k_ss, e, code, y, ref_k, out_to_m, res_m, fired, dac_min, dac_max):
+    ac = abs(code)
+    if ac > st[_A_MAX_DAC_ALL]:
+        st[_A_MAX_DAC_ALL] = ac
+    if k >= k_ss:
+        ae = abs(float(e))
+        if ae > st[_A_MAX_E]:
+            st[_A_MAX_E] = ae
+        st[_A_SUM_E2] += float(e) * float(e)
+        st[_A_N_SS] += 1.0
+        if ac > st[_A_MAX_DAC]:
+            st[_A_MAX_DAC] = ac
+        ym = y * out_to_m
+        er = abs(ref_k * res_m - ym)
+        if er > st[_A_MAX_ERR]:
+            st[_A_MAX_ERR] = er
+        if abs(ym) > st[_A_MAX_Y]:
+            st[_A_MAX_Y] = abs(ym)
+        st[_A_N_RES] += fired
+        if code >= dac_max or code <= dac_min:
+            st[_A_N_SAT] += 1.0
+
+
+@njit(cache=True)
+def _stats_finish(st, ovf, diverged, summ):
+    summ[0] = st[_A_MAX_E]
+    summ[1] = st[_A_MAX_DAC]
+    summ[2] = st[_A_MAX_ERR]
+    summ[3] = math.sqrt(st[_A_SUM_E2] / st[_A_N_SS]) if st[_A_N_SS] > 0 else 0.0
+    summ[4] = st[_A_N_RES]
+    tot = 0
+    for i in range(ovf.shape[0]):
+        tot += ovf[i]
+    summ[5] = tot
+    summ[6] = st[_A_MAX_DAC_ALL]
+    summ[7] = st[_A_N_SAT]
+    summ[8] = diverged
+    summ[9] = st[_A_MAX_Y]
+
+
+@njit(cache=True)
+def _record_sample(k, y, out_to_m, cnt, e, code, cmd, fired, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res):
+    tr_y[k] = y * out_to_m
+    tr_cnt[k] = cnt
+    tr_e[k] = e
+    tr_dac[k] = code
+    tr_cmd[k] = cmd
+    tr_res[k] = fired
+
+
 @njit(cache=True)
 def _sim_one(kind, regs, ops, coef, src, align, step_start, raw_idx, out_idx, flag_idx,
              fi, fc, fdac_round, err_min, err_max,
              phi1, gam1, phi2, gam2, cvec, dfeed, in_per_code, out_to_counts, out_to_m, inv_res, enc_round,
-             dac_min, dac_max, feedback, ref, noise_m, dist, k_ss, res_m,
-             record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ):
-    """One closed-loop simulation (module docstring for the timeline).  ``kind`` 0: fixed-point IR,
-    1: float64 controller."""
+             dac_min, dac_max, feedback, ref, noise_m, dist, k_ss, res_m, glitches, windows,
+             record, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res, summ):
+    """One closed-loop simulation (module docstring for the timeline) with any controller: ``kind``
+    0: fixed-point IR (generic interpreter), 1: float64 controller."""
     n = phi1.shape[0]
     x = np.zeros(n)
     xm = np.zeros(n)
+    st = np.zeros(N_ACC)
     res = np.zeros((ops.shape[0], 2), dtype=np.int64)
     ovf = np.zeros(ops.shape[0], dtype=np.int64)
     nb = fi[0]
@@ -499,52 +698,26 @@ def _sim_one(kind, regs, ops, coef, src, align, step_start, raw_idx, out_idx, fl
     code_prev = 0.0
     if kind == 0:
         code_prev = float(regs[out_idx])
-    max_e = 0.0
-    max_dac = 0.0
-    max_err = 0.0
-    max_y = 0.0
-    sum_e2 = 0.0
-    n_ss = 0
-    n_res = 0
-    n_sat = 0
-    max_dac_all = 0.0
     diverged = 0.0
-    i32_max = 2147483647
-    i32_min = -2147483648
-    N = ref.shape[0]
-    for k in range(N):
+    enc_off = 0
+    gp = 0
+    wp = 0
+    for k in range(ref.shape[0]):
         dk = dist[k]
-        # ---- tick 0: sample the plant output and latch the encoder
-        y = dfeed * (code_prev * in_per_code + dk)
-        for i in range(n):
-            y += cvec[i] * x[i]
-        if not math.isfinite(y):
+        # ---- tick 0: sample the plant output and latch the encoder; the error in counts
+        gp, enc_off = _glitches_at(glitches, gp, k, enc_off)
+        y, cnt, finite = _latch(x, cvec, dfeed, code_prev, in_per_code, dk, out_to_counts, noise_m[k], inv_res,
+                                enc_round, enc_off)
+        if not finite:
             diverged = 1.0
             break
-        pc = y * out_to_counts + noise_m[k] * inv_res
-        if enc_round == 1:
-            pc = pc + 0.5
-        pf = math.floor(pc)
-        if pf > i32_max:
-            pf = float(i32_max)
-        elif pf < i32_min:
-            pf = float(i32_min)
-        cnt = np.int64(pf)
-        # ---- error in counts (int32 like the FPGA register)
-        if feedback == 1:
-            e = ref[k] - cnt
-        else:
-            e = ref[k]
-        if e > i32_max:
-            e = i32_max
-        elif e < i32_min:
-            e = i32_min
+        e = _loop_error(ref[k], cnt, feedback)
         # ---- controller
         fired = 0
         if kind == 0:
             regs[raw_idx] = e
             controller_sample_nb(regs, res, ops, coef, src, align, step_start, ovf)
-            code = float(regs[out_idx])
+            cmd = float(regs[out_idx])
             for j in range(flag_idx.shape[0]):
                 fired += regs[flag_idx[j]]
         else:
@@ -562,61 +735,16 @@ def _sim_one(kind, regs, ops, coef, src, align, step_start, raw_idx, out_idx, fl
                 uf = dac_min
             elif not (uf == uf):
                 uf = 0.0
-            code = uf
+            cmd = uf
+        # ---- tick L: the DAC puts out the new code (unless a DAC fault holds or forces it)
+        wp, code = _dac_output(windows, wp, k, cmd, code_prev, dac_min, dac_max)
         # ---- plant: previous code on [0, L), new code on [L, N)
-        u1 = code_prev * in_per_code + dk
-        u2 = code * in_per_code + dk
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += phi1[i, j] * x[j]
-            xm[i] = acc + gam1[i] * u1
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += phi2[i, j] * xm[j]
-            x[i] = acc + gam2[i] * u2
-        # ---- statistics
-        ac = abs(code)
-        if ac > max_dac_all:
-            max_dac_all = ac
-        if k >= k_ss:
-            ae = abs(float(e))
-            if ae > max_e:
-                max_e = ae
-            sum_e2 += float(e) * float(e)
-            n_ss += 1
-            if ac > max_dac:
-                max_dac = ac
-            ym = y * out_to_m
-            er = abs(ref[k] * res_m - ym)
-            if er > max_err:
-                max_err = er
-            if abs(ym) > max_y:
-                max_y = abs(ym)
-            n_res += fired
-            if code >= dac_max or code <= dac_min:
-                n_sat += 1
+        _plant_step(x, xm, phi1, gam1, phi2, gam2, code_prev * in_per_code + dk, code * in_per_code + dk)
+        _stats_sample(st, k, k_ss, e, code, y, ref[k], out_to_m, res_m, fired, dac_min, dac_max)
         if record == 1:
-            tr_y[k] = y * out_to_m
-            tr_cnt[k] = cnt
-            tr_e[k] = e
-            tr_dac[k] = code
-            tr_res[k] = fired
+            _record_sample(k, y, out_to_m, cnt, e, code, cmd, fired, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res)
         code_prev = code
-    summ[0] = max_e
-    summ[1] = max_dac
-    summ[2] = max_err
-    summ[3] = math.sqrt(sum_e2 / n_ss) if n_ss > 0 else 0.0
-    summ[4] = n_res
-    tot = 0
-    for i in range(ovf.shape[0]):
-        tot += ovf[i]
-    summ[5] = tot
-    summ[6] = max_dac_all
-    summ[7] = n_sat
-    summ[8] = diverged
-    summ[9] = max_y
+    _stats_finish(st, ovf, diverged, summ)
 
 
 @njit(cache=True)
@@ -624,13 +752,13 @@ def _run_range(order, lo, hi, kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_a
                ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
                err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
                out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all, k_ss,
-               res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ):
+               res_m, gl_off, gl_all, win_off, win_all, record, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res, summ):
     for i in range(lo, hi):
         _run_job(order[i], kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, src_all, align_all,
                  ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
                  err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
                  out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all, k_ss,
-                 res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ)
+                 res_m, gl_off, gl_all, win_off, win_all, record, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res, summ)
 
 
 @njit(cache=True)
@@ -638,7 +766,7 @@ def _run_job(s, kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, 
              ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
              err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
              out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all, k_ss,
-             res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ):
+             res_m, gl_off, gl_all, win_off, win_all, record, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res, summ):
     c = cidx[s]
     regs = regs0_all[rg_off[c]:rg_off[c + 1]].copy()
     a, b = sig_off[s], sig_off[s + 1]
@@ -649,7 +777,8 @@ def _run_job(s, kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, 
              fi_all[fi_off[c]:fi_off[c + 1]], fc_all[fc_off[c]:fc_off[c + 1]], fdac_round[c], err_min[c], err_max[c],
              phi1_all[c], gam1_all[c], phi2_all[c], gam2_all[c], cvec, dfeed, in_per_code, out_to_counts, out_to_m,
              inv_res, enc_round, dac_min, dac_max, feedback[s], ref_all[a:b], noise_all[a:b], dist_all[a:b], k_ss[s],
-             res_m, record, tr_y[ta:tb], tr_cnt[ta:tb], tr_e[ta:tb], tr_dac[ta:tb], tr_res[ta:tb], summ[s])
+             res_m, gl_all[gl_off[s]:gl_off[s + 1]], win_all[win_off[s]:win_off[s + 1]], record, tr_y[ta:tb],
+             tr_cnt[ta:tb], tr_e[ta:tb], tr_dac[ta:tb], tr_cmd[ta:tb], tr_res[ta:tb], summ[s])
 
 
 @njit(parallel=True, cache=True)
@@ -657,13 +786,15 @@ def _run_parallel(order, kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, c
                   ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
                   err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
                   out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all,
-                  k_ss, res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ):
+                  k_ss, res_m, gl_off, gl_all, win_off, win_all, record, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res,
+                  summ):
     for i in prange(order.shape[0]):
         _run_job(order[i], kinds, cidx, op_off, cf_off, ss_off, rg_off, ops_all, coef_all, src_all, align_all,
                  ss_all, regs0_all, raw_idx, out_idx, fl_off, flag_all, fi_off, fi_all, fc_off, fc_all, fdac_round,
                  err_min, err_max, phi1_all, gam1_all, phi2_all, gam2_all, cvec, dfeed, in_per_code, out_to_counts,
                  out_to_m, inv_res, enc_round, dac_min, dac_max, feedback, sig_off, ref_all, noise_all, dist_all,
-                 k_ss, res_m, record, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ)
+                 k_ss, res_m, gl_off, gl_all, win_off, win_all, record, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res,
+                 summ)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -690,11 +821,12 @@ class Trace:
     position_m: np.ndarray      # y(kT) in metres (before noise)
     counts: np.ndarray          # latched encoder count
     error_counts: np.ndarray    # e_k = ref - count
-    dac: np.ndarray             # code written at tick L of period k (int for fixed point)
+    dac: np.ndarray             # code the DAC put out at tick L of period k (int for fixed point)
     resets: np.ndarray          # resets fired in period k
     noise_m: np.ndarray
     dist_in: np.ndarray
     k_ss: int
+    dac_command: np.ndarray | None = None   # code the controller wrote (== dac unless a DAC fault)
 
 
 @dataclass
@@ -794,17 +926,49 @@ def _controller_arrays(ctrls, cfg: LoopConfig):
     return arrays
 
 
-def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool = False, parallel: bool = True,
-              signals: Sequence[Signals] | None = None) -> BatchResult:
-    """Run many closed-loop simulations in one compiled call (``prange`` over jobs when ``parallel``).
+#: ``run_batch(fast="auto")`` compiles the specialised kernel of an IR (about 2-3 s, once per
+#: machine: it is cached on disk) when one batch simulates at least this many samples with it
+#: (about 0.2 s of generic kernel time); an IR whose kernel is already compiled in this process or
+#: cached on disk always uses it.  Call :func:`resetfx.emulate.fast_kernel` to compile ahead.
+FAST_MIN_SAMPLES = 1_000_000
+#: Environment variable overriding ``fast``: ``0``/``off`` generic kernel only, ``1``/``on``
+#: specialised kernels always (compiling as needed).
+FAST_ENV = "RESETFX_FAST_KERNEL"
 
-    Results do not depend on ``parallel`` or on the order of ``jobs``: every job is a deterministic
-    function of its controller, scenario (seed) and ``cfg``.  ``signals`` lets a caller supply the
-    reference/noise/disturbance arrays instead of :func:`make_signals`.
+
+def _fast_mode(fast) -> str:
+    env = os.environ.get(FAST_ENV, "").strip().lower()
+    if env in ("0", "false", "no", "off"):
+        return "off"
+    if env in ("1", "true", "yes", "on"):
+        return "on"
+    if fast is True:
+        return "on"
+    if fast is False:
+        return "off"
+    if fast == "auto":
+        return "auto"
+    raise SpecError("fast", f"unknown value {fast!r}", "True, False, 'auto'")
+
+
+def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool = False, parallel: bool = True,
+              signals: Sequence[Signals] | None = None, fast: bool | str = "auto") -> BatchResult:
+    """Run many closed-loop simulations in compiled code, over all cores when ``parallel``.
+
+    Fixed-point controllers run in the kernel specialised for their IR (the closed loop with the
+    controller's schedule inlined, :func:`resetfx.emulate.fast_kernel`; jobs spread over threads)
+    when ``fast`` is True, or with ``"auto"`` when it is already compiled or the batch is long
+    enough to pay for compiling it (:data:`FAST_MIN_SAMPLES`); every other job runs in the generic
+    kernel (``prange`` over jobs).  Both kernels are bit-identical.
+
+    Results do not depend on ``parallel``, ``fast`` or the order of ``jobs``: every job is a
+    deterministic function of its controller, scenario (seed, faults) and ``cfg``.  ``signals``
+    lets a caller supply the reference/noise/disturbance arrays instead of :func:`make_signals`.
     """
     import time
     if not isinstance(cfg, LoopConfig):
         raise SpecError("loop", f"expected a LoopConfig, got {type(cfg).__name__}", "a LoopConfig")
+    mode = _fast_mode(fast)
     jobs = tuple(jobs)
     if not jobs:
         return BatchResult(jobs, np.zeros((0, N_SUMMARY)), [] if record else None)
@@ -824,6 +988,17 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     elif len(signals) != len(jobs):
         raise SpecError("signals", f"{len(signals)} signal sets for {len(jobs)} jobs", "one per job")
     lens = np.array([s.ref_counts.shape[0] for s in signals], dtype=np.int64)
+    # fault tables, one pair per job
+    gl_l, win_l = [], []
+    for j, s in zip(jobs, signals):
+        f = j.scenario.faults if isinstance(j.scenario, Scenario) else None
+        g, w = f.kernel_tables(s.ref_counts.shape[0]) if f else (np.zeros((0, 2), np.int64), np.zeros((0, 3), np.int64))
+        gl_l.append(g)
+        win_l.append(w)
+    gl_off = np.concatenate([[0], np.cumsum([g.shape[0] for g in gl_l])]).astype(np.int64)
+    win_off = np.concatenate([[0], np.cumsum([w.shape[0] for w in win_l])]).astype(np.int64)
+    gl_all = np.ascontiguousarray(np.concatenate(gl_l).astype(np.int64).reshape(-1, 2))
+    win_all = np.ascontiguousarray(np.concatenate(win_l).astype(np.int64).reshape(-1, 3))
     sig_off = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
     ref_all = np.concatenate([s.ref_counts for s in signals]).astype(np.int64)
     noise_all = np.concatenate([s.noise_m for s in signals]).astype(np.float64)
@@ -833,32 +1008,77 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     total = int(sig_off[-1])
     tn = total if record else 0
     tr_y, tr_cnt, tr_e = np.zeros(tn), np.zeros(tn, dtype=np.int64), np.zeros(tn, dtype=np.int64)
-    tr_dac, tr_res = np.zeros(tn), np.zeros(tn, dtype=np.int64)
+    tr_dac, tr_cmd, tr_res = np.zeros(tn), np.zeros(tn), np.zeros(tn, dtype=np.int64)
     summ = np.zeros((len(jobs), N_SUMMARY))
     plant = cfg.plant
     res_m = cfg.encoder_resolution_m
     out_m = plant.metres_per_output()
     out_to_counts = plant.output_to_counts(res_m)
+    in_per_code = plant.input_per_code(cfg.dac_lsb_v)
+    enc_round = 1 if cfg.encoder_rounding == "round" else 0
     cidx_arr = np.array(cidx, dtype=np.int64)
     order = np.argsort(-lens, kind="stable").astype(np.int64)     # longest first: good load balance
-    common = (arr["kinds"], cidx_arr, arr["op_off"], arr["cf_off"], arr["ss_off"], arr["rg_off"], arr["ops_all"],
-              arr["coef_all"], arr["src_all"], arr["align_all"], arr["ss_all"], arr["regs0_all"], arr["raw_idx"],
-              arr["out_idx"], arr["fl_off"], arr["flag_all"], arr["fi_off"], arr["fi_all"], arr["fc_off"],
-              arr["fc_all"], arr["fdac_round"], arr["err_min"], arr["err_max"], arr["phi1_all"], arr["gam1_all"],
-              arr["phi2_all"], arr["gam2_all"], arr["cvec"], arr["dfeed"], plant.input_per_code(cfg.dac_lsb_v),
-              out_to_counts, out_m, 1.0 / res_m, 1 if cfg.encoder_rounding == "round" else 0,
-              float(cfg.dac_min), float(cfg.dac_max), feedback, sig_off, ref_all, noise_all, dist_all, k_ss, res_m,
-              1 if record else 0, tr_y, tr_cnt, tr_e, tr_dac, tr_res, summ)
+
+    # which IR controllers run in their specialised kernel
+    kernels: dict[int, emulate.FastKernel] = {}
+    if mode != "off":
+        per_ctrl = np.bincount(cidx_arr, weights=lens, minlength=len(ctrls))
+        for ci, c in enumerate(ctrls):
+            if isinstance(c, ControllerIR) and (mode == "on" or per_ctrl[ci] >= FAST_MIN_SAMPLES
+                                                or emulate.fast_kernel_available(c, "sim")):
+                fk = emulate.fast_kernel(c)
+                if fk is not None:
+                    kernels[ci] = fk
+    is_fast = np.array([cidx[s] in kernels for s in range(len(jobs))], dtype=bool)
+    order_g = order[~is_fast[order]]
+    order_f = order[is_fast[order]]
+
     t0 = time.perf_counter()
-    if parallel and len(jobs) > 1:
-        old = numba.get_parallel_chunksize()
-        numba.set_parallel_chunksize(1)
-        try:
-            _run_parallel(order, *common)
-        finally:
-            numba.set_parallel_chunksize(old)
-    else:
-        _run_range(order, 0, len(jobs), *common)
+    if order_g.shape[0]:
+        common = (arr["kinds"], cidx_arr, arr["op_off"], arr["cf_off"], arr["ss_off"], arr["rg_off"], arr["ops_all"],
+                  arr["coef_all"], arr["src_all"], arr["align_all"], arr["ss_all"], arr["regs0_all"], arr["raw_idx"],
+                  arr["out_idx"], arr["fl_off"], arr["flag_all"], arr["fi_off"], arr["fi_all"], arr["fc_off"],
+                  arr["fc_all"], arr["fdac_round"], arr["err_min"], arr["err_max"], arr["phi1_all"], arr["gam1_all"],
+                  arr["phi2_all"], arr["gam2_all"], arr["cvec"], arr["dfeed"], in_per_code, out_to_counts, out_m,
+                  1.0 / res_m, enc_round, float(cfg.dac_min), float(cfg.dac_max), feedback, sig_off, ref_all,
+                  noise_all, dist_all, k_ss, res_m, gl_off, gl_all, win_off, win_all, 1 if record else 0,
+                  tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res, summ)
+        if parallel and order_g.shape[0] > 1:
+            old = numba.get_parallel_chunksize()
+            numba.set_parallel_chunksize(1)
+            try:
+                _run_parallel(order_g, *common)
+            finally:
+                numba.set_parallel_chunksize(old)
+        else:
+            _run_range(order_g, 0, order_g.shape[0], *common)
+    if order_f.shape[0]:
+        rg_off, regs0 = arr["rg_off"], arr["regs0_all"]
+        inv_res, dmin, dmax, rec = 1.0 / res_m, float(cfg.dac_min), float(cfg.dac_max), 1 if record else 0
+
+        def one(s):
+            c = cidx[s]
+            a, b = sig_off[s], sig_off[s + 1]
+            ta, tb = (a, b) if record else (0, 0)
+            kernels[c].sim(regs0[rg_off[c]:rg_off[c + 1]].copy(), arr["phi1_all"][c], arr["gam1_all"][c],
+                           arr["phi2_all"][c], arr["gam2_all"][c], arr["cvec"], arr["dfeed"], in_per_code,
+                           out_to_counts, out_m, inv_res, enc_round, dmin, dmax, feedback[s], ref_all[a:b],
+                           noise_all[a:b], dist_all[a:b], k_ss[s], res_m, gl_all[gl_off[s]:gl_off[s + 1]],
+                           win_all[win_off[s]:win_off[s + 1]], rec, tr_y[ta:tb], tr_cnt[ta:tb], tr_e[ta:tb],
+                           tr_dac[ta:tb], tr_cmd[ta:tb], tr_res[ta:tb], summ[s])
+
+        n_threads = numba.get_num_threads() if parallel else 1
+        if n_threads > 1 and order_f.shape[0] > 1:
+            # the kernels release the GIL: one Python thread per core, jobs longest first
+            from concurrent.futures import ThreadPoolExecutor
+            with ThreadPoolExecutor(max_workers=min(n_threads, order_f.shape[0])) as pool:
+                for _ in pool.map(one, order_f.tolist()):
+                    pass
+        else:
+            for s in order_f.tolist():
+                one(s)
+        for fk in kernels.values():
+            emulate.mark_compiled(fk, "sim")
     wall = time.perf_counter() - t0
     traces = None
     if record:
@@ -866,11 +1086,11 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
         fs = cfg.rate_hz
         for i, s in enumerate(signals):
             a, b = sig_off[i], sig_off[i + 1]
-            dac = tr_dac[a:b].copy()
+            dac, cmd = tr_dac[a:b].copy(), tr_cmd[a:b].copy()
             if isinstance(ctrls[cidx[i]], ControllerIR) or ctrls[cidx[i]].dac_rounding == "half_up":
-                dac = dac.astype(np.int64)
+                dac, cmd = dac.astype(np.int64), cmd.astype(np.int64)
             traces.append(Trace(np.arange(b - a) / fs, s.ref_counts, tr_y[a:b].copy(), tr_cnt[a:b].copy(),
-                                tr_e[a:b].copy(), dac, tr_res[a:b].copy(), s.noise_m, s.dist_in, s.k_ss))
+                                tr_e[a:b].copy(), dac, tr_res[a:b].copy(), s.noise_m, s.dist_in, s.k_ss, cmd))
     return BatchResult(jobs, summ, traces, wall, total)
 
 
@@ -882,10 +1102,23 @@ class LoopResult:
 
 
 def simulate(controller: Controllerish, cfg: LoopConfig = LoopConfig(), scenario: Scenario = Scenario(),
-             record: bool = False, feedback: bool = True) -> LoopResult:
-    """One closed-loop simulation (single thread).  See :func:`run_batch` for many."""
-    br = run_batch([Job(controller, scenario, feedback)], cfg, record=record, parallel=False)
+             record: bool = False, feedback: bool = True, fast: bool | str = "auto") -> LoopResult:
+    """One closed-loop simulation (single thread).  See :func:`run_batch` for many (and ``fast``)."""
+    br = run_batch([Job(controller, scenario, feedback)], cfg, record=record, parallel=False, fast=fast)
     return LoopResult(br.row(0), br.traces[0] if record else None, scenario)
+
+
+def prepare_fast_kernels(controllers: Sequence[ControllerIR], cfg: LoopConfig = LoopConfig()) -> int:
+    """Compile (or load from the on-disk cache) the specialised closed-loop kernels of
+    ``controllers`` ahead of time, so that later :func:`run_batch` calls use them whatever their
+    size (``fast="auto"``) and no compile lands inside a timed run.  Returns how many are ready."""
+    n = 0
+    for c in controllers:
+        if isinstance(c, ControllerIR):
+            sc = Scenario(reference="zero", duration_s=2.0 / cfg.rate_hz, t_ss_s=0.0)
+            run_batch([Job(c, sc)], cfg, parallel=False, fast=True)
+            n += int(emulate.fast_kernel_available(c, "sim"))
+    return n
 
 
 def discrete_loop_gain(controller_dc: DiscreteController, cfg: LoopConfig, freq_hz, latency_ticks: int) -> np.ndarray:

@@ -14,8 +14,13 @@ The generated module defines
   registers into locals, runs the schedule straight-line (each step evaluates every op into
   temporaries from the values at the step's start, then commits them: the IR's parallel
   assignment), writes the registers back and counts overflow events per op in ``ovf``;
-* ``step``: the same as a C-callable numba ``cfunc`` ``void(int64 *regs, int64 *ovf)``, whose
-  address :mod:`resetfx.emulate` and :mod:`resetfx.loop` call from their compiled loops.
+* ``run(...)``: the controller over a sequence of error counts with the registers held in locals
+  across samples (what :func:`resetfx.emulate.run_controller` calls with ``fast=True``);
+* ``sim(...)``: one closed-loop simulation with the controller inlined, built from the loop's
+  building blocks in :mod:`resetfx.loop` (encoder latch, faults, DAC, plant, statistics), the same
+  calls in the same order as the generic ``resetfx.loop._sim_one``.
+
+The straight-line controller is one Jinja macro rendered into the three functions.
 
 The arithmetic is *imported*, never re-derived: every node calls ``shift_round`` and ``fit``, the
 numba compilations of :func:`resetfx.fixedpoint.shift_round` and :func:`resetfx.fixedpoint.fit`
@@ -24,6 +29,10 @@ shift, rounding mode and limits written as literals, LLVM folds their branches a
 inlining.
 """
 from __future__ import annotations
+
+import hashlib
+from functools import lru_cache
+from pathlib import Path
 
 from ..errors import FormatError
 from ..ir import ControllerIR, Node, ResetTest
@@ -46,6 +55,22 @@ def int_literal(value: int) -> str:
     if not (-(1 << 63) <= value < (1 << 63)):
         raise FormatError(f"integer literal {value} does not fit int64")
     return repr(value)
+
+
+#: Modules whose compiled code ends up inside a generated kernel (numba inlines them): their
+#: content is part of the generated source, so editing them gives new kernels, never stale ones
+#: loaded from numba's cache (which does not track callees).
+_DEPENDENCIES = ("fixedpoint.py", "emulate.py", "loop.py", "plant.py")
+
+
+@lru_cache(maxsize=1)
+def dependency_fingerprint() -> str:
+    pkg = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for name in _DEPENDENCIES:
+        h.update(name.encode())
+        h.update((pkg / name).read_bytes())
+    return ", ".join(_DEPENDENCIES) + " @ " + h.hexdigest()[:16]
 
 
 def kernel_context(ir: ControllerIR) -> dict:
@@ -96,6 +121,9 @@ def kernel_context(ir: ControllerIR) -> dict:
         "n_ops": op_index,
         "registers": registers,
         "written": [registers[i] for i in written],
+        "flags": [registers[ir.reg_index(b.flag)] for b in ir.blocks if b.is_reset],
+        "states": [registers[ir.reg_index(r.name)] for r in ir.state_registers],
+        "deps": dependency_fingerprint(),
         "steps": steps,
         "raw_input": ir.reg_index(ir.raw_input),
         "output": ir.reg_index(ir.output),
