@@ -343,3 +343,23 @@ def test_validation_names_the_field(make, field):
     with pytest.raises(SpecError) as ei:
         make()
     assert ei.value.field == field
+
+
+def test_noise_entry_point_is_configurable():
+    """Sensor noise reaches the controller directly (many more resets); actuator noise only through
+    the plant; both are seeded and reproducible."""
+    from resetfx import discretise, model, quantise
+    from resetfx.loop import LoopConfig, Scenario, simulate
+    ir = quantise.build_ir(discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20000))
+    runs = {}
+    for at in ("sensor", "plant_input"):
+        sc = Scenario(freq_hz=5.0, noise_level=0.03, noise_at=at, seed=3)
+        a = simulate(ir, LoopConfig(), sc, record=True)
+        b = simulate(ir, LoopConfig(), sc, record=True)
+        assert a.summary == b.summary
+        runs[at] = a
+    assert np.all(runs["sensor"].trace.noise_m != 0) and np.all(runs["plant_input"].trace.noise_m == 0)
+    assert np.any(runs["plant_input"].trace.dist_in != 0)
+    assert runs["sensor"].summary["resets"] > 1.5 * runs["plant_input"].summary["resets"]
+    with pytest.raises(SpecError, match="scenario.noise_at"):
+        Scenario(noise_at="dac")

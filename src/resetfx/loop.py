@@ -102,6 +102,11 @@ _F = {name: i for i, name in enumerate(SUMMARY_FIELDS)}
 N_SUMMARY = len(SUMMARY_FIELDS)
 
 NOISE_MODELS = ("gaussian", "uniform")
+#: where the white noise enters: at the sensor (added to the measured position before the encoder
+#: latch, the paper's ``n``) or at the plant input (actuator noise, summed with the disturbance; its
+#: amplitude in plant-input units is the metres amplitude divided by the plant's DC gain, so that
+#: ``noise_level`` means the same static position deviation at either point).
+NOISE_ENTRY_POINTS = ("sensor", "plant_input")
 REFERENCES = ("sine", "step", "zero", "user")
 
 
@@ -230,6 +235,7 @@ class Scenario:
     noise_level: float = 0.0
     noise_m: float | None = None
     noise_model: str = "uniform"
+    noise_at: str = "sensor"
     disturbance_level: float = 0.0
     disturbance_band_hz: tuple[float, float] = (0.5, 30.0)
     seed: int = 0
@@ -262,6 +268,8 @@ class Scenario:
         if self.reference == "sine":
             _pos("scenario.freq_hz", self.freq_hz)
         _nonneg("scenario.noise_level", self.noise_level)
+        if self.noise_at not in NOISE_ENTRY_POINTS:
+            raise SpecError("scenario.noise_at", f"unknown noise entry point {self.noise_at!r}", ", ".join(NOISE_ENTRY_POINTS))
         if self.noise_m is not None:
             _nonneg("scenario.noise_m", self.noise_m)
         if self.noise_model not in NOISE_MODELS:
@@ -399,6 +407,12 @@ def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
     else:
         noise = np.zeros(n)
     dist = _bandlimited(ss_dist, n, fs, sc.disturbance_band_hz, cfg.plant, sc.disturbance_level * sc.amplitude_m)
+    if sc.noise_at == "plant_input" and a > 0.0:
+        m_per_input = abs(cfg.plant.dc_gain()) * cfg.plant.metres_per_output()
+        if not (math.isfinite(m_per_input) and m_per_input > 0):
+            raise SpecError("scenario.noise_at", "plant-input noise needs a plant with a finite, non-zero DC gain", "sensor")
+        dist = dist + noise / m_per_input
+        noise = np.zeros(n)
     return Signals(ref_counts, noise, dist, k_ss)
 
 
