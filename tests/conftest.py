@@ -1,8 +1,8 @@
 """Shared test configuration.
 
 Tests that need external tools (gcc, Verilator, Yosys, Chromium) are marked ``tools``.  Where the
-tools are missing they skip locally; under ``RESETFX_REQUIRE_TOOLS=1`` (set by ``.ci/run``) a skip
-of such a test is turned into a failure, so CI cannot pass by silently skipping the proofs.
+tools are missing they skip locally; under ``RESETFX_REQUIRE_TOOLS=1`` (set by ``.ci/run``) *every*
+skip is turned into a failure (whatever its marker), so CI cannot pass by silently skipping a proof.
 """
 import os
 import sys
@@ -17,6 +17,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))  # source c
 def pytest_runtest_makereport(item, call):
     outcome = yield
     rep = outcome.get_result()
-    if os.environ.get("RESETFX_REQUIRE_TOOLS") == "1" and rep.skipped and item.get_closest_marker("tools"):
+    if os.environ.get("RESETFX_REQUIRE_TOOLS") == "1" and rep.skipped:
         rep.outcome = "failed"
-        rep.longrepr = f"tools test skipped under RESETFX_REQUIRE_TOOLS=1: {rep.longrepr}"
+        rep.longrepr = f"test skipped under RESETFX_REQUIRE_TOOLS=1 (CI must have every tool): {rep.longrepr}"

@@ -375,13 +375,11 @@ def test_fuzz_cli_run_summary_and_output_folder_rules(tmp_path, capsys):
 
 
 def test_fuzz_subcommand_is_registered_in_the_cli(tmp_path):
-    """`resetfx fuzz` must exist once the lead registers fuzz.setup_cli in cli_commands.py."""
+    """`resetfx fuzz` is a registered subcommand and runs."""
     from resetfx import cli
     from resetfx import cli_commands  # noqa: F401
     names = [n for n, _, _ in cli._EXTRA_COMMANDS]
-    if "fuzz" not in names:
-        pytest.skip("fuzz.setup_cli is not registered in resetfx/cli_commands.py yet "
-                    "(add: cli.register('fuzz', '...')(fuzz.setup_cli))")
+    assert "fuzz" in names
     if not HAVE_GCC:
         pytest.skip("gcc not installed")
     assert cli.main(["fuzz", "--designs", "1", "--samples", "1000", "-o", str(tmp_path / "f"), "-q"]) == 0

@@ -28,20 +28,15 @@ from .quantise import POLICIES, WordLengthPolicy
 # ---------------------------------------------------------------------------------------------
 
 _IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,47}$")
-#: words reserved in C99, Verilog-2001/SystemVerilog or VHDL that a spec name must not take
-RESERVED = frozenset("""
-auto break case char const continue default do double else enum extern float for goto if inline int long
-register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while
-_Bool _Complex _Imaginary always and assign begin buf bufif0 bufif1 casex casez cmos deassign defparam disable
-edge end endcase endfunction endmodule endprimitive endspecify endtable endtask event force forever fork function
-highz0 highz1 ifnone initial inout input integer join large macromodule medium module nand negedge nmos nor not
-notif0 notif1 or output parameter pmos posedge primitive pull0 pull1 pulldown pullup rcmos real realtime reg
-release repeat rnmos rpmos rtran rtranif0 rtranif1 scalared small specify specparam strong0 strong1 supply0
-supply1 table task time tran tranif0 tranif1 tri tri0 tri1 triand trior trireg vectored wait wand weak0 weak1 wire
-wor xnor xor generate endgenerate genvar localparam logic bit byte shortint longint int unsigned signed
-clk rst strobe valid error_counts dac_code main state entity architecture process signal variable
-start busy stage unused_bits
-""".split())
+#: VHDL words (a VHDL back-end may follow; VHDL is case-insensitive).  The C and Verilog reserved
+#: words and the generated module's own port and net names come from the back-ends themselves.
+VHDL_RESERVED = frozenset("entity architecture process signal variable begin end is port map library use".split())
+
+
+def _reserved() -> frozenset:
+    from .codegen.c_lang import C_KEYWORDS
+    from .codegen.verilog_lang import RESERVED_NAMES, VERILOG_KEYWORDS
+    return frozenset(w.lower() for w in C_KEYWORDS | VERILOG_KEYWORDS | RESERVED_NAMES | VHDL_RESERVED)
 
 
 def check_identifier(value: Any, field_name: str) -> str:
@@ -49,8 +44,13 @@ def check_identifier(value: Any, field_name: str) -> str:
     if not isinstance(value, str) or not _IDENT.match(value):
         raise SpecError(field_name, f"{value!r} is not a valid identifier",
                         "a letter followed by letters, digits or _ (at most 48 characters)")
-    if value.lower() in RESERVED or keyword.iskeyword(value) or value.startswith("__"):
+    if value.lower() in _reserved() or keyword.iskeyword(value) or value.startswith("__"):
         raise SpecError(field_name, f"{value!r} is a reserved word in C, Verilog or VHDL", "another name")
+    from .codegen.verilog_lang import _INTERNAL
+    # register names are <name>_<suffix>: they must not look like the Verilog datapath's own nets
+    if _INTERNAL.match(value + "_"):
+        raise SpecError(field_name, f"{value!r} looks like an internal net of the generated Verilog (n<k>_<k>_...)",
+                        "another name")
     return value
 
 
@@ -327,9 +327,6 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         for bname, bt in blocks_t.items():
             where = f"controller.blocks.{bname}"
             check_identifier(bname, where)
-            if re.match(r"n\d+_\d+(_|$)", bname):
-                raise SpecError(where, f"{bname!r} looks like an internal net of the generated Verilog (n<k>_<k>_...)",
-                                "another name")
             if not isinstance(bt, dict):
                 raise SpecTypeError(where, "a table", bt)
             kind = _str(bt, "kind", where, None, tuple(BLOCK_KINDS))
