@@ -208,8 +208,8 @@ def compare(dc: DiscreteController, ir: ControllerIR, signals: dict[str, np.ndar
     return ComparisonReport(ir.meta_dict().get("policy", ""), out, blocks, sat, ovf_total)
 
 
-def plot_block_responses(dc: DiscreteController, ir: ControllerIR, path) -> None:
-    """Bode magnitude/phase of every float vs quantised block (PNG)."""
+def plot_block_responses(dc: DiscreteController, ir: ControllerIR, out, name: str = "block_responses.png") -> None:
+    """Bode magnitude/phase of every float vs quantised block (PNG written atomically into ``out``)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -230,7 +230,7 @@ def plot_block_responses(dc: DiscreteController, ir: ControllerIR, path) -> None
     a1.legend(fontsize=7, ncol=2)
     a1.set_title(f"float vs quantised blocks ({ir.meta_dict().get('policy', '')})")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    out.savefig(fig, name)
     plt.close(fig)
 
 
@@ -293,7 +293,7 @@ def choose_policy(dc: DiscreteController, budget_counts: float = 1.0, base: Word
                       f"relax fixed_point.error_budget_counts")
 
 
-def plot_sweep(rows: list[SweepRow], path, budget_counts: float | None = None) -> None:
+def plot_sweep(rows: list[SweepRow], out, name: str = "wordlength_sweep.png", budget_counts: float | None = None) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -308,7 +308,7 @@ def plot_sweep(rows: list[SweepRow], path, budget_counts: float | None = None) -
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    out.savefig(fig, name)
     plt.close(fig)
 
 

@@ -42,6 +42,7 @@ import numpy as np
 from . import analysis, discretise, loop, model, quantise
 from .errors import SpecError
 from .ir import ControllerIR
+from .progress import Progress
 from .loop import Job, LoopConfig, Scenario
 
 PAPER_SEQUENCES = (1, 2, 3, 4)
@@ -140,33 +141,11 @@ class PaperSetup:
 # Running many jobs with progress
 # ---------------------------------------------------------------------------------------------
 
-class Progress:
-    """A one-line counter on stderr (``quiet`` silences it)."""
-
-    def __init__(self, total: int, label: str, quiet: bool = False, stream=None):
-        self.total, self.label, self.quiet = int(total), label, quiet
-        self.stream = stream if stream is not None else sys.stderr
-        self.done = 0
-        self.t0 = time.perf_counter()
-
-    def update(self, n: int):
-        self.done += n
-        if self.quiet:
-            return
-        frac = self.done / max(self.total, 1)
-        bar = "#" * int(24 * frac)
-        self.stream.write(f"\r[{self.label}] {bar:<24} {self.done}/{self.total} simulations "
-                          f"{time.perf_counter() - self.t0:6.1f} s")
-        if self.done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: bool = False, record: bool = False,
              parallel: bool = True, chunks: int = 8) -> loop.BatchResult:
     """:func:`resetfx.loop.run_batch` in a few chunks, to show progress; results identical."""
     jobs = list(jobs)
-    prog = Progress(len(jobs), label, quiet)
+    prog = Progress(label, len(jobs), quiet)
     if not jobs:
         return loop.run_batch(jobs, cfg, record, parallel)
     n_chunks = max(1, min(int(chunks), len(jobs) // 4 or 1))
@@ -184,7 +163,8 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
                 traces[i] = br.traces[k]
         wall += br.wall_s
         samples += br.samples
-        prog.update(len(p))
+        prog.step("simulations", len(p))
+    prog.done()
     return loop.BatchResult(tuple(jobs), summary, traces, wall, samples)
 
 

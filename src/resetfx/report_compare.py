@@ -25,7 +25,7 @@ def run_compare(spec: Spec, out: OutputDir, quiet: bool = False, design=None) ->
     prog.step("policy chosen")
     dc, ir = design.dc, design.ir
     rep = cmp.compare(dc, ir, dac_lsb_v=spec.loop.dac_lsb_v)
-    cmp.plot_block_responses(dc, ir, out.path / "block_responses.png")
+    cmp.plot_block_responses(dc, ir, out)
     prog.step("compared")
     rows = design.sweep or tuple(cmp.wordlength_sweep(dc, range(16, 49, 4), spec.fixed_point.policy))
     buf = io.StringIO()
@@ -34,7 +34,7 @@ def run_compare(spec: Spec, out: OutputDir, quiet: bool = False, design=None) ->
     for r in rows:
         w.writerow([r.word_bits, r.total_bits, f"{r.max_dev_counts:.6g}", f"{r.rms_dev_counts:.6g}", r.reset_instants_differing, r.error])
     out.write_text("wordlength_sweep.csv", buf.getvalue())
-    cmp.plot_sweep(list(rows), out.path / "wordlength_sweep.png", spec.fixed_point.error_budget_counts)
+    cmp.plot_sweep(list(rows), out, budget_counts=spec.fixed_point.error_budget_counts)
     prog.step("word-length sweep")
     # fixed-point HOSIDF of the whole controller against the analytic one
     lines = []
