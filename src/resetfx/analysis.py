@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg, optimize
 
-from .errors import SpecError
+from .errors import SpecError, check_positive as _check_positive
 from .model import (
     SEQUENCES,
     Controller,
@@ -115,14 +115,6 @@ def _check_reset(reset, field_name: str = "reset") -> ResetElement:
     return reset
 
 
-def _check_positive(field_name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SpecError(field_name, f"must be a number, got {value!r}", "a positive number") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise SpecError(field_name, f"must be positive and finite, got {value!r}", "> 0")
-    return v
 
 
 def _return_like(values: np.ndarray, omega_rad_s):

@@ -28,6 +28,19 @@ class SpecError(ResetfxError, ValueError):
         super().__init__(text)
 
 
+def check_positive(field: str, value) -> float:
+    """``value`` as a positive finite float, or a :class:`SpecError` naming ``field`` (the one check
+    every stage uses for frequencies, resolutions and periods)."""
+    import math
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise SpecError(field, f"must be a number, got {value!r}", "a positive number") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise SpecError(field, f"must be positive and finite, got {value!r}", "> 0")
+    return v
+
+
 class SpecTypeError(ResetfxError, TypeError):
     """A spec value has the wrong type."""
 

@@ -18,23 +18,13 @@ from typing import Iterable, Sequence, Union
 import numpy as np
 from scipy import signal
 
-from .errors import SpecError
+from .errors import SpecError, check_positive as _check_positive
 
 TWO_PI = 2.0 * math.pi
 
 
 def hz_to_rad_s(freq_hz: float) -> float:
     return TWO_PI * float(freq_hz)
-
-
-def _check_positive(field_name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SpecError(field_name, f"must be a number, got {value!r}", "a positive number") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise SpecError(field_name, f"must be a positive finite number, got {value!r}", "> 0")
-    return v
 
 
 def _check_gamma(field_name: str, value: float) -> float:

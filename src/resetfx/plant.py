@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg
 
-from .errors import SpecError
+from .errors import SpecError, check_positive as _check_pos
 from .model import PAPER_PLANT_DEN, StateSpace
 
 INPUT_UNITS = ("V", "dac_code")
@@ -79,14 +79,6 @@ def _check_poly(field_name: str, values) -> tuple[float, ...]:
     return tuple(float(v) for v in arr)
 
 
-def _check_pos(field_name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SpecError(field_name, f"must be a number, got {value!r}", "a positive number") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise SpecError(field_name, f"must be positive and finite, got {value!r}", "> 0")
-    return v
 
 
 @dataclass(frozen=True)
