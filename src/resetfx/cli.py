@@ -14,9 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ResetfxError
-
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+from .errors import (EXIT_ENVIRONMENT, EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE,  # noqa: F401
+                     EnvironmentProblem, ResetfxError)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -75,12 +74,29 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except EnvironmentProblem as exc:
+        print(f"resetfx: environment: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_ENVIRONMENT
     except ResetfxError as exc:
-        print(f"resetfx: error: {exc}", file=sys.stderr)
+        print(f"resetfx: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:
+        # the machine refused (read-only or full file system, permissions, limits): not the input
+        where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""
+        print(f"resetfx: environment: {exc.strerror or exc}{where}", file=sys.stderr)
+        return EXIT_ENVIRONMENT
+    except MemoryError:
+        print("resetfx: environment: out of memory", file=sys.stderr)
+        return EXIT_ENVIRONMENT
     except KeyboardInterrupt:
         print("resetfx: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line: a newline in a field path or a tool's output must not
+    split what a script reads as one message."""
+    return " ".join(str(exc).split("\n")).replace("\r", " ")
 
 
 def _say(args, *lines):

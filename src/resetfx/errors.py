@@ -6,6 +6,13 @@ them with the built-in classes too.
 """
 from __future__ import annotations
 
+# Exit statuses of the ``resetfx`` command (docs/checks.md lists what each means).
+EXIT_OK = 0          # done; generated code verified where verification ran
+EXIT_FAIL = 1        # a finding: generated code disagrees with the emulator, a check failed
+EXIT_USAGE = 2       # bad input: a spec value, an option, a reproducer or IR file, an output path
+EXIT_ENVIRONMENT = 3  # the machine, not the input: a missing tool, a read-only folder, a full disk
+EXIT_INTERRUPTED = 130
+
 
 class ResetfxError(Exception):
     """Base of all resetfx errors that carry a user-facing message."""
@@ -59,6 +66,15 @@ class VerificationError(ResetfxError, RuntimeError):
 
 class ToolError(ResetfxError, RuntimeError):
     """An external tool (gcc, Verilator, Yosys) is missing or failed."""
+
+
+class EnvironmentProblem(ResetfxError, RuntimeError):
+    """The machine cannot do what was asked although the input is valid: a missing tool, a read-only
+    or full file system, a resource limit.  The CLI exits with :data:`EXIT_ENVIRONMENT`."""
+
+
+class ToolMissingError(ToolError, EnvironmentProblem):
+    """An external tool (gcc, Verilator, Yosys) is not installed or cannot be started."""
 
 
 class OutputDirError(ResetfxError, ValueError):
