@@ -202,7 +202,9 @@ def test_default_design_crossover_and_phase_margin():
     kp = an.kp_for_crossover(design, plant)
     wc = 2 * math.pi * design.wc_hz
     l1_hand = _hand_l1(design, kp, wc)
-    assert abs(l1_hand) == pytest.approx(1.0, rel=1e-9)
+    # Kp is snapped to 7 significant digits (resetfx.exact.DESIGN_DIGITS): |L_1| = 1 within 5e-8
+    assert abs(l1_hand) == pytest.approx(1.0, rel=6e-8)
+    assert kp == float(f"{kp:.7g}")
     assert kp == pytest.approx(43.48, rel=1e-3)
     ctrl = replace(design, kp=kp).controller(1)
     fc = an.crossover_hz(ctrl, plant)
@@ -229,7 +231,8 @@ def test_paper_kp_with_fore_as_one_over_s_plus_wr():
 def test_shaping_a_for_eq_aaa():
     a = an.shaping_a_for(100, 200)
     assert a == pytest.approx(1.62, abs=0.005)
-    assert a == pytest.approx(GOLDEN, rel=1e-12)
+    # snapped to 7 significant digits (resetfx.exact.DESIGN_DIGITS), like every auto-tuned parameter
+    assert a == pytest.approx(GOLDEN, rel=5e-8) and a == float(f"{GOLDEN:.7g}")
     for wc, wf in ((100, 150), (50, 400), (10, 10)):
         a = an.shaping_a_for(wc, wf)
         assert math.atan(a) - math.atan(1 / a) == pytest.approx(math.atan(wc / wf), rel=1e-12)

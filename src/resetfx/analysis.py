@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg, optimize
 
+from . import exact
 from .errors import SpecError, check_positive as _check_positive
 from .model import (
     SEQUENCES,
@@ -389,7 +390,9 @@ def kp_for_crossover(design: PiCgLpDesign, plant: StateSpace, sequence=1, shapin
     l1 = open_loop_hosidf(design.controller(sequence, shaping=shaping), plant, wc, 1)
     if l1 == 0:
         raise SpecError("plant", "the DF open loop is zero at the crossover frequency", "a non-zero loop gain")
-    return float(design.kp / abs(l1))
+    # snapped to 7 significant digits: the DF goes through LAPACK, whose last bits depend on the
+    # CPU, and Kp reaches every coefficient of the firmware (resetfx.exact)
+    return exact.snap(float(design.kp / abs(l1)))
 
 
 def shaping_a_for(wc_hz: float, wf_hz: float) -> float:
@@ -402,7 +405,7 @@ def shaping_a_for(wc_hz: float, wf_hz: float) -> float:
     wc = _check_positive("wc_hz", wc_hz)
     wf = _check_positive("wf_hz", wf_hz)
     phi_c = -math.atan(wc / wf)          # phase of the LPF at the bandwidth
-    return math.tan(math.pi / 4.0 - phi_c / 2.0)
+    return exact.snap(math.tan(math.pi / 4.0 - phi_c / 2.0))   # libm's tan/atan vary by CPU in the last bit
 
 
 def cglp_alpha(gamma: float) -> float:

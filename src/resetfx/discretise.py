@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from . import exact
 from .errors import SpecError
 from .model import Controller, LinearBlock, ResetElement, StateSpace
 
@@ -106,27 +107,17 @@ class DiscreteController:
 def _modal(ss: DiscreteSS) -> DiscreteSS:
     """Real diagonal realisation when all poles are real and distinct (best for fixed point: each
     state is a first-order recursion x_i <- lambda_i x_i + b_i u, and the range analysis can bound
-    it even with resets).  Eigenvectors are scaled so that b_i = 1 (or the original if b_i = 0)."""
+    it even with resets).  Eigenvectors are scaled so that b_i = 1 (or the original if b_i = 0).
+    Computed on the exact path (:mod:`resetfx.exact`): the same coefficients on every CPU."""
     n = ss.order
     if n <= 1:
         return ss
-    A, B, C, D = ss.matrices()
-    lam, V = np.linalg.eig(A)
-    if np.max(np.abs(lam.imag)) > 1e-12 * max(1.0, np.max(np.abs(lam))):
+    m = exact.modal(ss.Ad, ss.Bd, ss.Cd)
+    if m is None:
         return ss
-    lam = lam.real
-    if np.min(np.abs(np.subtract.outer(lam, lam)) + np.eye(n)) < 1e-9:
-        return ss
-    V = V.real
-    order = np.argsort(-lam)
-    lam, V = lam[order], V[:, order]
-    Bm = np.linalg.solve(V, B)
-    scale = np.where(np.abs(Bm[:, 0]) > 1e-300, Bm[:, 0], 1.0)
-    V = V * scale
-    Am = np.diag(lam)
-    Bm = np.linalg.solve(V, B)
-    Cm = C @ V
-    return DiscreteSS.from_matrices(Am, Bm, Cm, D, ss.dt)
+    lam, bm, cm = m
+    ad = tuple(tuple(lam[i] if i == j else 0.0 for j in range(n)) for i in range(n))
+    return DiscreteSS(ad, bm, cm, float(ss.Dd), ss.dt)
 
 
 def discretise_ss(ss: StateSpace, fs_hz: float, method: str = "tustin", prewarp_hz: float | None = None,
@@ -143,7 +134,9 @@ def discretise_ss(ss: StateSpace, fs_hz: float, method: str = "tustin", prewarp_
     dt = 1.0 / fs_hz
     if ss.order == 0:
         return DiscreteSS((), (), (), ss.D, dt)
-    A, B, C, D = ss.matrices()
+    A, B, C, D = ss.A, ss.B, ss.C, ss.D
+    # every formula below runs on the exact path (resetfx.exact): numpy/scipy's LAPACK would give
+    # last-bit differences between CPUs, and these numbers become the firmware's coefficients
     if method == "tustin":
         dt_eff = dt
         if prewarp_hz is not None:
@@ -151,31 +144,15 @@ def discretise_ss(ss: StateSpace, fs_hz: float, method: str = "tustin", prewarp_
             if not (0 < w0 * dt / 2 < math.pi / 2):
                 raise SpecError("discretisation.prewarp_hz", f"{prewarp_hz} Hz is not below fs/2", f"0 < f < {fs_hz / 2}")
             dt_eff = 2 * math.tan(w0 * dt / 2) / w0
-        Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), dt_eff, method="bilinear")
+        Ad, Bd, Cd, Dd = exact.bilinear(A, B, C, D, dt_eff)
     elif method == "zoh":
-        Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), dt, method="zoh")
+        Ad, Bd, Cd, Dd = exact.zoh(A, B, C, D, dt)
     else:
-        num, den = ss.tf()
-        num = np.trim_zeros(np.real_if_close(num), "f")
-        zeros = np.roots(num) if num.size > 1 else np.array([])
-        poles = np.roots(den)
-        n_inf = len(poles) - len(zeros)
-        zd = np.concatenate([np.exp(zeros * dt), -np.ones(n_inf)])
-        pd = np.exp(poles * dt)
-        numd = np.real(np.poly(zd)) if zd.size else np.array([1.0])
-        dend = np.real(np.poly(pd))
-        s0 = 0.0
-        gc = ss.eval_s(0.0) if np.all(np.abs(poles) > 1e-12) else np.inf
-        if not np.isfinite(abs(gc)) or abs(gc) < 1e-300:
-            s0 = 1j * 2 * math.pi * fs_hz / 100
-            gc = ss.eval_s(s0)
-        z0 = np.exp(s0 * dt)
-        gd = np.polyval(numd, z0) / np.polyval(dend, z0)
-        numd = numd * abs(gc) / abs(gd) * (np.sign(np.real(gc / gd)) or 1.0)
-        Ad, Bd, Cd, Dd = signal.tf2ss(numd, dend)
-    if not all(np.all(np.isfinite(m)) for m in (Ad, Bd, Cd, Dd)):
+        Ad, Bd, Cd, Dd = exact.matched(A, B, C, D, dt, None)
+    flat = [v for row in Ad for v in row] + list(Bd) + list(Cd) + [Dd]
+    if not all(math.isfinite(v) for v in flat):
         raise SpecError(field, f"{method} discretisation gave non-finite coefficients", "a block with moderate coefficients")
-    return _modal(DiscreteSS.from_matrices(Ad, Bd, Cd, Dd, dt))
+    return _modal(DiscreteSS(tuple(tuple(r) for r in Ad), tuple(Bd), tuple(Cd), float(Dd), dt))
 
 
 def discretise(controller: Controller, fs_hz: float = 20_000.0, method: str = "tustin",

@@ -34,8 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-import numpy as np
-
+from . import exact
 from .discretise import DiscreteController, DiscreteSS
 from .errors import FormatError, SpecError
 from .fixedpoint import (ACC_MAGNITUDE_LIMIT_BITS, MAX_WORD_BITS, Overflow, QFormat, Rounding,
@@ -110,51 +109,40 @@ class RangeReport:
 
 
 def _diag_ok(ss: DiscreteSS) -> bool:
-    A = ss.matrices()[0]
-    return ss.order <= 1 or np.allclose(A, np.diag(np.diag(A)), atol=0.0)
+    n = ss.order
+    return n <= 1 or all(ss.Ad[i][j] == 0.0 for i in range(n) for j in range(n) if i != j)
 
 
 def _dc_gain(ss: DiscreteSS) -> float:
-    if ss.order == 0:
-        return abs(ss.Dd)
-    A, B, C, D = ss.matrices()
-    try:
-        g = (C @ np.linalg.solve(np.eye(ss.order) - A, B))[0, 0] + D[0, 0]
-    except np.linalg.LinAlgError:
-        return math.inf
-    return abs(g) if np.isfinite(g) else math.inf
+    return exact.dc_gain(ss.Ad, ss.Bd, ss.Cd, ss.Dd)
 
 
 def _block_ranges(ss: DiscreteSS, U: float, name: str, reset: bool, sat_limits: list[float] | None):
     """State and output bounds of one block for |u| <= U.  ``sat_limits[j]`` gives the clamp used
-    for a non-contracting state j."""
+    for a non-contracting state j.  Plain float arithmetic in a fixed order and the exact path of
+    :mod:`resetfx.exact` only (no BLAS): the same bounds on every CPU."""
     if ss.order == 0:
         return [], abs(ss.Dd) * U, []
-    A, B, C, D = ss.matrices()
+    A, B, C, D = ss.Ad, ss.Bd, ss.Cd, ss.Dd
+    n = ss.order
     if not _diag_ok(ss):
         if reset:
-            norm = np.max(np.sum(np.abs(A), axis=1))
+            norm = max(math.fsum(abs(a) for a in row) for row in A)
             if norm >= 1.0:
                 raise FormatError(f"{name}: cannot prove a range for a reset element whose discrete A is not "
                                   f"diagonal and has infinity-norm {norm:.4g} >= 1; give its formats explicitly")
-            X = np.full(ss.order, np.max(np.abs(B)) * U / (1.0 - norm))
-            return list(X), float(np.sum(np.abs(C)) * X[0] + abs(D[0, 0]) * U), []
-        rho = max(abs(np.linalg.eigvals(A)))
+            x = max(abs(b) for b in B) * U / (1.0 - norm)
+            return [x] * n, math.fsum(abs(c) for c in C) * x + abs(D) * U, []
+        rho = exact.spectral_radius(A)
         if rho >= 1.0:
             raise FormatError(f"{name}: block has a pole on or outside the unit circle and is not diagonal; "
                               f"range analysis needs a modal realisation or explicit formats")
         n_terms = int(min(2_000_000, max(100, math.log(1e-13) / math.log(max(rho, 1e-12)))))
-        X = np.zeros(ss.order)
-        Y = abs(D[0, 0])
-        v = B[:, 0].copy()
-        for _ in range(n_terms):
-            X += np.abs(v)
-            Y += abs(float(C[0] @ v))
-            v = A @ v
-        return list(X * U), float(Y * U), []
+        X, Y = exact.impulse_l1(A, B, C, D, n_terms)
+        return [x * U for x in X], Y * U, []
     X, sat = [], []
-    for j in range(ss.order):
-        lam, b = A[j, j], B[j, 0]
+    for j in range(n):
+        lam, b = A[j][j], B[j]
         if abs(lam) < 1.0:
             X.append(abs(b) * U / (1.0 - abs(lam)))
         else:
@@ -162,30 +150,36 @@ def _block_ranges(ss: DiscreteSS, U: float, name: str, reset: bool, sat_limits: 
                 raise FormatError(f"{name}: state {j} has |lambda| = {abs(lam):.6g} >= 1 and no saturation limit")
             X.append(sat_limits[j])
             sat.append(j)
-    Y = float(np.sum(np.abs(C[0]) * np.array(X)) + abs(D[0, 0]) * U)
+    Y = math.fsum(abs(c) * x for c, x in zip(C, X)) + abs(D) * U
     return X, Y, sat
 
 
 def analyse_ranges(dc: DiscreteController, policy: WordLengthPolicy) -> RangeReport:
-    """Guaranteed bound of every signal of ``dc`` for |e| <= policy.input_max (see module doc)."""
+    """Guaranteed bound of every signal of ``dc`` for |e| <= policy.input_max (see module doc).
+
+    Each bound is rounded outward to :data:`resetfx.exact.BOUND_DIGITS` significant digits as soon
+    as it is computed (:func:`resetfx.exact.snap_up`), and the next block is bounded from the
+    rounded value: the formats chosen from these bounds, and the bounds stored in the IR, are the
+    same on every machine."""
     U = float(policy.input_max + 1)     # the input node saturates to [-2^(b-1), 2^(b-1) - 1]
     bounds: list[tuple[str, float]] = [("e", U)]
     saturating: list[str] = []
     for i, b in enumerate(dc.blocks):
         if b.is_reset and b.shaping is not None:
             Xs, Ys, _ = _block_ranges(b.shaping, U, f"{b.name}.shaping", False, None)
-            bounds += [(f"{b.name}_sx{j}", x) for j, x in enumerate(Xs)] + [(f"{b.name}_s", Ys)]
+            bounds += [(f"{b.name}_sx{j}", exact.snap_up(x)) for j, x in enumerate(Xs)] + [(f"{b.name}_s", exact.snap_up(Ys))]
         limits = None
-        A, B, C, D = b.ss.matrices()
-        if b.ss.order and _diag_ok(b.ss) and np.any(np.abs(np.diag(A)) >= 1.0):
+        A, C = b.ss.Ad, b.ss.Cd
+        if b.ss.order and _diag_ok(b.ss) and any(abs(A[j][j]) >= 1.0 for j in range(b.ss.order)):
             down = 1.0
             for nb in dc.blocks[i + 1:]:
                 down *= _dc_gain(nb.ss)
             if not math.isfinite(down) or down <= 0:
                 down = 1.0
             need = policy.integrator_headroom * policy.dac_max / down
-            limits = [need / abs(C[0, j]) if abs(C[0, j]) > 0 else need for j in range(b.ss.order)]
+            limits = [need / abs(C[j]) if abs(C[j]) > 0 else need for j in range(b.ss.order)]
         X, Y, sat = _block_ranges(b.ss, U, b.name, b.is_reset, limits)
+        X, Y = [exact.snap_up(x) for x in X], exact.snap_up(Y)
         bounds += [(f"{b.name}_x{j}", x) for j, x in enumerate(X)] + [(f"{b.name}_y", Y)]
         saturating += [f"{b.name}_x{j}" for j in sat]
         U = Y
@@ -379,8 +373,8 @@ def prove_bounds(ir: ControllerIR, max_passes: int = 10_000) -> dict[str, float]
             if dst.can_saturate or dst.role in ("input", "raw_input") or nd.when:
                 continue
             scale = 2.0 ** (-nd.shift)
-            r_self = sum(abs(t.coef) * 2.0 ** t.align for t in nd.terms if t.src == nd.dst) * scale
-            rest = sum(abs(t.coef) * B[t.src] * 2.0 ** t.align for t in nd.terms if t.src != nd.dst) * scale
+            r_self = math.fsum(abs(t.coef) * 2.0 ** t.align for t in nd.terms if t.src == nd.dst) * scale
+            rest = math.fsum(abs(t.coef) * B[t.src] * 2.0 ** t.align for t in nd.terms if t.src != nd.dst) * scale
             eps = 1.0 if nd.shift > 0 else 0.0
             cap = float(max(-dst.fmt.min_int, dst.fmt.max_int))
             if r_self >= 1.0:
