@@ -86,10 +86,23 @@ class StateSpace:
             return StateSpace((), (), (), d)
         with np.errstate(all="ignore"):
             A, B, C, D = signal.tf2ss(num, den)
-        if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
-            raise SpecError(field_name, "the realisation of num/den has non-finite coefficients (overflow in "
-                            "normalising by the leading denominator coefficient)", "finite coefficients of moderate range")
-        return StateSpace.from_matrices(A, B, C, D)
+        ss = StateSpace.from_matrices(A, B, C, D) if all(np.all(np.isfinite(m)) for m in (A, B, C, D)) else None
+        if ss is None or not ss._round_trips():
+            # e.g. den = [1e-308, 1]: normalising by 1e-308 gives a realisation whose poles, or the
+            # transfer function recomputed from it, overflow (ss2tf raises LinAlgError on NaN)
+            raise SpecError(field_name, "the coefficients span too wide a range: their realisation overflows "
+                            "(normalising by the leading denominator coefficient)", "finite coefficients of moderate range")
+        return ss
+
+    def _round_trips(self) -> bool:
+        """True when the poles and the transfer function of this realisation are finite."""
+        try:
+            with np.errstate(all="ignore"):
+                num, den = self.tf()
+                poles = self.poles()
+        except (np.linalg.LinAlgError, ValueError, OverflowError):
+            return False
+        return bool(np.all(np.isfinite(num)) and np.all(np.isfinite(den)) and np.all(np.isfinite(poles)))
 
     def tf(self) -> tuple[np.ndarray, np.ndarray]:
         if self.order == 0:
@@ -269,13 +282,26 @@ def reset_element(A, B, C, D, gamma: float, shaping: LinearBlock | None = None, 
     """General reset element from its base linear system (A_r, B_r, C_r, D_r)."""
     g = _check_gamma(f"{name}.gamma", gamma)
     try:
-        ss = StateSpace.from_matrices(A, B, C, D)
-        if not all(np.all(np.isfinite(m)) for m in ss.matrices()):
-            raise SpecError(f"{name}", "state-space matrices must be finite", "finite numbers")
-    except SpecError:
-        raise
-    except Exception as exc:  # shape errors from numpy
-        raise SpecError(f"{name}", f"inconsistent state-space matrices: {exc}", "A n x n, B n, C n, D scalar") from None
+        a = np.asarray(A, dtype=float)
+        b, c, d = (np.asarray(m, dtype=float) for m in (B, C, D))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise SpecError(f"{name}", f"state-space matrices are not arrays of numbers: {exc}",
+                        "A n x n, B n, C n, D scalar") from None
+    # the shapes are checked, not reshaped: a 3-D A of one element would otherwise pass as 1 x 1
+    n = a.shape[0] if a.ndim == 2 else -1
+    if a.ndim != 2 or a.shape != (n, n) or n == 0:
+        raise SpecError(f"{name}.A", f"has shape {a.shape}", "a square n x n matrix, n >= 1")
+    for key, m in (("B", b), ("C", c)):
+        if m.size != n or m.ndim > 2 or (m.ndim == 2 and 1 not in m.shape):
+            raise SpecError(f"{name}.{key}", f"has shape {m.shape}", f"{n} numbers (a vector as long as A)")
+    if d.size != 1 or d.ndim > 2:
+        raise SpecError(f"{name}.D", f"has shape {d.shape}", "one number")
+    if not all(np.all(np.isfinite(m)) for m in (a, b, c, d)):
+        raise SpecError(f"{name}", "state-space matrices must be finite", "finite numbers")
+    ss = StateSpace.from_matrices(a, b, c, d)
+    if not ss._round_trips():
+        raise SpecError(f"{name}", "the state-space matrices span too wide a range: their poles or transfer "
+                        "function overflow", "finite numbers of moderate range")
     return ResetElement(name, "reset", ss, g, shaping, (("gamma", g),))
 
 

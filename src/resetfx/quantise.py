@@ -47,6 +47,8 @@ class WordLengthPolicy:
     """Word lengths and modes of the fixed-point controller.
 
     ``overrides`` maps register names to formats the user wants instead of the chosen ones.
+    ``wrap_ok`` names the overridden registers that may wrap: with ``overflow = WRAP`` an override
+    narrower than the register's proven bound is refused unless it is listed here.
     """
 
     signal_bits: int = 32
@@ -59,6 +61,7 @@ class WordLengthPolicy:
     integrator_headroom: float = 2.0
     zeno_guard: bool = True
     overrides: tuple[tuple[str, QFormat], ...] = ()
+    wrap_ok: tuple[str, ...] = ()
 
     def __post_init__(self):
         for name in ("signal_bits", "state_bits", "coef_bits"):
@@ -256,10 +259,31 @@ def build_ir(dc: DiscreteController, policy: WordLengthPolicy = WordLengthPolicy
                     bumped = True
                     bumped_names.add(r.name)
         if not bumped:
+            _check_wrapping_overrides(ir, policy, proven)
             return ir
     raise FormatError(f"range analysis did not converge: {', '.join(sorted(bumped_names))} keep growing; with "
                           f"fixed_point.coef_bits = {policy.coef_bits} a quantised pole may sit on or outside the unit "
                           f"circle: raise fixed_point.coef_bits (or the block itself is unstable)")
+
+
+def _check_wrapping_overrides(ir: ControllerIR, policy: WordLengthPolicy, proven: dict[str, float]) -> None:
+    """An override narrower than its register's proven bound, written by a wrapping node, would
+    wrap in normal operation: refused unless the spec opts in with ``wrap = true``."""
+    formats = dict(policy.overrides)
+    for step in ir.steps:
+        for op in step.ops:
+            if not isinstance(op, Node) or op.overflow is not Overflow.WRAP or op.dst not in formats:
+                continue
+            fmt = ir.reg(op.dst).fmt
+            # the bound of the value the node computes before fitting it (its sources' proven
+            # bounds; an overridden register is itself bounded by its format)
+            v = sum(abs(t.coef) * proven[t.src] * 2.0 ** t.align for t in op.terms) * 2.0 ** (-op.shift)
+            v += 1.0 if op.shift > 0 else 0.0
+            if v > fmt.max_int and op.dst not in policy.wrap_ok:
+                raise SpecError(f"fixed_point.overrides.{op.dst}", f"{fmt.q()} holds |value| <= {fmt.max_int} LSBs but "
+                                f"the proven bound of {op.dst} is {v:.0f} LSBs, and overflow = \"wrap\" "
+                                f"would wrap it", f"a format holding the bound, or wrap = true in this override "
+                                f"to accept wrapping")
 
 
 def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[str, int]) -> ControllerIR:

@@ -9,11 +9,9 @@ Everything downstream receives frozen dataclasses, never the raw dict.
 """
 from __future__ import annotations
 
-import difflib
 import keyword
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -22,6 +20,8 @@ from . import model
 from .errors import SpecError, SpecTypeError
 from .fixedpoint import parse_overflow, parse_rounding
 from .quantise import POLICIES, WordLengthPolicy
+from .spec_values import (boolean as _bool, freq as _freq, key_path, matrix, num as _num, num_list as _num_list,
+                          read_toml, string as _str, table_of as _table, unknown_keys as _unknown_keys, vector)
 
 # ---------------------------------------------------------------------------------------------
 # helpers
@@ -52,68 +52,6 @@ def check_identifier(value: Any, field_name: str) -> str:
         raise SpecError(field_name, f"{value!r} looks like an internal net of the generated Verilog (n<k>_<k>_...)",
                         "another name")
     return value
-
-
-def _unknown_keys(table: dict, allowed: set[str], where: str) -> None:
-    for k in table:
-        if k not in allowed:
-            near = difflib.get_close_matches(k, sorted(allowed), n=1, cutoff=0.5)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
-            raise SpecError(f"{where}.{k}" if where else k, f"unknown key{hint}", ", ".join(sorted(allowed)))
-
-
-def _num(table: dict, key: str, where: str, default=None, *, positive=False, lo=None, hi=None, integer=False):
-    if key not in table:
-        if default is None:
-            raise SpecError(f"{where}.{key}", "is required", "a number")
-        return default
-    v = table[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise SpecTypeError(f"{where}.{key}", "an integer" if integer else "a number", v)
-    if integer and not isinstance(v, int):
-        raise SpecTypeError(f"{where}.{key}", "an integer", v)
-    if not math.isfinite(v):
-        raise SpecError(f"{where}.{key}", f"must be finite, got {v!r}", "a finite number")
-    if positive and v <= 0:
-        raise SpecError(f"{where}.{key}", f"must be positive, got {v!r}", "> 0")
-    if lo is not None and v < lo or hi is not None and v > hi:
-        raise SpecError(f"{where}.{key}", f"{v!r} is out of range", f"{lo} .. {hi}")
-    return v
-
-
-def _str(table: dict, key: str, where: str, default=None, choices=None):
-    if key not in table:
-        if default is None:
-            raise SpecError(f"{where}.{key}", "is required", ", ".join(choices) if choices else "a string")
-        return default
-    v = table[key]
-    if not isinstance(v, str):
-        raise SpecTypeError(f"{where}.{key}", "a string", v)
-    if choices is not None and v not in choices:
-        raise SpecError(f"{where}.{key}", f"unknown value {v!r}", ", ".join(choices))
-    return v
-
-
-def _bool(table: dict, key: str, where: str, default: bool) -> bool:
-    v = table.get(key, default)
-    if not isinstance(v, bool):
-        raise SpecTypeError(f"{where}.{key}", "true or false", v)
-    return v
-
-
-def _table(d: dict, key: str, where: str = "") -> dict:
-    v = d.get(key, {})
-    if not isinstance(v, dict):
-        raise SpecTypeError(f"{where}.{key}" if where else key, "a table", v)
-    return v
-
-
-def _num_list(v, field_name: str) -> list[float]:
-    if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-        raise SpecTypeError(field_name, "a non-empty list of numbers", v)
-    if not all(math.isfinite(x) for x in v):
-        raise SpecError(field_name, "contains a non-finite number", "finite numbers")
-    return [float(x) for x in v]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -237,16 +175,8 @@ def default_spec() -> Spec:
 def load_spec(path: str | Path | None) -> Spec:
     if path is None:
         return default_spec()
-    p = Path(path)
-    if not p.is_file():
-        raise SpecError("spec", f"file {str(p)!r} not found", "a readable TOML file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError("spec", f"{p.name} is not valid TOML: {exc}", "TOML 1.0") from None
-    except UnicodeDecodeError:
-        raise SpecError("spec", f"{p.name} is not UTF-8 text", "a UTF-8 TOML file") from None
-    return parse_spec(data, source=str(p))
+    data, source = read_toml(path)
+    return parse_spec(data, source=source)
 
 
 def parse_spec(data: dict, source: str = "<dict>") -> Spec:
@@ -283,40 +213,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     design = None
     kp_auto = False
     if ctype == "pi_cglp":
-        _unknown_keys(ct, PICGLP_KEYS, "controller")
-        base = model.PiCgLpDesign()
-        kw = {}
-        for k in ("wc_hz", "wd_hz", "wt_hz", "wr_hz", "wi_hz", "wf_hz"):
-            kw[k] = float(_num(ct, k, "controller", getattr(base, k), positive=True))
-        kw["gamma"] = float(_num(ct, "gamma", "controller", base.gamma, lo=-1, hi=1))
-        kw["alpha"] = float(_num(ct, "alpha", "controller", base.alpha, positive=True))
-        a = ct.get("a", "auto")
-        if a == "auto":
-            from .analysis import shaping_a_for
-            kw["a"] = shaping_a_for(kw["wc_hz"], kw["wf_hz"])
-        else:
-            kw["a"] = float(_num(ct, "a", "controller", positive=True))
-        if kw["wt_hz"] <= kw["wd_hz"]:
-            raise SpecError("controller.wt_hz", f"taming frequency {kw['wt_hz']} Hz must exceed wd_hz = {kw['wd_hz']} Hz",
-                            f"> {kw['wd_hz']}")
-        kp = ct.get("kp", "auto")
-        seq = model.parse_sequence(ct.get("sequence", 1))
-        shaping = _bool(ct, "shaping", "controller", False)
-        if kp == "auto":
-            from .analysis import kp_for_crossover
-            kp_auto = True
-            d0 = model.PiCgLpDesign(**kw, kp=1.0)
-            kw["kp"] = kp_for_crossover(d0, plant_ss, sequence=1, shaping=shaping)
-        else:
-            kw["kp"] = float(_num(ct, "kp", "controller"))
-            if kw["kp"] == 0:
-                raise SpecError("controller.kp", "must be non-zero", "a non-zero number or \"auto\"")
-        design = model.PiCgLpDesign(**kw)
-        for i, p in enumerate(seq):
-            if p not in ("lead", "lag", "reset"):
-                raise SpecError(f"controller.sequence[{i}]", f"unknown part {p!r} of a PI+CgLp", "lead, lag, reset")
-        controller = design.controller(list(seq), shaping=shaping)
-        controller = replace(controller, name=name)
+        design, controller, shaping, kp_auto = _picglp(ct, plant_ss, name)
     else:
         _unknown_keys(ct, CUSTOM_KEYS, "controller")
         blocks_t = _table(ct, "blocks", "controller")
@@ -325,7 +222,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         parts: dict[str, model.Block] = {}
         shaping_refs = {}
         for bname, bt in blocks_t.items():
-            where = f"controller.blocks.{bname}"
+            where = key_path("controller.blocks", bname)
             check_identifier(bname, where)
             if not isinstance(bt, dict):
                 raise SpecTypeError(where, "a table", bt)
@@ -407,18 +304,22 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         kw["zeno_guard"] = _bool(ft, "zeno_guard", "fixed_point", True)
     kw["dac_bits"] = loop.dac_bits
     ot = _table(ft, "overrides", "fixed_point")
-    overrides = []
+    overrides, wrap_ok = [], []
     for reg, fmt in ot.items():
-        where = f"fixed_point.overrides.{reg}"
+        where = key_path("fixed_point.overrides", reg)
         check_identifier(reg, where)
         if not isinstance(fmt, dict):
             raise SpecTypeError(where, "a table {word_bits = W, frac_bits = F}", fmt)
-        _unknown_keys(fmt, {"word_bits", "frac_bits"}, where)
+        _unknown_keys(fmt, {"word_bits", "frac_bits", "wrap"}, where)
         from .fixedpoint import QFormat
         overrides.append((reg, QFormat(int(_num(fmt, "word_bits", where, integer=True, lo=2, hi=48)),
                                        int(_num(fmt, "frac_bits", where, integer=True, lo=-64, hi=96)))))
+        if _bool(fmt, "wrap", where, False):
+            # the user accepts that this register wraps when it exceeds its format (overflow = "wrap")
+            wrap_ok.append(reg)
     if overrides:
         kw["overrides"] = tuple(overrides)
+        kw["wrap_ok"] = tuple(wrap_ok)
     policy = replace(base, **kw)
     auto = pol_name == "auto" and not any(k in ft for k in ("signal_bits", "state_bits", "coef_bits", "overrides"))
     budget = float(_num(ft, "error_budget_counts", "fixed_point", 1.0, positive=True))
@@ -439,35 +340,99 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     return Spec(name, controller, design, seq_parts, shaping, plant, method, prewarp, loop, fixed, exp, kp_auto, source)
 
 
+#: The crossover frequency must lie where :func:`resetfx.analysis.crossover_hz` searches for it.
+WC_RANGE_HZ = (0.01, 1.0e5)
+
+
+def _picglp(ct: dict, plant_ss: model.StateSpace, name: str):
+    """The PI+CgLp of ``[controller]``: (design, controller, shaping, kp_auto).  ``kp = "auto"``
+    tunes the controller that is built (its own sequence, with or without a reset element) for the
+    DF crossover |L_1(j wc)| = 1; an explicit ``kp`` must give negative feedback and a crossover."""
+    from .analysis import crossover_hz, kp_for_crossover
+    _unknown_keys(ct, PICGLP_KEYS, "controller")
+    base = model.PiCgLpDesign()
+    kw = {"wc_hz": float(_num(ct, "wc_hz", "controller", base.wc_hz, positive=True, lo=WC_RANGE_HZ[0], hi=WC_RANGE_HZ[1]))}
+    for k in ("wd_hz", "wt_hz", "wr_hz", "wi_hz", "wf_hz"):
+        kw[k] = _freq(ct, k, "controller", getattr(base, k))
+    kw["gamma"] = float(_num(ct, "gamma", "controller", base.gamma, lo=-1, hi=1))
+    kw["alpha"] = float(_num(ct, "alpha", "controller", base.alpha, positive=True, lo=1e-6, hi=1e6))
+    a = ct.get("a", "auto")
+    if a == "auto":
+        from .analysis import shaping_a_for
+        kw["a"] = shaping_a_for(kw["wc_hz"], kw["wf_hz"])
+    else:
+        kw["a"] = float(_num(ct, "a", "controller", positive=True, lo=1e-6, hi=1e6))
+    if kw["wt_hz"] <= kw["wd_hz"]:
+        raise SpecError("controller.wt_hz", f"taming frequency {kw['wt_hz']} Hz must exceed wd_hz = {kw['wd_hz']} Hz",
+                        f"> {kw['wd_hz']}")
+    seq = model.parse_sequence(ct.get("sequence", 1))
+    for i, p in enumerate(seq):
+        if p not in ("lead", "lag", "reset"):
+            raise SpecError(f"controller.sequence[{i}]", f"unknown part {p!r} of a PI+CgLp", "lead, lag, reset")
+    shaping = _bool(ct, "shaping", "controller", False)
+    if shaping and "reset" not in seq:
+        raise SpecError("controller.shaping", f"the sequence {list(seq)} has no reset element for the shaping filter "
+                        "to trigger", "false, or a sequence with 'reset'")
+    # the sign of Kp that gives negative feedback: the plant's DC gain (finite: the plant is stable)
+    dc = plant_ss.eval_s(0.0).real
+    sign = -1.0 if dc < 0 else 1.0
+    kp = ct.get("kp", "auto")
+    if kp == "auto":
+        d0 = model.PiCgLpDesign(**kw, kp=sign)
+        kw["kp"] = sign * abs(kp_for_crossover(d0, plant_ss, sequence=list(seq), shaping=shaping))
+    else:
+        kw["kp"] = float(_num(ct, "kp", "controller"))
+        if kw["kp"] == 0:
+            raise SpecError("controller.kp", "must be non-zero", "a non-zero number or \"auto\"")
+        if kw["kp"] * dc < 0:
+            raise SpecError("controller.kp", f"{kw['kp']:g} has the opposite sign of the plant's DC gain {dc:.3g}, "
+                            "so the loop has positive feedback", f"{'> 0' if sign > 0 else '< 0'} for this plant, or \"auto\"")
+    design = model.PiCgLpDesign(**kw)
+    controller = replace(design.controller(list(seq), shaping=shaping), name=name)
+    if kp != "auto":
+        try:
+            crossover_hz(controller, plant_ss, *WC_RANGE_HZ)
+        except SpecError:
+            raise SpecError("controller.kp", f"with kp = {kw['kp']:g} the DF open loop |L_1| does not cross 1 between "
+                            f"{WC_RANGE_HZ[0]:g} Hz and {WC_RANGE_HZ[1]:g} Hz", "a gain that puts the crossover inside "
+                            "that range, or \"auto\"") from None
+    return design, controller, shaping, kp == "auto"
+
+
 def _block(kind: str, name: str, t: dict, where: str) -> model.Block:
     if kind == "lead":
-        wd = _num(t, "wd_hz", where, positive=True)
-        wt = _num(t, "wt_hz", where, positive=True)
-        return model.lead(wd, wt, name=name)
+        return model.lead(_freq(t, "wd_hz", where), _freq(t, "wt_hz", where), name=name)
     if kind == "pi":
-        return model.pi(_num(t, "kp", where), _num(t, "wi_hz", where, positive=True), name=name)
+        return model.pi(_num(t, "kp", where), _freq(t, "wi_hz", where), name=name)
     if kind == "lag":
-        return model.lag(_num(t, "wi_hz", where, positive=True), name=name)
+        return model.lag(_freq(t, "wi_hz", where), name=name)
     if kind == "lowpass":
-        return model.lowpass(_num(t, "wf_hz", where, positive=True), name=name)
+        return model.lowpass(_freq(t, "wf_hz", where), name=name)
     if kind == "gain":
         return model.gain(_num(t, "k", where), name=name)
     if kind == "shaping":
-        return model.shaping_filter(_num(t, "wc_hz", where, positive=True), _num(t, "wf_hz", where, positive=True),
-                                    _num(t, "a", where, positive=True), name=name)
+        return model.shaping_filter(_freq(t, "wc_hz", where), _freq(t, "wf_hz", where),
+                                    _num(t, "a", where, positive=True, lo=1e-6, hi=1e6), name=name)
     if kind == "tf":
         if "num" not in t or "den" not in t:
             raise SpecError(f"{where}.{'num' if 'num' not in t else 'den'}", "is required", "a list of numbers")
         return model.custom_tf(_num_list(t["num"], f"{where}.num"), _num_list(t["den"], f"{where}.den"), name=name)
-    gamma = _num(t, "gamma", where, 0.0)
+    gamma = _num(t, "gamma", where, 0.0, lo=-1, hi=1)
     if kind == "fore":
-        return model.fore(_num(t, "wr_hz", where, positive=True), gamma, name=name)
+        return model.fore(_freq(t, "wr_hz", where), gamma, name=name)
     if kind == "clegg":
         return model.clegg(gamma, name=name, ki=float(_num(t, "ki", where, 1.0)))
     for k in ("A", "B", "C"):
         if k not in t:
             raise SpecError(f"{where}.{k}", "is required for a general reset element", "matrices A, B, C and scalar D")
-    return model.reset_element(t["A"], t["B"], t["C"], _num(t, "D", where, 0.0), gamma, name=name)
+    # shapes are checked here, on the TOML lists: numpy would silently flatten a 3-D A into n x n
+    A = matrix(t["A"], f"{where}.A", None, None)
+    n = len(A)
+    if len(A[0]) != n:
+        raise SpecError(f"{where}.A", f"is {n} x {len(A[0])}", "a square n x n matrix")
+    B = vector(t["B"], f"{where}.B", n)
+    C = vector(t["C"], f"{where}.C", n)
+    return model.reset_element(A, B, C, _num(t, "D", where, 0.0), gamma, name=name)
 
 
 def counts_controller(spec: Spec) -> model.Controller:

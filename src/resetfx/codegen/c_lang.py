@@ -157,6 +157,11 @@ def _field_names(ir: ControllerIR) -> dict[str, str]:
 # Render context
 # ---------------------------------------------------------------------------------------------
 
+def _wrapped(ir: ControllerIR) -> frozenset:
+    """Registers some node writes with ``Overflow.WRAP``."""
+    return frozenset(op.dst for st in ir.steps for op in st.ops if isinstance(op, Node) and op.overflow is Overflow.WRAP)
+
+
 def _fit_context(fmt: QFormat, overflow: Overflow) -> dict:
     """How ``fit`` is spelled for a destination format."""
     if fmt.signed and fmt.word_bits == 64:
@@ -310,6 +315,7 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
     persisting = {r.name for r in ir.state_registers}
     carried = _carried_registers(ir)
     registers = []
+    wrapped = _wrapped(ir)
     for r in ir.registers:
         ctype, cbits = c_type_for(r.fmt, f"register {r.name}")
         if not (r.fmt.min_int <= r.init <= r.fmt.max_int):
@@ -321,6 +327,9 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
             "min": r.fmt.min_int, "max": r.fmt.max_int,
             "bound": f"{r.bound:.6g}" if r.bound else "",
             "can_saturate": bool(r.can_saturate),
+            # what the code does when the format is exceeded: the header must not say "saturates"
+            # for a register its node wraps (an override with wrap = true)
+            "limit_note": "wraps (two's complement)" if r.name in wrapped else "saturates (anti-windup)",
             "init": typed_literal(r.init, ctype),
             "persists": r.name in persisting,
             "carried": r.name in carried,

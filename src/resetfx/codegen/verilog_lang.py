@@ -135,7 +135,10 @@ def _reg_context(ir: ControllerIR, r: Register, writers: dict[str, list[int]], r
         "name": r.name, "role": r.role, "block": r.block, "width": f.word_bits, "msb": f.word_bits - 1,
         "signed": f.signed, "q": f.q(), "labview": f.labview(), "frac_bits": f.frac_bits,
         "min_int": f.min_int, "max_int": f.max_int, "bound": f"{r.bound:.6g}" if r.bound else "",
-        "can_saturate": r.can_saturate, "init": r.init, "init_lit": literal(r.init, f.word_bits, f.signed),
+        "can_saturate": r.can_saturate, "init": r.init,
+        # the header marks a register that can exceed its format by what its node does then
+        "limit_mark": " WRAP" if any(isinstance(op, Node) and op.dst == r.name and op.overflow is Overflow.WRAP
+                                     for st in ir.steps for op in st.ops) else " SAT", "init_lit": literal(r.init, f.word_bits, f.signed),
         "written_in": writers.get(r.name, []), "read": r.name in readers,
         "persistent": r in ir.state_registers,
     }
