@@ -382,7 +382,9 @@ def kp_for_crossover(design: PiCgLpDesign, plant: StateSpace, sequence=1, shapin
     """Proportional gain Kp that puts the DF crossover |L_1(j omega_c)| = 1 at ``design.wc_hz``.
 
     L_1 is linear in Kp (Kp only scales the PI block), so Kp = design.kp / |L_1(j omega_c)|.
-    The DF, hence the result, is the same for every sequence (TABLE ``T1``).
+    The DF is the same for the four orderings of TABLE ``T1``, but not for a sequence without the
+    reset element (``["lead", "lag"]``, a linear controller) or with only some parts: ``sequence``
+    must be the one that is built.
     """
     if not isinstance(design, PiCgLpDesign):
         raise SpecError("design", f"expected a PiCgLpDesign, got {type(design).__name__}", "a PiCgLpDesign")

@@ -29,6 +29,9 @@ def cmd_generate(args) -> int:
     spec = load_spec(args.spec)
     name = check_identifier(args.name, "--name") if args.name else spec.name
     design = design_from_spec(spec)
+    if args.name:
+        from .pipeline import check_name_free
+        check_name_free(name, design.ir, "--name")
     out = OutputDir(args.out, args.force)
     files = write_generated(design.ir, out, name, verilog=not args.no_verilog, synth=args.synth)
     _say(args, f"generated {', '.join(sorted(files))} for {spec.controller.sequence_name} "
@@ -139,10 +142,15 @@ def cmd_optimise(args) -> int:
     from .outputs import OutputDir
     from .spec import load_spec
     spec = load_spec(args.spec)
+    from .errors import SpecError
+    if len(args.harmonics) > 20:
+        raise SpecError("--harmonics", f"{len(args.harmonics)} harmonics given", "at most 20 odd harmonics")
     for n in args.harmonics:
-        if n < 2 or n % 2 == 0:
-            from .errors import SpecError
-            raise SpecError("--harmonics", f"{n} is not an odd harmonic >= 3 (even HOSIDFs of reset elements vanish)", "3, 5, 7, ...")
+        if n < 2 or n % 2 == 0 or n > 99:
+            raise SpecError("--harmonics", f"{n} is not an odd harmonic in 3..99 (even HOSIDFs of reset elements vanish)",
+                            "3, 5, 7, ..., 99")
+    from .optimise import check_band
+    check_band(args.band)
     parts = spec.design.parts(spec.shaping) if spec.design is not None else {b.name: b for b in spec.controller.blocks}
     plant = None if args.no_plant else spec.plant.ss()
     scores = rank_orderings(parts, plant, tuple(args.band), tuple(args.harmonics))
@@ -268,11 +276,13 @@ def cmd_fvf(args) -> int:
     spec = load_spec(args.spec)
     if spec.design is None:
         raise SpecError("controller.type", "float-vs-fixed runs the PI+CgLp sequences; use build for custom designs", "pi_cglp")
+    if len(args.freqs) > 50:
+        raise SpecError("--freqs", f"{len(args.freqs)} frequencies given", "at most 50")
     for f in args.freqs:
         if not (0 < f < spec.loop.rate_hz / 2):
             raise SpecError("--freqs", f"{f} Hz is out of range", f"0 < f < {spec.loop.rate_hz / 2:g} Hz")
     if not (0 <= args.noise <= 100):
-        raise SpecError("--noise", f"{args.noise} %% is out of range", "0..100 %")
+        raise SpecError("--noise", f"{args.noise:g} % is out of range", "0 .. 100 %")
     out = OutputDir(args.out, args.force)
     n = model.sequence_number(spec.sequence) or 1
     rows = experiments.float_vs_fixed(out.path, setup_from_spec(spec), freqs_hz=tuple(args.freqs), sequences=(n,),

@@ -59,11 +59,28 @@ def _paper_number(parts, order) -> int | None:
     return None
 
 
+#: Frequencies the band may span (Hz): the analysis grid of the DF/HOSIDF, well inside float range.
+BAND_RANGE_HZ = (1e-3, 1e6)
+
+
+def check_band(band_hz) -> tuple[float, float]:
+    """(f_lo, f_hi) as two floats with BAND_RANGE_HZ[0] <= f_lo < f_hi <= BAND_RANGE_HZ[1], or a
+    one-line :class:`SpecError` showing the two numbers (never an array)."""
+    try:
+        lo, hi = (float(x) for x in band_hz)
+    except (TypeError, ValueError, OverflowError):
+        raise SpecError("--band", f"expected two frequencies, got {band_hz!r}"[:120], "F_LO_HZ F_HI_HZ") from None
+    allowed = f"{BAND_RANGE_HZ[0]:g} <= F_LO_HZ < F_HI_HZ <= {BAND_RANGE_HZ[1]:g} (Hz)"
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise SpecError("--band", f"{lo:g} {hi:g} is not a pair of finite frequencies", allowed)
+    if not (BAND_RANGE_HZ[0] <= lo < hi <= BAND_RANGE_HZ[1]):
+        raise SpecError("--band", f"{lo:g} {hi:g} is not an increasing pair of frequencies in range", allowed)
+    return lo, hi
+
+
 def rank_orderings(parts: dict[str, model.Block], plant: model.StateSpace | None, band_hz=(1.0, 1000.0),
                    harmonics=(3, 5, 7), points: int = 120) -> list[OrderingScore]:
-    lo, hi = band_hz
-    if not (0 < lo < hi):
-        raise SpecError("--band", f"{band_hz} is not an increasing pair of positive frequencies", "0 < f_lo < f_hi (Hz)")
+    lo, hi = check_band(band_hz)
     f = np.logspace(math.log10(lo), math.log10(hi), points)
     w = 2 * np.pi * f
     scores = []

@@ -25,7 +25,9 @@ import numpy as np
 
 from . import emulate
 from .codegen import c_lang
-from .errors import SpecError, ToolError, VerificationError
+import re
+
+from .errors import EnvironmentProblem, SpecError, ToolError, VerificationError
 from .ir import ControllerIR
 
 #: Flags the generated C must compile cleanly with (the project's C contract).
@@ -39,6 +41,11 @@ SANITIZE_FLAGS = ("-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=undefined,
 HISTORY = 8
 #: Harness exit codes that mean "could not do its job" rather than "the controller misbehaved".
 _HARNESS_USAGE, _HARNESS_IO = 2, 3
+#: What the sanitizer runtime prints when it cannot start (address-space limits, ulimit -v, a
+#: sandbox, a preloaded library): the machine's problem, raised before the controller runs at all.
+_SANITIZER_STARTUP = re.compile(r"AddressSanitizer failed to|ReserveShadowMemoryRange|Shadow memory range interleaves|"
+                                r"ASan cannot proceed|ASan runtime does not come first|AddressSanitizer: CHECK failed|"
+                                r"Sanitizer: failed to (?:allocate|reserve|mmap)|ERROR: Failed to mmap")
 
 
 def find_compiler(cc: str | None = None) -> str:
@@ -96,6 +103,11 @@ class CBuild:
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=3600)
         if proc.returncode in (_HARNESS_USAGE, _HARNESS_IO):
             raise ToolError(f"C harness could not run (exit {proc.returncode}): {proc.stderr.strip()}")
+        if self.sanitize and proc.returncode != 0 and _SANITIZER_STARTUP.search(proc.stderr):
+            first = next((ln for ln in proc.stderr.splitlines() if _SANITIZER_STARTUP.search(ln)), "").strip()
+            raise EnvironmentProblem(f"the sanitizer runtime could not start the C harness (exit {proc.returncode}): "
+                                     f"{first[:300]}; raise the address-space limit (ulimit -v) or run without "
+                                     f"the sanitizer build")
         if proc.returncode != 0 or proc.stderr.strip():
             what = "sanitizer report" if self.sanitize else "crash"
             raise VerificationError(f"generated C for {self.ir.name} failed at run time ({what}, exit "
