@@ -145,9 +145,9 @@ SPEC_CASES = [
      [r"^controller\.blocks\.p\.kp: must be finite and non-zero"]),
     ("clegg_ki_zero", custom('[controller.blocks.c]\nkind = "clegg"\nki = 0\n', '["c"]'), [r"^controller\.blocks\.c\.ki: "]),
     ("reset_matrix_not_numbers", custom('[controller.blocks.r]\nkind = "reset"\nA = "abc"\nB = [1]\nC = [1]\n', '["r"]'),
-     [r"^controller\.blocks\.r(\.A)?: ", r"A n x n"]),
+     [r"^controller\.blocks\.r\.A: expected a matrix \(n x n, a list of rows of numbers\), got str 'abc'"]),
     ("reset_matrix_nan", custom('[controller.blocks.r]\nkind = "reset"\nA = [[nan]]\nB = [1.0]\nC = [1.0]\n', '["r"]'),
-     [r"^controller\.blocks\.r(\.A)?: .*finite"]),
+     [r"^controller\.blocks\.r\.A\[0\]: contains a non-finite number"]),
     ("tf_coefficients_overflow_to_nan", custom('[controller.blocks.x]\nkind = "tf"\nnum = [1e308, 1e308]\nden = [1e-308, 1]\n', '["x"]'),
      [r"^controller\.blocks\.x(\.num|\.den)?: .*finite"]),
     # -- unstable plant
@@ -179,7 +179,7 @@ SPEC_CASES = [
     ("override_unknown_key", "[fixed_point.overrides]\nlead_y = {word_bits = 16, frac = 3}\n",
      [r"^fixed_point\.overrides\.lead_y\.frac: unknown key; did you mean 'frac_bits'\?"]),
     ("override_name_injection", '[fixed_point.overrides]\n"x;y" = {word_bits = 16, frac_bits = 0}\n',
-     [r"^fixed_point\.overrides\.x;y: 'x;y' is not a valid identifier"]),
+     [r"^fixed_point\.overrides\.\"x;y\": 'x;y' is not a valid identifier"]),
     ("verify_samples_too_few", "[experiments]\nverify_samples_c = 10\n", [r"^experiments\.verify_samples_c: 10 is out of range"]),
     # -- names that would inject code into generated files, keywords, reserved nets
     ("name_injection_c", 'name = "x; system(\\"rm -rf /\\")"\n', [r"^name: .* is not a valid identifier", r"a letter followed by letters, digits or _"]),
@@ -196,7 +196,7 @@ SPEC_CASES = [
     ("name_verilog_port", 'name = "clk"\n', [r"^name: 'clk' is a reserved word"]),
     ("name_verilog_internal_net", 'name = "busy"\n', [r"^name: 'busy' "]),
     ("block_name_injection", custom('[controller.blocks."a;b"]\nkind = "lowpass"\nwf_hz = 100\n', '["a;b"]'),
-     [r"^controller\.blocks\.a;b: 'a;b' is not a valid identifier"]),
+     [r"^controller\.blocks\.\"a;b\": 'a;b' is not a valid identifier"]),
     ("block_name_keyword", custom('[controller.blocks.wire]\nkind = "lowpass"\nwf_hz = 100\n', '["wire"]'),
      [r"^controller\.blocks\.wire: 'wire' is a reserved word"]),
     ("block_name_like_internal_net", custom('[controller.blocks.n1_2]\nkind = "lowpass"\nwf_hz = 100\n'

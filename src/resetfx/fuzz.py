@@ -233,7 +233,9 @@ class FuzzDesign:
                                 rounding=Rounding(self.rounding), overflow=Overflow(self.overflow),
                                 input_bits=self.input_bits, dac_bits=self.dac_bits,
                                 integrator_headroom=self.integrator_headroom, zeno_guard=self.zeno_guard,
-                                overrides=tuple(overrides))
+                                overrides=tuple(overrides),
+                                # the narrowed register is meant to overflow: with overflow = wrap it wraps
+                                wrap_ok=tuple(name for name, _ in overrides))
 
     def narrow_format(self, ir_without: ControllerIR) -> QFormat | None:
         """The too-narrow format of ``narrow``: ``int_bits_deficit`` fewer integer bits than the

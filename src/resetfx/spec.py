@@ -369,6 +369,10 @@ def _picglp(ct: dict, plant_ss: model.StateSpace, name: str):
     for i, p in enumerate(seq):
         if p not in ("lead", "lag", "reset"):
             raise SpecError(f"controller.sequence[{i}]", f"unknown part {p!r} of a PI+CgLp", "lead, lag, reset")
+    if "lag" not in seq:
+        # kp lives in the PI ("lag") part: without it kp, tuned or given, would silently do nothing
+        raise SpecError("controller.sequence", f"{list(seq)} has no 'lag' part, which carries kp",
+                        "a sequence with 'lag' (or a custom controller)")
     shaping = _bool(ct, "shaping", "controller", False)
     if shaping and "reset" not in seq:
         raise SpecError("controller.shaping", f"the sequence {list(seq)} has no reset element for the shaping filter "

@@ -181,12 +181,12 @@ def matrix(v, field_name: str, rows: int | None, cols: int | None) -> list[list[
     :data:`MAX_RESET_ORDER`).  A 3-D array, ragged rows or strings are refused by name."""
     shape = f"{rows or 'n'} x {cols or 'n'}"
     if not isinstance(v, list) or not v or not all(isinstance(r, list) for r in v):
-        raise SpecTypeError(field_name, f"a {shape} matrix (a list of rows of numbers)", v)
+        raise SpecTypeError(field_name, f"a matrix ({shape}, a list of rows of numbers)", v)
     n_rows, n_cols = len(v), len(v[0])
     if n_rows > MAX_RESET_ORDER or n_cols > MAX_RESET_ORDER or n_cols == 0:
-        raise SpecError(field_name, f"is {n_rows} x {n_cols}", f"a {shape} matrix with 1 .. {MAX_RESET_ORDER} rows and columns")
+        raise SpecError(field_name, f"is {n_rows} x {n_cols}", f"a matrix ({shape}) with 1 .. {MAX_RESET_ORDER} rows and columns")
     if (rows is not None and n_rows != rows) or (cols is not None and n_cols != cols) or any(len(r) != n_cols for r in v):
-        raise SpecError(field_name, f"has rows of lengths {[len(r) for r in v][:8]}", f"a {shape} matrix")
+        raise SpecError(field_name, f"has rows of lengths {[len(r) for r in v][:8]}", f"a matrix ({shape})")
     return [num_list(r, f"{field_name}[{i}]", MAX_RESET_ORDER) for i, r in enumerate(v)]
 
 

@@ -1,0 +1,337 @@
+"""One line and exit 2 for every bad input of issue 10 (spec, model and option side), never a traceback.
+
+Each case is a row of docs/checks.md: the CLI runs in-process (``resetfx.cli.main``), and the test
+asserts the exit status, exactly one stderr line starting ``resetfx: error: <field>``, and that no
+output folder was made.  A few cases run in a real subprocess to prove there is no traceback.  The
+two correctness defects of part 5 are pinned too: ``kp = "auto"`` tunes the controller that is
+built (|L_1(j wc)| = 1 for every sequence the spec accepts), and an override narrower than its
+proven bound only wraps when the spec says so, with the generated headers saying "wraps".
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from resetfx import analysis, cli
+from resetfx.spec import parse_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src"
+BIG = "9" * 400          # an integer no float can hold
+CUSTOM = '[controller]\ntype = "custom"\n'
+FIXED = "[fixed_point]\nsignal_bits = 32\nstate_bits = 32\ncoef_bits = 24\n"
+
+
+def custom(blocks: str, sequence: str) -> str:
+    return CUSTOM + f"sequence = {sequence}\n" + blocks
+
+
+def run(tmp_path: Path, capsys, text: str | None, command: str = "analyse", extra=(), spec_path: Path | None = None):
+    """(status, stderr, stdout, output folder) of ``resetfx <command> <spec> -o <out> -q <extra>``."""
+    args = [command]
+    if spec_path is not None:
+        args.append(str(spec_path))
+    elif text is not None:
+        spec = tmp_path / "spec.toml"
+        spec.write_text(text, encoding="utf-8")
+        args.append(str(spec))
+    out = tmp_path / "out"
+    args += ["-o", str(out), "-q", *extra]
+    capsys.readouterr()
+    try:
+        rc = cli.main(args)
+    except SystemExit as exc:   # argparse's own usage errors
+        rc = exc.code
+    cap = capsys.readouterr()
+    return rc, cap.err, cap.out, out
+
+
+def one_error_line(rc, err: str, out: Path) -> str:
+    assert rc == 2, f"exit status {rc}, stderr: {err[-2000:]}"
+    assert "Traceback" not in err, err
+    lines = err.splitlines()
+    assert len(lines) == 1, f"expected exactly one stderr line, got {len(lines)}:\n{err}"
+    assert lines[0].startswith("resetfx: error: "), lines[0]
+    assert not out.exists(), "an output folder was made for bad input"
+    return lines[0][len("resetfx: error: "):]
+
+
+# ---------------------------------------------------------------------------------------------
+# Rows of docs/checks.md: (id, command, spec text, extra options, field (exact prefix), message regex)
+# ---------------------------------------------------------------------------------------------
+
+ROWS = [
+    # -- the spec file itself
+    ("toml_arrays_5000_deep", "analyse", "x = " + "[" * 5000 + "]" * 5000 + "\n", (), "spec", r"nests arrays or inline tables too deeply"),
+    ("toml_inline_tables_3000_deep", "analyse", "x = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n", (), "spec",
+     r"too deeply"),
+    ("toml_integer_5000_digits", "analyse", "[controller]\nwc_hz = " + "9" * 5000 + "\n", (), "spec",
+     r"not valid TOML: an integer has too many digits"),
+    ("key_with_newline", "analyse", '[controller]\n"wc\\nhz" = 1\n', (), 'controller."wc\\nhz"', r"unknown key; did you mean 'wc_hz'"),
+    # -- integers a float cannot hold, named by field
+    ("wc_hz_400_digits", "analyse", f"[controller]\nwc_hz = {BIG}\n", (), "controller.wc_hz", r"is out of range \(allowed: 0\.01 \.\. 100000\.0\)"),
+    ("kp_400_digits", "analyse", f"[controller]\nkp = {BIG}\n", (), "controller.kp", r"integer 9+\.\.\. \(400 characters\) is too large"),
+    ("plant_num_400_digits", "analyse", f"[plant]\nnum = [{BIG}]\n", (), "plant.num[0]", r"is too large"),
+    ("tf_num_400_digits", "analyse", custom(f'[controller.blocks.x]\nkind = "tf"\nnum = [{BIG}]\nden = [1, 1]\n', '["x"]'), (),
+     "controller.blocks.x.num[0]", r"is too large"),
+    ("gain_k_400_digits", "analyse", custom(f'[controller.blocks.g]\nkind = "gain"\nk = {BIG}\n', '["g"]'), (),
+     "controller.blocks.g.k", r"is too large"),
+    ("reset_A_400_digits", "analyse", custom(f'[controller.blocks.r]\nkind = "reset"\nA = [[{BIG}]]\nB = [1]\nC = [1]\n', '["r"]'), (),
+     "controller.blocks.r.A[0][0]", r"is too large"),
+    ("error_budget_400_digits", "analyse", f"[fixed_point]\nerror_budget_counts = {BIG}\n", (), "fixed_point.error_budget_counts",
+     r"is too large"),
+    ("dac_bits_300_digits_short_message", "analyse", "[actuator]\ndac_bits = " + "9" * 300 + "\n", (), "actuator.dac_bits",
+     r"^: 9{28}\.\.\. \(300 characters\) is out of range \(allowed: 4 \.\. 24\)$"),
+    # -- frequencies far outside what any loop can use
+    ("wc_hz_1e300", "analyse", "[controller]\nwc_hz = 1e300\n", (), "controller.wc_hz", r"1e\+300 is out of range \(allowed: 0\.01 \.\. 100000\.0\)"),
+    ("wd_hz_1e-300", "analyse", "[controller]\nwd_hz = 1e-300\n", (), "controller.wd_hz", r"out of range \(allowed: 1e-06 \.\. 1000000000\.0\)"),
+    ("block_corner_1e300", "analyse", custom('[controller.blocks.lp]\nkind = "lowpass"\nwf_hz = 1e300\n', '["lp"]'), (),
+     "controller.blocks.lp.wf_hz", r"out of range"),
+    # -- realisations that overflow, reset-element shapes
+    ("tf_den_1e-308", "compare", custom('[controller.blocks.x]\nkind = "tf"\nnum = [1]\nden = [1e-308, 1]\n'
+                                        '[controller.blocks.r]\nkind = "fore"\nwr_hz = 50\n', '["x", "r"]'), (),
+     "controller.blocks.x", r"coefficients span too wide a range"),
+    ("reset_A_3d", "analyse", custom('[controller.blocks.r]\nkind = "reset"\nA = [[[1.0]]]\nB = [1.0]\nC = [1.0]\n', '["r"]'), (),
+     "controller.blocks.r.A[0]", r"expected a non-empty list of numbers, got list \[\[1\.0\]\]"),
+    ("reset_A_not_square", "analyse", custom('[controller.blocks.r]\nkind = "reset"\nA = [[-1.0, 0.0]]\nB = [1.0]\nC = [1.0]\n', '["r"]'),
+     (), "controller.blocks.r.A", r"is 1 x 2 \(allowed: a square n x n matrix\)"),
+    ("reset_A_ragged", "analyse", custom('[controller.blocks.r]\nkind = "reset"\nA = [[-1.0, 0.0], [1.0]]\nB = [1, 1]\nC = [1, 1]\n',
+                                         '["r"]'), (), "controller.blocks.r.A", r"rows of lengths \[2, 1\]"),
+    ("reset_B_too_long", "analyse", custom('[controller.blocks.r]\nkind = "reset"\nA = [[-1.0]]\nB = [1.0, 2.0]\nC = [1.0]\n', '["r"]'),
+     (), "controller.blocks.r.B", r"has 2 entries \(allowed: 1 numbers"),
+    # -- the PI+CgLp's gain
+    ("kp_negative", "analyse", "[controller]\nkp = -40\n", (), "controller.kp", r"opposite sign of the plant's DC gain"),
+    ("kp_1e200", "compare", "[controller]\nkp = 1e200\n", (), "controller.kp", r"does not cross 1 between 0\.01 Hz and 100000 Hz"),
+    ("kp_1e-200", "compare", "[controller]\nkp = 1e-200\n", (), "controller.kp", r"does not cross 1"),
+    ("sequence_without_lag", "analyse", '[controller]\nsequence = ["lead", "reset"]\n', (), "controller.sequence",
+     r"has no 'lag' part, which carries kp"),
+    ("shaping_without_reset", "analyse", '[controller]\nsequence = ["lead", "lag"]\nshaping = true\n', (), "controller.shaping",
+     r"no reset element"),
+    # -- gains no word length can realise: the controller is named, not the error budget
+    ("custom_gain_1e200", "compare", custom('[controller.blocks.g]\nkind = "gain"\nk = 1e200\n'
+                                            '[controller.blocks.r]\nkind = "fore"\nwr_hz = 50\n', '["g", "r"]'), (),
+     "controller", r"cannot be represented in the 64-bit fixed-point datapath at any word length"),
+    # -- names that clash with the design's registers
+    ("name_is_a_register", "generate", 'name = "lead_y"\n', (), "name", r"'lead_y' is also the name of a register of this design"),
+    ("generate_name_is_a_register", "generate", None, ("--name", "reset_x0"), "--name", r"'reset_x0' is also the name of a register"),
+    # -- wrap overrides narrower than the proven bound need wrap = true
+    ("wrap_override_narrower_than_bound", "generate",
+     FIXED + 'overflow = "wrap"\n[fixed_point.overrides]\nlead_y = {word_bits = 12, frac_bits = 0}\n', (),
+     "fixed_point.overrides.lead_y", r"Q11\.0 holds \|value\| <= 2047 LSBs but the proven bound of lead_y is \d{6} LSBs.*wrap = true"),
+    ("override_wrap_not_bool", "analyse", "[fixed_point.overrides]\nlead_y = {word_bits = 12, frac_bits = 0, wrap = 1}\n", (),
+     "fixed_point.overrides.lead_y.wrap", r"expected true or false"),
+    # -- options
+    ("band_inf", "optimise-sequence", None, ("--band", "1", "inf"), "--band", r"^: 1 inf is not a pair of finite frequencies \(allowed"),
+    ("band_nan", "optimise-sequence", None, ("--band", "nan", "10"), "--band", r"not a pair of finite frequencies"),
+    ("band_decreasing", "optimise-sequence", None, ("--band", "100", "10"), "--band", r"not an increasing pair"),
+    ("band_above_range", "optimise-sequence", None, ("--band", "1", "1e9"), "--band", r"1e\+06"),
+    ("harmonics_too_high", "optimise-sequence", None, ("--harmonics", "3", "1001"), "--harmonics", r"1001 is not an odd harmonic in 3\.\.99"),
+    ("noise_over_100", "float-vs-fixed", None, ("--noise", "200"), "--noise", r"^: 200 % is out of range \(allowed: 0 \.\. 100 %\)$"),
+]
+
+
+@pytest.mark.parametrize("command,text,extra,field,pattern", [r[1:] for r in ROWS], ids=[r[0] for r in ROWS])
+def test_bad_input_row(command, text, extra, field, pattern, tmp_path, capsys):
+    rc, err, _, out = run(tmp_path, capsys, text, command, extra)
+    msg = one_error_line(rc, err, out)
+    assert msg.startswith(field + ": "), f"message {msg!r} does not name {field!r}"
+    rest = msg[len(field):]
+    assert re.search(pattern, rest), f"message {msg!r} does not match {pattern!r}"
+    assert "%%" not in msg
+
+
+def test_noise_message_has_no_doubled_percent(tmp_path, capsys):
+    """The old message printed '200.0 %% is out of range' (an f-string does not collapse %%)."""
+    rc, err, _, out = run(tmp_path, capsys, None, "float-vs-fixed", ("--noise", "-1"))
+    msg = one_error_line(rc, err, out)
+    assert msg == "--noise: -1 % is out of range (allowed: 0 .. 100 %)"
+
+
+# -- spec paths that are not regular files ------------------------------------------------------
+
+def test_spec_path_that_is_a_folder_says_so(tmp_path, capsys):
+    folder = tmp_path / "specs"
+    folder.mkdir()
+    rc, err, _, out = run(tmp_path, capsys, None, spec_path=folder)
+    msg = one_error_line(rc, err, out)
+    assert re.fullmatch(r"spec: '.*specs' is a folder, not a file \(allowed: a readable TOML file\)", msg), msg
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs on this OS")
+def test_spec_path_that_is_a_fifo_is_refused_without_opening_it(tmp_path, capsys):
+    """Opening a FIFO with no writer would block for ever; the check must come from stat alone."""
+    fifo = tmp_path / "spec.fifo"
+    os.mkfifo(fifo)
+    rc, err, _, out = run(tmp_path, capsys, None, spec_path=fifo)
+    msg = one_error_line(rc, err, out)
+    assert re.fullmatch(r"spec: '.*spec\.fifo' is not a regular file \(a FIFO, socket or device\) \(allowed: .*\)", msg), msg
+
+
+def test_spec_file_over_one_mebibyte_is_refused_before_reading(tmp_path, capsys):
+    big = tmp_path / "big.toml"
+    big.write_text("# padding\n" * 200_000)
+    rc, err, _, out = run(tmp_path, capsys, None, spec_path=big)
+    msg = one_error_line(rc, err, out)
+    assert re.fullmatch(r"spec: big\.toml is \d+ bytes \(allowed: a TOML file of at most 1048576 bytes\)", msg), msg
+
+
+def test_missing_spec_still_says_not_found(tmp_path, capsys):
+    rc, err, _, out = run(tmp_path, capsys, None, spec_path=tmp_path / "nope.toml")
+    assert re.fullmatch(r"spec: file '.*nope\.toml' not found \(allowed: a readable TOML file\)", one_error_line(rc, err, out))
+
+
+# -- the real process: no traceback, one line ---------------------------------------------------
+
+SUBPROCESS_ROWS = [
+    ("deep_toml", "x = " + "[" * 4000 + "]" * 4000 + "\n", "spec: "),
+    ("huge_integer", f"[controller]\nwc_hz = {BIG}\n", "controller.wc_hz: "),
+    ("tf_den_1e-308", custom('[controller.blocks.x]\nkind = "tf"\nnum = [1]\nden = [1e-308, 1]\n', '["x"]'), "controller.blocks.x: "),
+]
+
+
+@pytest.mark.parametrize("text,prefix", [r[1:] for r in SUBPROCESS_ROWS], ids=[r[0] for r in SUBPROCESS_ROWS])
+def test_real_process_one_line_no_traceback(text, prefix, tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    proc = subprocess.run([sys.executable, "-m", "resetfx", "analyse", str(spec), "-o", str(out)],
+                          capture_output=True, text=True, env=env, cwd=str(tmp_path), timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.splitlines()) == 1 and proc.stderr.startswith("resetfx: error: " + prefix), proc.stderr
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# kp = "auto" tunes the controller that is built
+# ---------------------------------------------------------------------------------------------
+
+def _accepted_sequences():
+    """Every ordering of a subset of {lead, lag, reset} that contains 'lag' (the spec refuses the
+    others), with and without the shaping filter where there is a reset element."""
+    out = []
+    for k in (1, 2, 3):
+        for parts in itertools.permutations(("lead", "lag", "reset"), k):
+            if "lag" not in parts:
+                continue
+            for shaping in ((False, True) if "reset" in parts else (False,)):
+                out.append((list(parts), shaping))
+    return out
+
+
+@pytest.mark.parametrize("parts,shaping", _accepted_sequences(), ids=lambda v: "-".join(v) if isinstance(v, list) else f"shaping={v}")
+def test_auto_kp_puts_the_df_crossover_at_wc_for_every_accepted_sequence(parts, shaping):
+    """The bug: tuning used sequence 1 (with its reset element) whatever was built, so
+    ``["lead", "lag"]`` crossed at 355 Hz instead of 100 Hz."""
+    spec = parse_spec({"controller": {"sequence": parts, "shaping": shaping, "kp": "auto"}})
+    wc = spec.design.wc_hz
+    l1 = analysis.open_loop_hosidf(spec.controller, spec.plant.ss(), 2 * math.pi * wc, 1)
+    assert abs(abs(l1) - 1.0) < 1e-6, f"|L_1(j wc)| = {abs(l1)} for {parts}"
+    assert analysis.crossover_hz(spec.controller, spec.plant.ss()) == pytest.approx(wc, rel=1e-6)
+
+
+@pytest.mark.parametrize("seq", [1, 2, 3, 4])
+def test_auto_kp_for_the_paper_sequences_is_the_paper_value(seq):
+    """The four orderings share one DF: tuning each one gives the same Kp (43.48 in counts units)."""
+    spec = parse_spec({"controller": {"sequence": seq}})
+    assert spec.design.kp == pytest.approx(43.48, rel=1e-3)
+
+
+def test_auto_kp_follows_the_sign_of_the_plant():
+    """A plant with negative DC gain needs a negative Kp for negative feedback; 'auto' gives it, and
+    an explicit positive Kp is refused as positive feedback."""
+    spec = parse_spec({"plant": {"num": [-1.0]}})
+    assert spec.design.kp < 0
+    l1 = analysis.open_loop_hosidf(spec.controller, spec.plant.ss(), 2 * math.pi * spec.design.wc_hz, 1)
+    assert abs(abs(l1) - 1) < 1e-6
+    from resetfx.errors import SpecError
+    with pytest.raises(SpecError, match=r"^controller\.kp: 40 has the opposite sign"):
+        parse_spec({"plant": {"num": [-1.0]}, "controller": {"kp": 40.0}})
+
+
+# ---------------------------------------------------------------------------------------------
+# Wrap overrides: refused unless opted in; the headers say what the code does
+# ---------------------------------------------------------------------------------------------
+
+WRAP_SPEC = FIXED + 'overflow = "wrap"\n[fixed_point.overrides]\nlead_y = {word_bits = 12, frac_bits = 0, wrap = true}\n'
+
+
+def _header_line(text: str, reg: str) -> str:
+    return next(ln for ln in text.splitlines() if re.match(rf"^\s*(\*|//)\s+{reg}\s", ln))
+
+
+def test_wrap_override_with_opt_in_generates_wrapping_code_and_says_so(tmp_path, capsys):
+    rc, err, _, out = run(tmp_path, capsys, WRAP_SPEC, "generate")
+    assert rc == 0, err
+    name = next(p.stem for p in out.glob("*.h"))
+    header = (out / f"{name}.h").read_text()
+    line = _header_line(header, "lead_y")
+    assert "wraps (two's complement)" in line and "saturates" not in line, line
+    c_src = (out / f"{name}.c").read_text()
+    assert "fx_wrap(" in c_src
+    verilog = (out / f"{name}.v").read_text()
+    vline = _header_line(verilog, "lead_y")
+    assert " WRAP" in vline and " SAT" not in vline, vline
+
+
+def test_narrow_state_override_in_saturate_mode_still_says_saturates(tmp_path, capsys):
+    """The default overflow mode saturates: the header must keep saying so (and the paper set's
+    committed headers do not change)."""
+    text = FIXED + "[fixed_point.overrides]\nreset_x0 = {word_bits = 10, frac_bits = 2}\n"
+    rc, err, _, out = run(tmp_path, capsys, text, "generate")
+    assert rc == 0, err
+    name = next(p.stem for p in out.glob("*.h"))
+    line = _header_line((out / f"{name}.h").read_text(), "reset_x0")
+    assert "saturates (anti-windup)" in line, line
+    assert " SAT" in _header_line((out / f"{name}.v").read_text(), "reset_x0")
+
+
+def test_wrap_override_that_holds_its_bound_needs_no_opt_in(tmp_path, capsys):
+    """A wide enough override never wraps, so ``wrap = true`` is not required."""
+    text = FIXED + 'overflow = "wrap"\n[fixed_point.overrides]\nlead_y = {word_bits = 40, frac_bits = 10}\n'
+    rc, err, _, out = run(tmp_path, capsys, text, "generate")
+    assert rc == 0, err
+
+
+# ---------------------------------------------------------------------------------------------
+# An ASan runtime that cannot start is the machine's problem (exit 3), not failing generated C
+# ---------------------------------------------------------------------------------------------
+
+_ASAN_CHILD = """
+import resource
+import numpy as np
+from resetfx import discretise, model, quantise
+from resetfx.errors import EnvironmentProblem, VerificationError
+from resetfx.verify_c import verify_c
+ir = quantise.build_ir(discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20_000))
+# ASan reserves ~15 TB of shadow address space at start-up: an 8 GB limit makes it fail to start
+resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
+try:
+    verify_c(ir, np.arange(-100, 100, dtype=np.int64), sanitize=True)
+    print("NO ERROR")
+except EnvironmentProblem as exc:
+    print("ENVIRONMENT", exc)
+except VerificationError as exc:
+    print("VERIFICATION", exc)
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and ASan's shadow reservation are Linux behaviour")
+def test_asan_that_cannot_start_is_an_environment_problem(tmp_path):
+    import shutil
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not installed")
+    env = {**os.environ, "PYTHONPATH": str(SRC), "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, "-c", _ASAN_CHILD], capture_output=True, text=True, env=env,
+                          cwd=str(tmp_path), timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.startswith("ENVIRONMENT the sanitizer runtime could not start the C harness"), proc.stdout
+    assert "AddressSanitizer failed to allocate" in proc.stdout
