@@ -382,8 +382,12 @@ def _picglp(ct: dict, plant_ss: model.StateSpace, name: str):
     sign = -1.0 if dc < 0 else 1.0
     kp = ct.get("kp", "auto")
     if kp == "auto":
+        # L_1 depends on which parts are built, not on their order (the reset element's DF sees a
+        # sinusoid wherever it sits), so the parts are tuned in sequence 1's order: the same Kp to
+        # the last bit for the four paper orderings, hence the same committed generated code
+        canonical = [p for p in model.SEQUENCES[1] if p in seq]
         d0 = model.PiCgLpDesign(**kw, kp=sign)
-        kw["kp"] = sign * abs(kp_for_crossover(d0, plant_ss, sequence=list(seq), shaping=shaping))
+        kw["kp"] = sign * abs(kp_for_crossover(d0, plant_ss, sequence=canonical, shaping=shaping))
     else:
         kw["kp"] = float(_num(ct, "kp", "controller"))
         if kw["kp"] == 0:
