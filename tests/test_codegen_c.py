@@ -50,7 +50,7 @@ POLICIES = {
 # above is range-proven and never overflows except where it saturates by design)
 WRAP_STRESS = {
     f"{r.value}_wrap_stress": quantise.WordLengthPolicy(rounding=r, overflow=Overflow.WRAP,
-                                                        overrides=(("lead_y", QFormat(24, 6)),))
+                                                        overrides=(("lead_y", QFormat(24, 6)),), wrap_ok=("lead_y",))
     for r in (Rounding.TRUNC, Rounding.HALF_EVEN, Rounding.FLOOR, Rounding.HALF_UP)
 }
 ALL_POLICIES = {**POLICIES, **WRAP_STRESS}

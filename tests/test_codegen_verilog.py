@@ -144,7 +144,8 @@ def hdl_workdir(tmp_path_factory):
 def irs():
     out = {matrix_id(*k): build(k[0], k[1], POLICIES[k[2]]) for k in MATRIX}
     # formats overridden below the proven range: lead_y wraps in most samples
-    out["forced_wrap"] = build(1, True, replace(POLICIES["even_wrap"], overrides=(("lead_y", QFormat(20, 8)),)))
+    out["forced_wrap"] = build(1, True, replace(POLICIES["even_wrap"], overrides=(("lead_y", QFormat(20, 8)),),
+                                                        wrap_ok=("lead_y",)))
     out["gamma_nozeno"] = build(2, True, replace(POLICIES["default"], zeno_guard=False),
                                 design=replace(DESIGN, gamma=0.3))
     out["exotic"] = exotic_ir()
