@@ -69,10 +69,11 @@ def register(name: str, helptext: str):
 
 
 def main(argv=None) -> int:
-    from . import cli_commands  # noqa: F401  (registers the pipeline subcommands)
-    ap = build_parser()
-    args = ap.parse_args(argv)
     try:
+        # the imports and parsing are inside: Ctrl-C at any moment gives status 130 and one line
+        from . import cli_commands  # noqa: F401  (registers the pipeline subcommands)
+        ap = build_parser()
+        args = ap.parse_args(argv)
         return int(args.func(args) or 0)
     except EnvironmentProblem as exc:
         print(f"resetfx: environment: {_one_line(exc)}", file=sys.stderr)

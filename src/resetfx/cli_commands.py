@@ -56,10 +56,30 @@ def _generate_paper_set(args) -> int:
 @register("verify", "compile the generated C (gcc) and Verilog (Verilator) and compare with the emulator bit for bit")
 def _setup_verify(p):
     _common(p)
-    p.add_argument("--samples-c", type=int, default=None)
-    p.add_argument("--samples-verilog", type=int, default=None)
+    _sample_options(p)
     p.add_argument("--no-verilog", action="store_true")
     p.set_defaults(func=cmd_verify)
+
+
+def _sample_options(p):
+    from .budget import MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, MIN_VERIFY_SAMPLES, count_arg
+    p.add_argument("--samples-c", type=count_arg, default=None,
+                   help=f"C verification samples, {MIN_VERIFY_SAMPLES}..{MAX_VERIFY_SAMPLES_C} "
+                        "(default: the spec's verify_samples_c)")
+    p.add_argument("--samples-verilog", type=count_arg, default=None,
+                   help=f"Verilog verification samples, {MIN_VERIFY_SAMPLES}..{MAX_VERIFY_SAMPLES_VERILOG} "
+                        "(default: the spec's verify_samples_verilog)")
+
+
+def _sample_counts(args, spec) -> tuple[int, int]:
+    """The verification lengths: the options when given (checked against the budgets before
+    anything is built; 0 is refused, not read as "unset"), else the spec's."""
+    from .budget import MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, MIN_VERIFY_SAMPLES, check_count
+    n_c = spec.experiments.verify_samples_c if args.samples_c is None else \
+        check_count("--samples-c", args.samples_c, MAX_VERIFY_SAMPLES_C, MIN_VERIFY_SAMPLES)
+    n_v = spec.experiments.verify_samples_verilog if args.samples_verilog is None else \
+        check_count("--samples-verilog", args.samples_verilog, MAX_VERIFY_SAMPLES_VERILOG, MIN_VERIFY_SAMPLES)
+    return n_c, n_v
 
 
 def cmd_verify(args) -> int:
@@ -69,12 +89,12 @@ def cmd_verify(args) -> int:
     from .spec import load_spec
     from .verify import verify_design
     spec = load_spec(args.spec)
+    n_c, n_v = _sample_counts(args, spec)
     design = design_from_spec(spec)
     out = OutputDir(args.out, args.force)
     verilog = spec.experiments.verilog and not args.no_verilog
     prog = Progress("verify", 3 if verilog else 2, args.quiet)
-    rep = verify_design(design.ir, args.samples_c or spec.experiments.verify_samples_c,
-                        args.samples_verilog or spec.experiments.verify_samples_verilog, verilog,
+    rep = verify_design(design.ir, n_c, n_v, verilog,
                         closed_loop=_closed_loop_trace(spec, design), workdir=out.path / "build", progress=prog)
     prog.done()
     out.write_text("verify.json", json.dumps(rep.to_dict(), indent=1, sort_keys=True) + "\n")
@@ -104,8 +124,7 @@ def _setup_build(p):
     p.add_argument("--force", action="store_true", help="write into a folder that holds other files")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.add_argument("--no-verilog", action="store_true", help="skip the Verilator verification")
-    p.add_argument("--samples-c", type=int, default=None)
-    p.add_argument("--samples-verilog", type=int, default=None)
+    _sample_options(p)
     p.set_defaults(func=cmd_build)
 
 
@@ -115,10 +134,11 @@ def cmd_build(args) -> int:
     from .spec import load_spec
     from .pipeline import design_from_spec
     spec = load_spec(args.spec)
+    n_c, n_v = _sample_counts(args, spec)
     design = design_from_spec(spec)          # validate fully before creating the output folder
     out = OutputDir(args.out, args.force)
     res = build(spec, out, quiet=args.quiet, verify_verilog=False if args.no_verilog else None,
-                n_c=args.samples_c, n_verilog=args.samples_verilog, design=design)
+                n_c=n_c, n_verilog=n_v, design=design)
     print(res.summary)
     return EXIT_OK if res.ok else EXIT_FAIL
 

@@ -36,11 +36,16 @@ def budget_signals(fs_hz: float = 20_000.0, seed: int = 0, amplitude_counts: int
     """The default signals of the error budget (integer error counts, sized like the paper's tracking
     errors of a few micrometres so the controller stays inside the DAC range and its anti-windup
     clamp, where float and fixed point legitimately differ): a noisy 5 Hz sine, a small random
-    signal (many resets), and steps."""
+    signal (many resets), and steps.
+
+    Sized by :func:`resetfx.budget.budget_signal_plan`: five periods of the sine (one second of
+    5 Hz up to 40 kHz; above, a faster sine in the capped number of samples), never one second of
+    an arbitrary sample rate."""
+    from .budget import budget_signal_plan
+    f_sine, n = budget_signal_plan(fs_hz)
     rng = np.random.default_rng(seed)
-    n = int(fs_hz)  # one second each
     t = np.arange(n) / fs_hz
-    sine = np.round(amplitude_counts * np.sin(2 * np.pi * 5.0 * t) + rng.normal(0, 1.0, n)).astype(np.int64)
+    sine = np.round(amplitude_counts * np.sin(2 * np.pi * f_sine * t) + rng.normal(0, 1.0, n)).astype(np.int64)
     small = rng.integers(-20, 21, size=n // 2).astype(np.int64)
     steps = np.concatenate([np.zeros(500), np.full(2000, amplitude_counts // 5), np.full(2000, -amplitude_counts // 10),
                             np.zeros(1500)]).astype(np.int64)

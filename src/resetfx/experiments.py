@@ -39,7 +39,7 @@ from typing import Sequence
 
 import numpy as np
 
-from . import analysis, discretise, loop, model, quantise
+from . import analysis, budget, discretise, loop, model, quantise
 from .errors import SpecError
 from .ir import ControllerIR
 from .progress import Progress
@@ -149,6 +149,11 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
     if not jobs:
         return loop.run_batch(jobs, cfg, record, parallel)
     n_chunks = max(1, min(int(chunks), len(jobs) // 4 or 1))
+    # more chunks when the jobs are long (a high loop rate): each batch's arrays then stay within
+    # half the memory budget, which run_batch checks (the interleaving keeps chunks alike)
+    total = sum(j.scenario.n_samples(cfg.rate_hz) for j in jobs)
+    need = math.ceil(budget.loop_batch_bytes(total, record) / (budget.MEMORY_BUDGET_BYTES / 2))
+    n_chunks = min(len(jobs), max(n_chunks, need))
     # interleave so every chunk has a similar mix of long (low-frequency) and short runs
     idx = np.arange(len(jobs))
     parts = [idx[i::n_chunks] for i in range(n_chunks)]

@@ -44,7 +44,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from . import emulate, model
+from . import budget, emulate, model
 from . import ir as irmod
 from .errors import FormatError, ResetfxError, SpecError
 from .fixedpoint import Overflow, QFormat, Rounding, int_bits_for
@@ -474,8 +474,8 @@ def _segment(kind: str, n: int, lo: int, hi: int, rng: np.random.Generator) -> n
 
 def make_input(kind: str, n_samples: int, input_bits: int, seed: int) -> np.ndarray:
     """``n_samples`` raw error counts (int64, within int32) of family ``kind``; deterministic."""
-    if n_samples < 1:
-        raise SpecError("fuzz.samples", f"need at least one sample, got {n_samples}", ">= 1")
+    # the one allocation sized by --samples or a reproducer's n_samples: bounded first
+    n_samples = budget.check_count("fuzz.samples", n_samples, budget.MAX_FUZZ_SAMPLES)
     rng = np.random.default_rng(int(seed))
     hi = (1 << (int(input_bits) - 1)) - 1
     lo = -hi - 1
@@ -848,8 +848,9 @@ def run_fuzz(minutes: float | None, seed: int, outdir: str | Path, targets: Sequ
         raise SpecError("fuzz.minutes", f"must be a non-negative number, got {minutes!r}", ">= 0")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError("fuzz.seed", f"must be a non-negative integer, got {seed!r}", ">= 0")
-    if not isinstance(n_samples, int) or n_samples < 1:
-        raise SpecError("fuzz.samples", f"must be a positive integer, got {n_samples!r}", ">= 1")
+    if not isinstance(n_samples, int):
+        raise SpecError("fuzz.samples", f"must be a positive integer, got {n_samples!r}", f"1 .. {budget.MAX_FUZZ_SAMPLES}")
+    budget.check_count("fuzz.samples", n_samples, budget.MAX_FUZZ_SAMPLES)
     if max_designs is not None and (not isinstance(max_designs, int) or max_designs < 1):
         raise SpecError("fuzz.designs", f"must be a positive integer, got {max_designs!r}", ">= 1")
     _require_tools(targets)
@@ -913,13 +914,14 @@ def run_fuzz(minutes: float | None, seed: int, outdir: str | Path, targets: Sequ
 def setup_cli(p: argparse.ArgumentParser) -> None:
     """Arguments of ``resetfx fuzz``; ``func`` returns 0 when every design was bit-exact, 1 when a
     mismatch (or a target error) was found."""
-    p.add_argument("--minutes", type=float, default=None,
-                   help="how long to run (default 1, or no limit when --designs is given)")
+    p.add_argument("--minutes", type=budget.count_arg, default=None,
+                   help=f"how long to run, 0..{budget.MAX_FUZZ_MINUTES:g} (default 1, or no limit when --designs is given)")
     p.add_argument("--seed", type=int, default=0, help="design i is a function of (seed, i) (default 0)")
     p.add_argument("-o", "--out", default=None, help="folder for failing-design reproducers and fuzz_summary.json")
     p.add_argument("--verilog", action="store_true", help="also check the Verilog with Verilator (slower)")
     p.add_argument("--no-c", action="store_true", help="skip the C target (with --verilog: Verilog only)")
-    p.add_argument("--samples", type=int, default=20_000, help="input samples per design (default 20000)")
+    p.add_argument("--samples", type=budget.count_arg, default=20_000,
+                   help=f"input samples per design, 1..{budget.MAX_FUZZ_SAMPLES} (default 20000)")
     p.add_argument("--designs", type=int, default=None, help="stop after this many designs")
     p.add_argument("--replay", default=None, metavar="FILE", help="re-check one stored reproducer instead")
     p.add_argument("--force", action="store_true", help="write into a folder that holds other files")
@@ -938,15 +940,18 @@ def cmd_fuzz(args) -> int:
     if not args.out:
         raise SpecError("fuzz -o/--out", "an output folder is required", "a new or resetfx-made folder")
     minutes = args.minutes if args.minutes is not None else (None if args.designs else 1.0)
-    if minutes is not None and (not math.isfinite(minutes) or minutes < 0):
-        raise SpecError("fuzz --minutes", f"must be a non-negative number, got {minutes!r}", ">= 0")
+    if minutes is not None and (isinstance(minutes, str) or not math.isfinite(minutes) or minutes < 0
+                                or minutes > budget.MAX_FUZZ_MINUTES):
+        raise SpecError("fuzz --minutes", f"must be a number of minutes in range, got {minutes!r}",
+                        f"0 .. {budget.MAX_FUZZ_MINUTES:g} (a week)")
     if args.designs is not None and args.designs < 1:
         raise SpecError("fuzz --designs", f"must be a positive integer, got {args.designs}", ">= 1")
-    if args.samples < 1:
-        raise SpecError("fuzz --samples", f"must be a positive integer, got {args.samples}", ">= 1")
+    # checked before any design is built: every design allocates this many samples several times
+    n_samples = budget.check_count("fuzz --samples", args.samples, budget.MAX_FUZZ_SAMPLES)
     if args.seed < 0:
         raise SpecError("fuzz --seed", f"must be a non-negative integer, got {args.seed}", ">= 0")
-    summ = run_fuzz(minutes, args.seed, args.out, targets, n_samples=args.samples, max_designs=args.designs,
+    summ = run_fuzz(float(minutes) if minutes is not None else None, args.seed, args.out, targets,
+                    n_samples=n_samples, max_designs=args.designs,
                     force=args.force, quiet=args.quiet)
     print(summ.line())
     if summ.failed:

@@ -67,7 +67,7 @@ from typing import Sequence, Union
 
 import numpy as np
 
-from . import emulate
+from . import budget, emulate
 from .discretise import DiscreteController
 from .emulate import controller_sample_nb, flatten, initial_registers
 from .errors import SpecError
@@ -313,7 +313,9 @@ class Scenario:
         """Loop samples of the run at ``rate_hz``."""
         if self.reference == "user" and self.duration_s is None:
             return len(self.reference_m)
-        return int(round(self.total_s * rate_hz))
+        # checked before int(): a tiny freq_hz or a huge duration_s must not size an array
+        return budget.check_loop_samples(round(self.total_s * rate_hz) if math.isfinite(self.total_s * rate_hz)
+                                         else math.inf, self.total_s, rate_hz)
 
     @property
     def noise_amplitude_m(self) -> float:
@@ -333,6 +335,7 @@ class Signals:
 
 
 _DIST_CACHE: dict = {}
+_DIST_CACHE_BYTES = 256 << 20
 
 
 def _bandlimited(seed_seq, n: int, fs: float, band, plant: PlantSpec, target_dev_m: float) -> np.ndarray:
@@ -363,7 +366,8 @@ def _bandlimited(seed_seq, n: int, fs: float, band, plant: PlantSpec, target_dev
     peak_m = np.max(np.abs(y)) * plant.metres_per_output()
     out = np.zeros(n) if peak_m <= 0.0 else d * (target_dev_m / peak_m)
     out.setflags(write=False)
-    if len(_DIST_CACHE) > 256:
+    # bounded by entries and by bytes: at a high loop rate one disturbance is tens of MB
+    if len(_DIST_CACHE) > 256 or sum(a.nbytes for a in _DIST_CACHE.values()) + out.nbytes > _DIST_CACHE_BYTES:
         _DIST_CACHE.clear()
     _DIST_CACHE[key] = out
     return out
@@ -998,6 +1002,11 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
         cidx.append(index[key])
     arr = _controller_arrays(ctrls, cfg)
     if signals is None:
+        # the batch's arrays are estimated (and refused over the budget) before any is made
+        total_n = sum(j.scenario.n_samples(cfg.rate_hz) for j in jobs)
+        budget.check_memory("loop.rate_hz", budget.loop_batch_bytes(total_n, record),
+                            f"a batch of {len(jobs)} closed-loop runs ({total_n} samples)",
+                            "fewer or shorter runs per batch, or a lower loop.rate_hz")
         signals = [make_signals(j.scenario, cfg) for j in jobs]
     elif len(signals) != len(jobs):
         raise SpecError("signals", f"{len(signals)} signal sets for {len(jobs)} jobs", "one per job")

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from . import model
+from . import budget as _budget
 from .errors import SpecError, SpecTypeError
 from .fixedpoint import parse_overflow, parse_rounding
 from .quantise import POLICIES, WordLengthPolicy
@@ -368,7 +369,9 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     at = _table(data, "actuator")
     _unknown_keys(at, {"dac_bits", "range_v", "lsb"}, "actuator")
     clock = float(_num(lt, "clock_hz", "loop", 40e6, lo=1e3, hi=1e10))
-    rate = float(_num(lt, "rate_hz", "loop", 20_000.0, lo=1.0, hi=clock / 4))
+    # the clock must give at least 4 ticks per period; the rate cap bounds every run sized in
+    # seconds of loop time (word-length search, step responses, sweeps): see resetfx.budget
+    rate = float(_num(lt, "rate_hz", "loop", 20_000.0, lo=1.0, hi=min(clock / 4, _budget.MAX_RATE_HZ)))
     ticks = clock / rate
     if abs(ticks - round(ticks)) > 1e-9 * ticks:
         raise SpecError("loop.rate_hz", f"clock {clock:g} Hz / rate {rate:g} Hz = {ticks:g} is not a whole number of ticks",
@@ -431,8 +434,10 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     exp = ExperimentConfig(
         _bool(et, "reproduce", "experiments", False), _bool(et, "sensitivity_sweep", "experiments", False),
         _bool(et, "step_response", "experiments", True), _bool(et, "float_vs_fixed", "experiments", True),
-        int(_num(et, "verify_samples_c", "experiments", 1_000_000, integer=True, lo=1000, hi=10**9)),
-        int(_num(et, "verify_samples_verilog", "experiments", 100_000, integer=True, lo=1000, hi=10**8)),
+        int(_num(et, "verify_samples_c", "experiments", 1_000_000, integer=True, lo=_budget.MIN_VERIFY_SAMPLES,
+                 hi=_budget.MAX_VERIFY_SAMPLES_C)),
+        int(_num(et, "verify_samples_verilog", "experiments", 100_000, integer=True, lo=_budget.MIN_VERIFY_SAMPLES,
+                 hi=_budget.MAX_VERIFY_SAMPLES_VERILOG)),
         _bool(et, "verilog", "experiments", True),
     )
     seq_parts = tuple(b.name for b in controller.blocks)

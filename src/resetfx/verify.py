@@ -66,7 +66,13 @@ def vector_families(ir: ControllerIR, n: int, seed: int = 0, closed_loop: np.nda
 
 def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_000, verilog: bool = True,
                   closed_loop: np.ndarray | None = None, workdir=None, seed: int = 0, progress=None) -> VerifyReport:
+    from .budget import MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, check_verify
     from .verify_c import verify_c
+    # the lengths size every vector and trace below: checked (and refused with one line) first
+    n_states = len(ir.state_registers)
+    n_c = check_verify("experiments.verify_samples_c", n_c, MAX_VERIFY_SAMPLES_C, n_states)
+    if verilog:
+        n_verilog = check_verify("experiments.verify_samples_verilog", n_verilog, MAX_VERIFY_SAMPLES_VERILOG, n_states)
     rep = VerifyReport(ir.digest(), ir.latency_cycles)
     c_vecs = np.concatenate(list(vector_families(ir, n_c, seed, closed_loop).values()))
     r = verify_c(ir, c_vecs, workdir=workdir)
