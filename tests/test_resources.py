@@ -52,8 +52,9 @@ def _spec(tmp_path, text):
 
 # (id, spec text or None, arguments after the spec, field, the limit the message must state)
 CASES = [
-    ("clock_rate_huge", "[loop]\nclock_hz = 1e10\nrate_hz = 2.5e9\n", ["generate"], "loop.rate_hz", "1000000.0"),
-    ("rate_1e7", "[loop]\nclock_hz = 1e9\nrate_hz = 1e7\n", ["generate"], "loop.rate_hz", "1000000.0"),
+    ("clock_rate_huge", "[loop]\nclock_hz = 1e10\nrate_hz = 2.5e9\n", ["generate"], "loop.rate_hz", str(budget.MAX_RATE_HZ)),
+    ("rate_1e7", "[loop]\nclock_hz = 1e9\nrate_hz = 1e7\n", ["generate"], "loop.rate_hz", str(budget.MAX_RATE_HZ)),
+    ("rate_just_over", "[loop]\nclock_hz = 4e7\nrate_hz = 4e5\n", ["build"], "loop.rate_hz", str(budget.MAX_RATE_HZ)),
     ("verify_samples_c_old_max", "[experiments]\nverify_samples_c = 1000000000\n", ["verify"],
      "experiments.verify_samples_c", str(budget.MAX_VERIFY_SAMPLES_C)),
     ("verify_samples_verilog_old_max", "[experiments]\nverify_samples_verilog = 100000000\n", ["verify"],

@@ -24,7 +24,7 @@ from .errors import SpecError
 
 #: Highest loop rate a spec may ask for.  Everything the pipeline simulates is sized in seconds of
 #: loop time (a step response, the sweep's settling time), so its cost grows with the rate.
-MAX_RATE_HZ = 1_000_000.0
+MAX_RATE_HZ = 200_000.0
 
 #: Word-length search signals: this many periods of the test sine, and at most this many samples
 #: each.  At the default 20 kHz the sine (5 Hz, 5 periods = one second) holds 20 000 samples, under
@@ -43,7 +43,7 @@ MAX_FUZZ_SAMPLES = 200_000
 MAX_FUZZ_MINUTES = 7 * 24 * 60.0
 
 #: Closed-loop simulation: samples of one run, and the memory of one batch's arrays.
-MAX_LOOP_SAMPLES = 10_000_000
+MAX_LOOP_SAMPLES = 2_000_000
 LOOP_BYTES_PER_SAMPLE = 64            # reference, noise, disturbance and their concatenated copies
 LOOP_RECORD_BYTES_PER_SAMPLE = 112    # the six recorded trace arrays and their per-job copies
 #: Arrays derived from input, per batch or vector set.  Far below a 3 GiB address-space limit, which
