@@ -612,7 +612,8 @@ def _check_one(ir: ControllerIR, e: np.ndarray, res: FuzzResult, targets, wd: Pa
     if "c" in targets:
         from .verify_c import build_c, verify_build
         try:
-            cdir = wd / f"c_{ir.name}_{_safe_digest(ir)}"
+            # the folder name never comes from unvalidated text, whatever built this IR
+            cdir = wd / f"c_{_dir_token(ir.name)}_{_safe_digest(ir)}"
             build = build_c(ir, cdir)
             cres = verify_build(build, e, trace)
             if cres.ok:
@@ -626,6 +627,12 @@ def _check_one(ir: ControllerIR, e: np.ndarray, res: FuzzResult, targets, wd: Pa
             res.status = "error" if res.status != "mismatch" else res.status
             res.failures["c"] = _error_text(exc)
     return trace
+
+
+def _dir_token(name) -> str:
+    """``name`` reduced to ``[A-Za-z0-9_]``, at most 48 characters (a folder name component)."""
+    token = "".join(c if c.isascii() and (c.isalnum() or c == "_") else "_" for c in str(name))[:48]
+    return token or "ir"
 
 
 def _safe_digest(ir: ControllerIR) -> str:
@@ -759,30 +766,23 @@ def reproducer(result: FuzzResult, seed: int | None = None, index: int | None = 
 
 
 def load_reproducer(path: str | Path) -> dict:
-    p = Path(path)
-    try:
-        d = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SpecError("fuzz.replay", f"file {str(p)!r} not found", "a reproducer JSON written by resetfx fuzz") from None
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise SpecError("fuzz.replay", f"{p.name} is not JSON: {exc}", "a reproducer JSON written by resetfx fuzz") from None
-    if not isinstance(d, dict) or d.get("format") != REPRODUCER_FORMAT:
-        raise SpecError("fuzz.replay", f"{p.name} is not a resetfx fuzz reproducer", f"format {REPRODUCER_FORMAT!r}")
-    return d
+    """The reproducer at ``path``, every part validated before anything runs (see
+    :mod:`resetfx.fuzz_load`): ``ir``, ``design`` and ``input`` come back as a ControllerIR, a
+    FuzzDesign and an int64 array (or None)."""
+    from .fuzz_load import load_reproducer as load
+    return load(path)
 
 
 def replay(path: str | Path, targets: Sequence[str] | None = None, workdir=None) -> FuzzResult:
     """Re-check a stored reproducer: its IR on its input (the design is rebuilt only when the
-    reproducer has no IR, i.e. the builder itself failed)."""
+    reproducer has no IR, i.e. the builder itself failed).  The whole file is validated first:
+    a bad reproducer raises SpecError before any folder is made or any compiler runs."""
     d = load_reproducer(path)
-    targets = tuple(targets) if targets is not None else tuple(d.get("targets") or ("c",))
-    design = FuzzDesign.from_dict(d["design"]) if d.get("design") else None
-    if d.get("ir") is None:
-        if design is None:
-            raise SpecError("fuzz.replay", "reproducer holds neither an IR nor a design", "a complete reproducer")
-        return check_design(design, int(d.get("n_samples") or 20_000), targets, workdir)
-    ir = irmod.from_dict(d["ir"])
-    res = check_irs([(ir, np.asarray(d["input"], dtype=np.int64))], targets, workdir)[0]
+    targets = tuple(targets) if targets is not None else d["targets"]
+    design = d["design"]
+    if d["ir"] is None:
+        return check_design(design, d["n_samples"] or 20_000, targets, workdir)
+    res = check_irs([(d["ir"], d["input"])], targets, workdir)[0]
     res.design = design
     return res
 

@@ -34,7 +34,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Union
 
-from .errors import FormatError
+from .errors import FormatError, SpecError
 from .fixedpoint import ACC_MAGNITUDE_LIMIT_BITS, Overflow, QFormat, Rounding
 
 IR_VERSION = 1
@@ -231,32 +231,11 @@ def to_dict(ir: ControllerIR) -> dict:
 
 
 def from_dict(d: dict) -> ControllerIR:
-    if d.get("version") != IR_VERSION:
-        raise FormatError(f"IR version {d.get('version')!r} not supported (expected {IR_VERSION})")
-
-    def fmt(x):
-        return None if x is None else QFormat.from_dict(x)
-
-    def op(o):
-        if o["kind"] == "node":
-            return Node(o["dst"], tuple(Term(int(t["coef"]), fmt(t["coef_fmt"]), t["src"], int(t["align"]),
-                                             float.fromhex(t["coef_real"])) for t in o["terms"]),
-                        int(o["acc_frac"]), int(o["acc_bits"]), int(o["shift"]), Rounding(o["rounding"]),
-                        Overflow(o["overflow"]), o["when"], o["label"])
-        if o["kind"] == "reset_test":
-            return ResetTest(o["flag"], o["trigger"], o["prev_sign"], bool(o["zero_test"]), bool(o["zeno_guard"]), o["label"])
-        raise FormatError(f"unknown IR op kind {o['kind']!r}")
-
-    return ControllerIR(
-        name=d["name"], fs_hz=float.fromhex(d["fs_hz"]), method=d["method"],
-        registers=tuple(Register(r["name"], fmt(r["fmt"]), r["role"], r["block"], float.fromhex(r["bound"]),
-                                 bool(r["can_saturate"]), int(r["init"])) for r in d["registers"]),
-        steps=tuple(Step(tuple(op(o) for o in s["ops"]), s["label"]) for s in d["steps"]),
-        blocks=tuple(BlockInfo(b["name"], b["role"], bool(b["is_reset"]), tuple(b["states"]), b["input"], b["output"],
-                               float.fromhex(b["gamma"]), int(b["gamma_int"]), fmt(b["gamma_fmt"]), b["trigger"],
-                               tuple(b["shaping_states"]), b["flag"]) for b in d["blocks"]),
-        raw_input=d["raw_input"], output=d["output"], meta=tuple(tuple(kv) for kv in d["meta"]),
-        version=int(d["version"]))
+    """The IR of JSON data ``d`` (as :func:`to_dict` writes it), fully validated as untrusted input:
+    see :mod:`resetfx.ir_load`.  Refusals are :class:`~resetfx.errors.SpecError` naming the JSON
+    path (``ir.registers[3].name``), never ``KeyError`` or ``TypeError``."""
+    from .ir_load import ir_from_dict
+    return ir_from_dict(d)
 
 
 def to_json(ir: ControllerIR) -> str:
@@ -264,7 +243,11 @@ def to_json(ir: ControllerIR) -> str:
 
 
 def from_json(text: str) -> ControllerIR:
-    return from_dict(json.loads(text))
+    try:
+        d = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # RecursionError: absurdly deep nesting
+        raise SpecError("ir", f"not JSON: {type(exc).__name__}: {exc}", "an IR JSON written by resetfx") from None
+    return from_dict(d)
 
 
 # ---------------------------------------------------------------------------------------------

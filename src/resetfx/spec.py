@@ -27,7 +27,7 @@ from .quantise import POLICIES, WordLengthPolicy
 # helpers
 # ---------------------------------------------------------------------------------------------
 
-_IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,47}$")
+_IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*\Z")
 #: VHDL words (a VHDL back-end may follow; VHDL is case-insensitive).  The C and Verilog reserved
 #: words and the generated module's own port and net names come from the back-ends themselves.
 VHDL_RESERVED = frozenset("entity architecture process signal variable begin end is port map library use".split())
@@ -39,11 +39,13 @@ def _reserved() -> frozenset:
     return frozenset(w.lower() for w in C_KEYWORDS | VERILOG_KEYWORDS | RESERVED_NAMES | VHDL_RESERVED)
 
 
-def check_identifier(value: Any, field_name: str) -> str:
-    """A name that reaches generated C/Verilog: an identifier of both languages, not reserved."""
-    if not isinstance(value, str) or not _IDENT.match(value):
-        raise SpecError(field_name, f"{value!r} is not a valid identifier",
-                        "a letter followed by letters, digits or _ (at most 48 characters)")
+def check_identifier(value: Any, field_name: str, max_chars: int = 48) -> str:
+    """A name that reaches generated C/Verilog: an identifier of both languages, not reserved.
+    ``max_chars``: 48 for names a user writes; IR register names add a suffix (``_flag``)."""
+    if not isinstance(value, str) or len(value) > max_chars or not _IDENT.match(value):
+        shown = repr(value) if not isinstance(value, str) or len(value) <= 60 else repr(value[:57]) + "..."
+        raise SpecError(field_name, f"{shown} is not a valid identifier",
+                        f"a letter followed by letters, digits or _ (at most {max_chars} characters)")
     if value.lower() in _reserved() or keyword.iskeyword(value) or value.startswith("__"):
         raise SpecError(field_name, f"{value!r} is a reserved word in C, Verilog or VHDL", "another name")
     from .codegen.verilog_lang import _INTERNAL
