@@ -124,10 +124,25 @@ def typed_literal(value: int, ctype: str) -> str:
 
 
 def comment_text(text: str) -> str:
-    """Text safe inside a ``/* ... */`` comment on one line (no comment terminator, no newline,
-    no trigraph/line-splice surprises)."""
-    text = " ".join(str(text).split())
-    return text.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?").replace("\\", "/")
+    """Text safe inside a ``/* ... */`` comment on one line, whatever ``text`` holds.
+
+    Defence in depth: IR files are validated on load (:mod:`resetfx.ir_load`), but a hand-built
+    IR reaches this module unchecked.  Every non-printable character (newlines, NUL, other
+    controls, Unicode line separators and bidi overrides) becomes a space and runs of white space
+    collapse; a backslash (a line splice) becomes ``/`` *before* the comment delimiters are
+    broken up, so ``*\\`` cannot turn into ``*/``; ``*/`` and ``/*`` get a space; no two ``?``
+    stay adjacent (trigraphs such as ``??/`` are a backslash in strict C99); and a leading ``/``
+    or trailing ``*`` is padded so it cannot join the template's own ``*`` or ``/``.  Ordinary
+    text comes out unchanged."""
+    text = "".join(c if c.isprintable() else " " for c in str(text))
+    text = " ".join(text.split()).replace("\\", "/")
+    text = text.replace("*/", "* /").replace("/*", "/ *")
+    text = re.sub(r"\?(?=\?)", "? ", text)
+    if text.startswith("/"):
+        text = " " + text
+    if text.endswith("*"):
+        text += " "
+    return text
 
 
 def check_identifier(name: str, field: str) -> str:
@@ -316,7 +331,7 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
             raise FormatError(f"register {r.name}: initial value {r.init} outside its format {r.fmt}")
         registers.append({
             "name": comment_text(r.name), "field": fields[r.name], "ctype": ctype, "cbits": cbits,
-            "role": r.role, "block": comment_text(r.block), "q": r.fmt.q(), "labview": r.fmt.labview(),
+            "role": comment_text(r.role), "block": comment_text(r.block), "q": r.fmt.q(), "labview": r.fmt.labview(),
             "word_bits": r.fmt.word_bits, "frac_bits": r.fmt.frac_bits, "signed": r.fmt.signed,
             "min": r.fmt.min_int, "max": r.fmt.max_int,
             "bound": f"{r.bound:.6g}" if r.bound else "",
@@ -349,10 +364,11 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
         helpers[mode.value] = any(n["round"]["helper"] == name for n in nodes_used)
 
     blocks = [{"name": comment_text(b.name), "role": comment_text(b.role), "is_reset": b.is_reset,
-               "states": ", ".join(b.states), "input": b.input, "output": b.output,
-               "gamma": repr(float(b.gamma)), "gamma_int": b.gamma_int,
-               "gamma_q": b.gamma_fmt.q() if b.gamma_fmt else "", "trigger": b.trigger,
-               "shaping_states": ", ".join(b.shaping_states), "flag": b.flag} for b in ir.blocks]
+               "states": comment_text(", ".join(b.states)), "input": comment_text(b.input),
+               "output": comment_text(b.output), "gamma": repr(float(b.gamma)), "gamma_int": b.gamma_int,
+               "gamma_q": b.gamma_fmt.q() if b.gamma_fmt else "", "trigger": comment_text(b.trigger),
+               "shaping_states": comment_text(", ".join(b.shaping_states)), "flag": comment_text(b.flag)}
+              for b in ir.blocks]
 
     state_regs = [reg for reg in registers if reg["persists"]]
     return {

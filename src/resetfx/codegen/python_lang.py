@@ -45,8 +45,16 @@ KERNEL_ABI = 1
 
 
 def comment_text(text) -> str:
-    """Text safe on one ``#`` comment line."""
-    return " ".join(str(text).split())
+    """Text safe on one ``#`` comment line: every non-printable character (newlines, NUL, which
+    Python source may not hold, Unicode line separators) becomes a space and white space runs
+    collapse.  Ordinary text comes out unchanged."""
+    return " ".join("".join(c if c.isprintable() else " " for c in str(text)).split())
+
+
+def docstring_text(text) -> str:
+    """Text safe inside the module's triple-quoted docstring: :func:`comment_text` without quotes
+    (``"`` becomes ``'``, so no run of three can end the string) or backslashes (escapes)."""
+    return comment_text(text).replace("\\", "/").replace('"', "'")
 
 
 def int_literal(value: int) -> str:
@@ -76,7 +84,7 @@ def dependency_fingerprint() -> str:
 def kernel_context(ir: ControllerIR) -> dict:
     """Render context of the specialised kernel of ``ir`` (plain data: names and literals)."""
     var = {r.name: f"r{i}" for i, r in enumerate(ir.registers)}
-    registers = [{"index": i, "var": var[r.name], "name": comment_text(r.name), "role": r.role,
+    registers = [{"index": i, "var": var[r.name], "name": comment_text(r.name), "role": comment_text(r.role),
                   "fmt": f"{r.fmt.q()} {r.fmt.labview()}"} for i, r in enumerate(ir.registers)]
     steps = []
     op_index = 0
@@ -114,7 +122,7 @@ def kernel_context(ir: ControllerIR) -> dict:
                      | {ir.reg_index(n) for s in ir.steps for op in s.ops if isinstance(op, ResetTest)
                         for n in (op.flag, op.prev_sign)})
     return {
-        "ir_name": comment_text(ir.name),
+        "ir_name": docstring_text(ir.name),   # inside the docstring
         "digest": ir.digest(),
         "abi": KERNEL_ABI,
         "n_regs": len(ir.registers),

@@ -85,6 +85,21 @@ def check_identifier(name, field: str) -> str:
     return name
 
 
+#: Characters replaced in comment text: a backslash (a line continuation to preprocessors that
+#: splice lines, and the start of an escaped identifier) and a backtick (a compiler directive).
+_COMMENT_REPLACE = {"\\": "/", "`": "'"}
+
+
+def comment_text(text) -> str:
+    """Text safe on one ``//`` comment line, whatever ``text`` holds (defence in depth: IR files
+    are validated on load, hand-built IRs are not).  Every non-printable character (newlines,
+    carriage returns, NUL, Unicode line separators, bidi overrides) becomes a space, so nothing
+    can end the comment and start a statement such as ``initial $system(...)``; backslash and
+    backtick are replaced (:data:`_COMMENT_REPLACE`).  White space is kept as it is, so ordinary
+    text (and the column layout of the header) comes out unchanged."""
+    return "".join(_COMMENT_REPLACE.get(c, c) if c.isprintable() else " " for c in str(text))
+
+
 # ---------------------------------------------------------------------------------------------
 # Literals
 # ---------------------------------------------------------------------------------------------
@@ -132,7 +147,7 @@ def _max_abs(reg: Register) -> int:
 def _reg_context(ir: ControllerIR, r: Register, writers: dict[str, list[int]], readers: set[str]) -> dict:
     f = r.fmt
     return {
-        "name": r.name, "role": r.role, "block": r.block, "width": f.word_bits, "msb": f.word_bits - 1,
+        "name": r.name, "role": comment_text(r.role), "block": comment_text(r.block), "width": f.word_bits, "msb": f.word_bits - 1,
         "signed": f.signed, "q": f.q(), "labview": f.labview(), "frac_bits": f.frac_bits,
         "min_int": f.min_int, "max_int": f.max_int, "bound": f"{r.bound:.6g}" if r.bound else "",
         "can_saturate": r.can_saturate, "init": r.init, "init_lit": literal(r.init, f.word_bits, f.signed),
@@ -172,7 +187,8 @@ def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tu
         terms.append({"net": f"{nid}_t{ti}", "src": src_net(t.src), "src_unsigned": not src.fmt.signed,
                       "coef": t.coef, "lit": signed_literal(t.coef, A), "align": t.align})
     ctx = {"id": nid, "kind": "node", "dst": node.dst, "dst_width": W, "dst_msb": W - 1, "dst_signed": dsigned,
-           "dst_min": dst.fmt.min_int, "dst_max": dst.fmt.max_int, "label": node.label, "formula": _formula(node), "when": node.when, "acc_width": A, "acc_msb": A - 1,
+           "dst_min": dst.fmt.min_int, "dst_max": dst.fmt.max_int, "label": comment_text(node.label),
+           "formula": comment_text(_formula(node)), "when": node.when, "acc_width": A, "acc_msb": A - 1,
            "acc_zero": signed_literal(0, A), "terms": terms, "shift": s, "rounding": node.rounding.value,
            "overflow": node.overflow.value, "acc": f"{nid}_acc"}
     # -- shift_round ---------------------------------------------------------------------------
@@ -238,7 +254,7 @@ def _reset_context(ir: ControllerIR, op: ResetTest, si: int, oi: int) -> dict:
     if not (p.fmt.signed and p.fmt.word_bits >= 2):
         raise FormatError(f"reset test {op.label or op.flag}: sign register {p.name} must be signed, >= 2 bits")
     tw, pw, fw = t.fmt.word_bits, p.fmt.word_bits, f.fmt.word_bits
-    return {"id": nid, "kind": "reset", "label": op.label, "trigger": op.trigger, "prev_sign": op.prev_sign,
+    return {"id": nid, "kind": "reset", "label": comment_text(op.label), "trigger": op.trigger, "prev_sign": op.prev_sign,
             "flag": op.flag, "zero_test": op.zero_test, "zeno_guard": op.zeno_guard,
             "t_zero": signed_literal(0, tw), "p_zero": signed_literal(0, pw),
             "p_one": signed_literal(1, pw), "p_minus_one": signed_literal(-1, pw),
@@ -296,16 +312,16 @@ def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
                 unused += u
             else:
                 ops.append(_reset_context(ir, op, si, oi))
-        steps.append({"index": si, "label": step.label, "ops": ops})
+        steps.append({"index": si, "label": comment_text(step.label), "ops": ops})
 
     regs = [_reg_context(ir, r, writers, readers) for r in ir.registers if r.name != ir.raw_input]
     for r in regs:
         if not r["read"]:
             unused.append({"net": r["name"], "msb": r["msb"], "lsb": 0})
-    meta = [{"key": k, "value": v} for k, v in ir.meta]
+    meta = [{"key": comment_text(k), "value": comment_text(v)} for k, v in ir.meta]
     return {
-        "module": module, "ir_name": ir.name, "ir_digest": ir.digest(), "ir_version": ir.version,
-        "resetfx_version": __version__, "fs_hz": f"{ir.fs_hz:g}", "method": ir.method, "meta": meta,
+        "module": module, "ir_name": comment_text(ir.name), "ir_digest": ir.digest(), "ir_version": ir.version,
+        "resetfx_version": __version__, "fs_hz": f"{ir.fs_hz:g}", "method": comment_text(ir.method), "meta": meta,
         "latency": L, "stage_msb": L - 1,
         "input_width": INPUT_PORT_BITS, "input_msb": INPUT_PORT_BITS - 1,
         "raw": {"name": raw.name, "q": raw.fmt.q(), "labview": raw.fmt.labview(), "latched": raw_late,
@@ -313,9 +329,11 @@ def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
         "out": {"name": out.name, "width": out.fmt.word_bits, "msb": out.fmt.word_bits - 1,
                 "signed": out.fmt.signed, "q": out.fmt.q(), "labview": out.fmt.labview()},
         "registers": regs, "steps": steps, "unused": unused,
-        "blocks": [{"name": b.name, "role": b.role, "is_reset": b.is_reset, "states": list(b.states),
-                    "input": b.input, "output": b.output, "gamma": f"{b.gamma:g}", "trigger": b.trigger,
-                    "flag": b.flag, "shaping_states": list(b.shaping_states)} for b in ir.blocks],
+        "blocks": [{"name": comment_text(b.name), "role": comment_text(b.role), "is_reset": b.is_reset,
+                    "states": [comment_text(x) for x in b.states], "input": comment_text(b.input),
+                    "output": comment_text(b.output), "gamma": f"{b.gamma:g}", "trigger": comment_text(b.trigger),
+                    "flag": comment_text(b.flag), "shaping_states": [comment_text(x) for x in b.shaping_states]}
+                   for b in ir.blocks],
     }
 
 
