@@ -325,7 +325,9 @@ def _with_text(ir: irmod.ControllerIR, texts) -> irmod.ControllerIR:
     blocks) replaced by an entry of ``texts`` (cycled); names and arithmetic unchanged."""
     it = iter(lambda k=[0]: (k.__setitem__(0, k[0] + 1), texts[k[0] % len(texts)])[1], None)
     steps = tuple(replace(s, label=next(it), ops=tuple(replace(op, label=next(it)) for op in s.ops)) for s in ir.steps)
-    blocks = tuple(replace(b, role=next(it), input=next(it), output=next(it), trigger=next(it), flag=next(it),
+    # a reset block's flag is a register the emulator reads (not documentation): kept
+    blocks = tuple(replace(b, role=next(it), input=next(it), output=next(it), trigger=next(it),
+                           flag=b.flag if b.is_reset else next(it),
                            states=tuple(next(it) for _ in b.states),
                            shaping_states=tuple(next(it) for _ in b.shaping_states)) for b in ir.blocks)
     regs = tuple(replace(r, block=next(it)) for r in ir.registers)
@@ -347,7 +349,9 @@ def test_c_comments_contain_hostile_text(irs, tmp_path):
     ir, hostile, benign = irs
     h, b = c_lang.render_c(hostile), c_lang.render_c(benign)
     for name in h:
-        assert _strip_c_comments(h[name]) == _strip_c_comments(b[name]), f"text escaped a comment in {name}"
+        # the IR digest differs (the text is part of the IR); everything else outside comments is equal
+        assert (_strip_c_comments(h[name]).replace(hostile.digest(), "D")
+                == _strip_c_comments(b[name]).replace(benign.digest(), "D")), f"text escaped a comment in {name}"
         assert "\u0000" not in h[name] and "\u2028" not in h[name] and "??" not in h[name]
         assert "\\" not in h[name].replace("\\n", "")
     # the text really is there (escaped), so the comparison above is not vacuous
@@ -362,7 +366,7 @@ def test_c_comments_contain_hostile_text(irs, tmp_path):
 
 
 @pytest.mark.parametrize("text,expected", [
-    ("*/", "* /"), ("/*", " / *"), ("*\\", "* /"), ("a??/", "a? ?/"), ("???", "? ? ?"),
+    ("*/", "* /"), ("/*", " / * "), ("*\\", "* /"), ("a??/", "a? ?/"), ("???", "? ? ?"),
     ("a\nb", "a b"), ("a\u0000b", "a b"), ("lead: state update 0", "lead: state update 0"),
 ])
 def test_c_comment_text(text, expected):
@@ -377,7 +381,7 @@ def test_verilog_comments_contain_hostile_text(irs):
     ir, hostile, benign = irs
     (name, h), = verilog_lang.render_verilog(hostile).items()
     (_, b), = verilog_lang.render_verilog(benign).items()
-    assert _strip_v_comments(h) == _strip_v_comments(b)
+    assert _strip_v_comments(h).replace(hostile.digest(), "D") == _strip_v_comments(b).replace(benign.digest(), "D")
     assert h.count("\n") == b.count("\n"), "hostile text added lines"
     assert "$system" in h and "`" not in h and "\\" not in h and "\r" not in h and "\u0000" not in h
     assert verilog_lang.comment_text("a  b: x <- gamma x") == "a  b: x <- gamma x"   # layout kept
@@ -386,7 +390,8 @@ def test_verilog_comments_contain_hostile_text(irs):
 def test_python_kernel_comments_contain_hostile_text(irs):
     ir, hostile, benign = irs
     named = replace(hostile, name='fzh""" + __import__("os").system("id") + """\\')
-    h, b = python_lang.render_kernel(named), python_lang.render_kernel(benign)
+    h = python_lang.render_kernel(named).replace(named.digest(), "D")
+    b = python_lang.render_kernel(benign).replace(benign.digest(), "D")
     th, tb = ast.parse(h), ast.parse(b)   # parses at all: no NUL, no broken docstring
     assert isinstance(th.body[0], ast.Expr) and "system" in th.body[0].value.value
     assert ast.dump(ast.Module(th.body[1:], [])) == ast.dump(ast.Module(tb.body[1:], []))

@@ -151,12 +151,15 @@ def _blocks(x, path: str, regs: dict):
         shaping = tuple(_register_ref(s, f"{p}.shaping_states[{k}]", names)
                         for k, s in enumerate(jc.array(d["shaping_states"], f"{p}.shaping_states", LIMITS["registers"])))
         gamma_fmt = None if d["gamma_fmt"] is None else qformat(d["gamma_fmt"], f"{p}.gamma_fmt")
+        is_reset = jc.boolean(d["is_reset"], f"{p}.is_reset")
+        # the emulators read a reset block's flag register: it must exist (documentation aside)
+        flag = _register_ref(d["flag"], f"{p}.flag", names, optional=not is_reset)
         out.append(BlockInfo(jc.identifier(d["name"], f"{p}.name"), jc.text(d["role"], f"{p}.role", 48),
-                             jc.boolean(d["is_reset"], f"{p}.is_reset"), states,
+                             is_reset, states,
                              _register_ref(d["input"], f"{p}.input", names), _register_ref(d["output"], f"{p}.output", names),
                              jc.real(d["gamma"], f"{p}.gamma", -1e6, 1e6), jc.integer(d["gamma_int"], f"{p}.gamma_int"),
                              gamma_fmt, _register_ref(d["trigger"], f"{p}.trigger", names, optional=True), shaping,
-                             _register_ref(d["flag"], f"{p}.flag", names, optional=True)))
+                             flag))
     return tuple(out)
 
 
