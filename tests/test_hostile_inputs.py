@@ -188,6 +188,7 @@ MUTATIONS = [
     ("input_below_int32", _set(["input", 7], -(2**31) - 1), "input[7]"),
     ("input_huge_int", _set(["input", 2], 10**30), "input[2]"),
     ("input_float", _set(["input", 3], 1.5), "input[3]"),
+    ("input_bool", _set(["input", 4], True), "input[4]"),
     ("input_too_long", _set(["input"], [0] * (fuzz_load.MAX_SAMPLES + 1)), "input"),
     ("n_samples_huge", lambda r: (r.__setitem__("ir", None), r.__setitem__("n_samples", 10**12)), "n_samples"),
     ("n_samples_negative", _set(["n_samples"], -1), "n_samples"),

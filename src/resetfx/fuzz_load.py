@@ -141,6 +141,10 @@ def input_vector(x, path: str = "input") -> np.ndarray:
         for i, e in enumerate(x):
             jc.integer(e, f"{path}[{i}]", -(1 << 31), (1 << 31) - 1)
         raise SpecError(path, "is not a flat array of integers", "int32 encoder counts")  # pragma: no cover
+    # numpy reads true/false as 1/0: a boolean is not an encoder count
+    k = next((i for i, e in enumerate(x) if isinstance(e, bool)), None)
+    if k is not None:
+        jc.integer(x[k], f"{path}[{k}]")
     bad = np.flatnonzero((v < -(1 << 31)) | (v > (1 << 31) - 1))
     if bad.size:
         i = int(bad[0])
