@@ -60,6 +60,29 @@ def _md_table(md: str) -> Table:
     return Table(cells[0], [r for r in cells[2:]])
 
 
+#: The verification work folder (compiled harnesses, Verilator cache) inside ``verify/``.
+BUILD_DIR = "build"
+
+
+def manifest_files(root: Path) -> list[str]:
+    """The report's files below ``root``, relative and sorted: everything but resetfx's own
+    bookkeeping (markers, temporary files of an atomic write) and the verification work folder
+    ``verify/build``.  Paths are tested relative to ``root``, so an output folder that is itself
+    called ``build`` (or lies below one) still lists its files."""
+    from .outputs import MARKER
+    from .toolrun import TMP_MARKER
+    files = []
+    for p in root.rglob("*"):
+        rel = p.relative_to(root)
+        if rel.parts[:2] == ("verify", BUILD_DIR) or not p.is_file() or p.is_symlink():
+            continue
+        name = rel.parts[-1]
+        if name in (MARKER, TMP_MARKER) or (name.startswith(".") and name.endswith(".tmp")):
+            continue
+        files.append(rel.as_posix())
+    return sorted(files)
+
+
 def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool | None = None,
           n_c: int | None = None, n_verilog: int | None = None, design=None) -> BuildResult:
     from .generate import write_generated
@@ -117,9 +140,9 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
 
     # 4. verification
     from .cli_commands import _closed_loop_trace
+    vdir = out.sub("verify")      # before the tools write verify/build: the folder is resetfx's
     vrep = verify_design(ir, n_c or spec.experiments.verify_samples_c, n_verilog or spec.experiments.verify_samples_verilog,
-                         verilog, closed_loop=_closed_loop_trace(spec, design), workdir=out.path / "verify" / "build")
-    vdir = out.sub("verify")
+                         verilog, closed_loop=_closed_loop_trace(spec, design), workdir=vdir.path / BUILD_DIR)
     vdir.write_text("verify.json", json.dumps(vrep.to_dict(), indent=1, sort_keys=True) + "\n")
     s = Section(SECTION_TITLES[3], [f"Verification {'PASSED' if vrep.ok else 'FAILED'}: every output sample and every "
                                     "persisting register compared bit for bit."])
@@ -177,7 +200,7 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     out.write_text("report.html", render("report/report.html.j2", ctx))
     manifest = {"resetfx": __version__, "design": spec.name, "ir_digest": ir.digest(), "verified": vrep.ok,
                 "latency_cycles": ir.latency_cycles, "policy": design.policy.label(),
-                "files": sorted(str(p.relative_to(out.path)) for p in out.path.rglob("*") if p.is_file() and "build" not in p.parts)}
+                "files": manifest_files(out.path)}
     out.write_text("manifest.json", json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     prog.step("report")
     prog.done()

@@ -70,10 +70,20 @@ def register(name: str, helptext: str):
 
 def main(argv=None) -> int:
     from . import cli_commands  # noqa: F401  (registers the pipeline subcommands)
+    from . import outputs, toolrun
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        # SIGTERM raises (toolrun.Terminated) so `finally` blocks end tool process groups and
+        # remove temporary folders; the output folders opened by the command stay locked until
+        # it returns, and a command that returned has its stale files of earlier runs removed
+        with toolrun.terminate_raises(), outputs.session():
+            rc = int(args.func(args) or 0)
+            outputs.finish_all()
+        return rc
+    except toolrun.Terminated:
+        print("resetfx: terminated", file=sys.stderr)
+        return toolrun.EXIT_TERMINATED
     except EnvironmentProblem as exc:
         print(f"resetfx: environment: {_one_line(exc)}", file=sys.stderr)
         return EXIT_ENVIRONMENT
@@ -134,15 +144,11 @@ def cmd_compare(args) -> int:
 
 
 def cmd_init(args) -> int:
-    from .errors import OutputDirError
+    from .outputs import write_new_file
     from .starter import STARTER_SPEC
-    p = Path(args.path)
-    if p.exists() and not args.force:
-        raise OutputDirError(f"init: {str(p)!r} exists; pass --force to overwrite it")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(STARTER_SPEC, encoding="utf-8")
-    tmp.replace(p)
+    # the checks (empty path, a folder, below a file, exists) and the atomic write live with the
+    # other output rules; the temporary file has a fresh name, never the user's <name>.tmp
+    p = write_new_file(args.path, STARTER_SPEC, force=args.force, what="init")
     print(f"wrote starter spec {p}")
     return EXIT_OK
 

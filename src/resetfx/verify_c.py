@@ -25,7 +25,8 @@ import numpy as np
 
 from . import emulate
 from .codegen import c_lang
-from .errors import SpecError, ToolError, VerificationError
+from . import toolrun
+from .errors import SpecError, ToolError, ToolMissingError, VerificationError
 from .ir import ControllerIR
 
 #: Flags the generated C must compile cleanly with (the project's C contract).
@@ -46,7 +47,7 @@ def find_compiler(cc: str | None = None) -> str:
     name = cc or os.environ.get("CC") or "gcc"
     path = shutil.which(name)
     if path is None:
-        raise ToolError(f"C compiler {name!r} not found on PATH; install gcc (e.g. 'apt-get install gcc') "
+        raise ToolMissingError(f"C compiler {name!r} not found on PATH; install gcc (e.g. 'apt-get install gcc') "
                         f"or set CC to a gcc-compatible compiler")
     return path
 
@@ -56,7 +57,7 @@ def compile_c(sources: list[Path], exe: Path, flags, cc: str | None = None, work
     compiler = find_compiler(cc)
     cmd = [compiler, *flags, *[str(s) for s in sources], "-o", str(exe)]
     try:
-        proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=300)
+        proc = toolrun.run(cmd, cwd=workdir, timeout=300)      # own process group, ended on signals
     except subprocess.TimeoutExpired as exc:
         raise ToolError(f"C compilation timed out after {exc.timeout} s: {' '.join(cmd)}") from exc
     if proc.returncode != 0:
@@ -93,7 +94,7 @@ class CBuild:
             # (it cannot run under some ptrace/seccomp sandboxes), so leaks are not checked
             env.setdefault("ASAN_OPTIONS", "detect_leaks=0")
             env.setdefault("UBSAN_OPTIONS", "print_stacktrace=1:halt_on_error=1")
-        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=3600)
+        proc = toolrun.run(cmd, env=env, timeout=3600)
         if proc.returncode in (_HARNESS_USAGE, _HARNESS_IO):
             raise ToolError(f"C harness could not run (exit {proc.returncode}): {proc.stderr.strip()}")
         if proc.returncode != 0 or proc.stderr.strip():
@@ -278,6 +279,6 @@ def verify_c(ir: ControllerIR, vectors: np.ndarray, workdir: Path | None = None,
     """
     e = _as_int32(vectors)  # validate before spending a compile
     if workdir is None:
-        with tempfile.TemporaryDirectory(prefix="resetfx_c_") as tmp:
-            return verify_build(build_c(ir, Path(tmp), sanitize, sources, prefix, cc), e)
+        with toolrun.temp_dir(Path(tempfile.gettempdir()), "resetfx_c_") as tmp:
+            return verify_build(build_c(ir, tmp, sanitize, sources, prefix, cc), e)
     return verify_build(build_c(ir, Path(workdir), sanitize, sources, prefix, cc), e)
