@@ -258,6 +258,32 @@ def _atomic(target: Path, data: bytes) -> None:
         raise
 
 
+def _mkdirs(path: Path) -> list[Path]:
+    """``mkdir -p path``; returns the folders it created, deepest last."""
+    missing = []
+    p = path
+    while not os.path.lexists(p):
+        missing.append(p)
+        p = p.parent
+    for d in reversed(missing):
+        try:
+            d.mkdir()
+        except BaseException:
+            _rmdirs([m for m in reversed(missing) if m.is_dir()])
+            raise
+    return list(reversed(missing))
+
+
+def _rmdirs(made: list[Path]) -> None:
+    for d in reversed(made):
+        try:
+            if os.listdir(d) == [MARKER]:
+                (d / MARKER).unlink()
+            d.rmdir()
+        except OSError:
+            return
+
+
 def _check_name(name: str, what: str) -> list[str]:
     if not isinstance(name, str) or not _safe_rel(name):
         raise OutputDirError(f"output: {name!r} is not a name inside the output folder "
@@ -275,13 +301,17 @@ class OutputDir:
             raise OutputDirError(f"output: {str(self.path)!r} exists and is not a folder (allowed: a new or resetfx-made folder)")
         if self.path.is_dir():
             _refuse_foreign(self.path, force)
-        self.path.mkdir(parents=True, exist_ok=True)
-        if _root is None:
-            self._root = _Root(self.path)
-        else:
-            self._root = _root
-            if not (self.path / MARKER).exists():
-                _atomic(self.path / MARKER, _MARKER_HEAD.encode())
+        made = _mkdirs(self.path)
+        try:
+            if _root is None:
+                self._root = _Root(self.path)
+            else:
+                self._root = _root
+                if not (self.path / MARKER).exists():
+                    _atomic(self.path / MARKER, _MARKER_HEAD.encode())
+        except BaseException:
+            _rmdirs(made)       # a full disk or busy folder: leave no empty folder behind
+            raise
         self.written: list[Path] = []
 
     def _target(self, name: str) -> Path:
@@ -366,6 +396,10 @@ def write_new_file(raw, text: str, force: bool = False, what: str = "init") -> P
         raise OutputDirError(f"{what}: {str(p)!r} is a folder (allowed: a file path such as 'spec.toml')")
     if os.path.lexists(p) and not force:
         raise OutputDirError(f"{what}: {str(p)!r} exists; pass --force to overwrite it")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    _atomic(p, text.encode("utf-8"))
+    made = _mkdirs(p.parent)
+    try:
+        _atomic(p, text.encode("utf-8"))
+    except BaseException:
+        _rmdirs(made)
+        raise
     return p
