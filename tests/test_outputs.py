@@ -159,8 +159,8 @@ def test_sub_and_file_names_stay_inside(tmp_path, name):
 # files of an earlier run that this run no longer writes
 # ---------------------------------------------------------------------------------------------
 
-def _run_writing(folder: Path, files: dict[str, str]) -> list[Path]:
-    with outputs.session():
+def _run_writing(folder: Path, files: dict[str, str], kind: str = "generate") -> list[Path]:
+    with outputs.session(kind):
         o = OutputDir(folder)
         for name, text in files.items():
             if "/" in name:
@@ -187,7 +187,7 @@ def test_stale_firmware_removed_users_files_kept(tmp_path):
 def test_an_unfinished_run_removes_nothing_and_the_next_one_catches_up(tmp_path):
     d = tmp_path / "fw"
     _run_writing(d, {"a.c": "1"})
-    with outputs.session():          # a run that fails before finishing
+    with outputs.session("generate"):    # a run that fails before finishing
         OutputDir(d).write_text("b.c", "2")
     assert sorted(os.listdir(d)) == [MARKER, "a.c", "b.c"]
     _run_writing(d, {"c.c": "3"})
@@ -202,10 +202,26 @@ def test_the_record_is_data_it_cannot_name_paths_outside(tmp_path):
     import hashlib
     sha = hashlib.sha256(b"keep").hexdigest()
     with open(d / MARKER, "a") as fh:
-        fh.write(f"{sha} ../victim.txt\n{sha} {outside}\n{sha} link/victim.txt\n")
+        fh.write(f"{sha} generate ../victim.txt\n{sha} generate {outside}\n{sha} generate link/victim.txt\n")
     os.symlink(tmp_path, d / "link")
     _run_writing(d, {"b.c": "2"})
     assert outside.read_text() == "keep"
+
+
+def test_another_commands_files_are_not_stale(tmp_path):
+    d = tmp_path / "out"
+    _run_writing(d, {"ctrl.c": "int c;\n", "manifest.json": "{}\n"}, kind="generate")
+    _run_writing(d, {"verify.json": "{}\n"}, kind="verify")       # generate then verify, one folder
+    assert sorted(os.listdir(d)) == [MARKER, "ctrl.c", "manifest.json", "verify.json"]
+    _run_writing(d, {"other.c": "int o;\n", "manifest.json": "{}\n"}, kind="generate")
+    assert sorted(os.listdir(d)) == [MARKER, "manifest.json", "other.c", "verify.json"]
+
+
+def test_fuzz_reproducers_accumulate(tmp_path):
+    d = tmp_path / "fz"
+    _run_writing(d, {"fail_1_0.json": "{}\n", "fuzz_summary.json": "1\n"}, kind="fuzz")
+    _run_writing(d, {"fail_2_3.json": "{}\n", "fuzz_summary.json": "2\n"}, kind="fuzz")
+    assert sorted(os.listdir(d)) == [MARKER, "fail_1_0.json", "fail_2_3.json", "fuzz_summary.json"]
 
 
 def test_cli_generate_twice_removes_the_earlier_designs_firmware(tmp_path, capsys):
@@ -392,17 +408,23 @@ def _group_alive(pgid: int) -> bool:
                for e in os.listdir("/proc") if e.isdigit() and Path(f"/proc/{e}").exists())
 
 
+def _cmdline(pid: str) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def test_timeout_ends_the_whole_group():
+    import random
+    secs = f"{random.randint(100, 999)}.{os.getpid()}"    # names our sleeps apart from anyone else's
     t0 = time.monotonic()
     with pytest.raises(subprocess.TimeoutExpired):
-        toolrun.run(["sh", "-c", "sleep 60 & sleep 60; wait"], timeout=0.5)
+        toolrun.run(["sh", "-c", f"sleep {secs} & sleep {secs}; wait"], timeout=0.5)
     assert time.monotonic() - t0 < 10
     # the backgrounded grandchild would be reparented and live on if only sh had been killed
-    deadline = time.monotonic() + 5
-    while any(n == "sleep" for _, n in _descendants(os.getpid()).values()) and time.monotonic() < deadline:
-        time.sleep(0.1)
     leftover = [p for p in os.listdir("/proc") if p.isdigit() and _alive(int(p))
-                and Path(f"/proc/{p}/cmdline").read_bytes() == b"sleep\x0060\x00"]
+                and _cmdline(p) == f"sleep\0{secs}\0".encode()]
     assert leftover == []
 
 

@@ -77,7 +77,7 @@ def main(argv=None) -> int:
         # SIGTERM raises (toolrun.Terminated) so `finally` blocks end tool process groups and
         # remove temporary folders; the output folders opened by the command stay locked until
         # it returns, and a command that returned has its stale files of earlier runs removed
-        with toolrun.terminate_raises(), outputs.session():
+        with toolrun.terminate_raises(), outputs.session(args.command):
             rc = int(args.func(args) or 0)
             outputs.finish_all()
         return rc

@@ -13,10 +13,12 @@ Owns the rules that keep users' work safe:
   second run stops with :class:`OutputBusyError` instead of mixing two designs in one folder;
 * every file is written to a temporary name in the same folder and renamed into place, with the
   permissions the user's umask gives any new file (``mkstemp`` alone would make them 0600);
-* the marker records what the last run wrote (SHA-256 and path); when a later run finishes
-  (:meth:`OutputDir.finish`, called by the CLI after a successful command) the files it recorded
-  before and did not write again are removed -- only if they still hold exactly what resetfx
-  wrote, so a file the user changed or added is never touched.
+* the marker records what the last run of each command wrote (SHA-256, command, path); when a
+  later run of that command finishes (:meth:`OutputDir.finish`, called by the CLI after the
+  command returned) the files it recorded before and did not write again are removed -- only if
+  they still hold exactly what resetfx wrote, so a file the user changed or added is never
+  touched, and another command's files in the same folder (``generate`` then ``verify``) stay.
+  ``fuzz`` keeps its earlier reproducers (:data:`KEEPS_EARLIER`).
 """
 from __future__ import annotations
 
@@ -35,13 +37,17 @@ from .errors import EnvironmentProblem, OutputDirError
 
 MARKER = ".resetfx"
 _MARKER_HEAD = "This folder was written by resetfx; it may be overwritten by resetfx runs.\n"
-_RECORD_HEAD = "# files of the last run (sha256 path); a later run removes those it no longer writes\n"
-_RECORD_LINE = re.compile(r"([0-9a-f]{64}) (.+)")
+_RECORD_HEAD = ("# files of the last run of each command (sha256 command path); a later run of that command\n"
+                "# removes those it no longer writes\n")
+_RECORD_LINE = re.compile(r"([0-9a-f]{64}) ([a-z][a-z0-9_-]{0,39}) (.+)")
+#: Commands whose outputs accumulate over runs: every fuzz reproducer is a finding to keep.
+KEEPS_EARLIER = frozenset({"fuzz"})
 
 #: Every OutputDir opened by this process and not finished yet (the CLI finishes them on success).
 _OPEN: "weakref.WeakSet[_Root]" = weakref.WeakSet()
 #: Strong references to the roots opened during a CLI command (see :func:`session`), else None.
 _SESSION: list | None = None
+_SESSION_KIND = "library"      # the command of the current session: its records are its own
 #: Folder locks held by this process, by (st_dev, st_ino): [fd, users].  One process may open the
 #: same folder twice (a library caller, a test) without locking itself out.
 _LOCKS: dict[tuple[int, int], list[int]] = {}
@@ -133,15 +139,21 @@ def _unlock(key: tuple[int, int]) -> None:
         os.close(entry[0])         # closing the only descriptor releases the flock
 
 
-def _parse_record(text: str) -> dict[str, set[str]]:
-    """path -> SHA-256s from a marker; lines that are not ``<sha256> <safe relative path>`` are
-    ignored (the marker is data: nothing in it may name a path outside the folder)."""
-    out: dict[str, set[str]] = {}
+def _parse_record(text: str) -> dict[tuple[str, str], set[str]]:
+    """(command, path) -> SHA-256s from a marker; lines that are not ``<sha256> <command> <safe
+    relative path>`` are ignored (the marker is data: nothing in it may name a path outside the
+    folder)."""
+    out: dict[tuple[str, str], set[str]] = {}
     for line in text.splitlines():
         m = _RECORD_LINE.fullmatch(line)
-        if m and _safe_rel(m.group(2)):
-            out.setdefault(m.group(2), set()).add(m.group(1))
+        if m and _safe_rel(m.group(3)):
+            out.setdefault((m.group(2), m.group(3)), set()).add(m.group(1))
     return out
+
+
+def _record_text(entries: dict[tuple[str, str], set[str]]) -> bytes:
+    return (_MARKER_HEAD + _RECORD_HEAD + "".join(
+        f"{sha} {kind} {rel}\n" for (kind, rel), shas in sorted(entries.items()) for sha in sorted(shas))).encode()
 
 
 def _safe_rel(rel: str) -> bool:
@@ -180,12 +192,12 @@ class _Root:
             self.previous = _parse_record(marker.read_text(encoding="utf-8", errors="replace"))
         except FileNotFoundError:
             self.previous = {}
+        self.kind = _SESSION_KIND
         self.current: dict[str, str] = {}
         self.finished = False
         # the record on disk stays previous + current until finish(): a run that stops half-way
         # leaves a record from which the next finished run still cleans up
-        _atomic(marker, (_MARKER_HEAD + _RECORD_HEAD + "".join(
-            f"{sha} {rel}\n" for rel, shas in sorted(self.previous.items()) for sha in sorted(shas))).encode())
+        _atomic(marker, _record_text(self.previous))
         _OPEN.add(self)
         if _SESSION is not None:
             _SESSION.append(self)    # the CLI finishes it after the command returns
@@ -197,16 +209,21 @@ class _Root:
         sha = hashlib.sha256(data).hexdigest()
         self.current[rel] = sha
         with open(self.path / MARKER, "a", encoding="utf-8") as fh:
-            fh.write(f"{sha} {rel}\n")
+            fh.write(f"{sha} {self.kind} {rel}\n")
 
     def finish(self) -> list[Path]:
-        """Remove what the previous run recorded and this one did not write (only files still
-        holding what resetfx wrote), rewrite the record, release the lock.  Returns the removed."""
+        """Remove what the previous run of this command recorded and this one did not write (only
+        files still holding what resetfx wrote), rewrite the record, release the lock.  Returns
+        the removed files.  Other commands' files in the folder are theirs: left alone."""
         if self.finished:
             return []
         removed: list[Path] = []
-        for rel, shas in sorted(self.previous.items()):
+        keep: dict[tuple[str, str], set[str]] = {}
+        for (kind, rel), shas in sorted(self.previous.items()):
             if rel in self.current:
+                continue               # written again: now recorded under this run
+            if kind != self.kind or kind in KEEPS_EARLIER:
+                keep[(kind, rel)] = shas
                 continue
             p = _real_file_below(self.path, rel)
             if p is None:
@@ -216,8 +233,8 @@ class _Root:
             p.unlink()
             removed.append(p)
             self._prune(p.parent)
-        text = _MARKER_HEAD + _RECORD_HEAD + "".join(f"{sha} {rel}\n" for rel, sha in sorted(self.current.items()))
-        _atomic(self.path / MARKER, text.encode())
+        keep.update({(self.kind, rel): {sha} for rel, sha in self.current.items()})
+        _atomic(self.path / MARKER, _record_text(keep))
         self.finished = True
         _OPEN.discard(self)
         self.finalizer()
@@ -364,18 +381,21 @@ class OutputDir:
 
 
 @contextmanager
-def session():
-    """Scope of one CLI command: folders opened inside stay open (and locked) until it ends;
-    ``finish_all()`` inside it finishes them (the command completed), otherwise they are only
-    released."""
-    global _SESSION
-    outer, _SESSION = _SESSION, []
+def session(kind: str = "library"):
+    """Scope of one CLI command (``kind``, e.g. ``generate``): folders opened inside stay open (and
+    locked) until it ends; ``finish_all()`` inside it finishes them (the command completed),
+    otherwise they are only released."""
+    global _SESSION, _SESSION_KIND
+    if not re.fullmatch(r"[a-z][a-z0-9_-]{0,39}", kind):
+        raise ValueError(f"session kind {kind!r} is not a command name")
+    outer = (_SESSION, _SESSION_KIND)
+    _SESSION, _SESSION_KIND = [], kind
     try:
         yield
     finally:
         for root in _SESSION:
             root.finalizer()          # release the lock; idempotent after finish()
-        _SESSION = outer
+        _SESSION, _SESSION_KIND = outer
 
 
 def finish_all() -> list[Path]:
