@@ -423,9 +423,13 @@ def test_timeout_ends_the_whole_group():
         toolrun.run(["sh", "-c", f"sleep {secs} & sleep {secs}; wait"], timeout=0.5)
     assert time.monotonic() - t0 < 10
     # the backgrounded grandchild would be reparented and live on if only sh had been killed
-    leftover = [p for p in os.listdir("/proc") if p.isdigit() and _alive(int(p))
+    def leftover():
+        return [p for p in os.listdir("/proc") if p.isdigit() and _alive(int(p))
                 and _cmdline(p) == f"sleep\0{secs}\0".encode()]
-    assert leftover == []
+    deadline = time.monotonic() + 3        # SIGKILL is delivered at once; exiting takes a moment
+    while leftover() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert leftover() == []
 
 
 def test_missing_program_is_tool_missing(tmp_path, monkeypatch, capsys):
