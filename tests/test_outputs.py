@@ -400,12 +400,18 @@ def _descendants(root: int) -> dict[int, tuple[int, str]]:
 
 
 def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    return any(_alive(int(e)) and int(Path(f"/proc/{e}/stat").read_text().rsplit(")", 1)[1].split()[2]) == pgid
-               for e in os.listdir("/proc") if e.isdigit() and Path(f"/proc/{e}").exists())
+    """Some live (not zombie) process is in group ``pgid``."""
+    for e in os.listdir("/proc"):
+        if not e.isdigit():
+            continue
+        try:
+            st = Path(f"/proc/{e}/stat").read_text()
+        except OSError:
+            continue                  # exited while we looked
+        f = st[st.rindex(")") + 2:].split()
+        if int(f[2]) == pgid and f[0] != "Z":
+            return True
+    return False
 
 
 def _cmdline(pid: str) -> bytes:
