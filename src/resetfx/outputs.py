@@ -190,7 +190,7 @@ class _Root:
         marker = path / MARKER
         try:
             self.previous = _parse_record(marker.read_text(encoding="utf-8", errors="replace"))
-        except FileNotFoundError:
+        except OSError:            # none yet (or not a file: _atomic below says so)
             self.previous = {}
         self.kind = _SESSION_KIND
         self.current: dict[str, str] = {}
@@ -222,11 +222,11 @@ class _Root:
         for (kind, rel), shas in sorted(self.previous.items()):
             if rel in self.current:
                 continue               # written again: now recorded under this run
-            if kind != self.kind or kind in KEEPS_EARLIER:
-                keep[(kind, rel)] = shas
-                continue
             p = _real_file_below(self.path, rel)
             if p is None:
+                continue               # gone (or behind a link): forget it
+            if kind != self.kind or kind in KEEPS_EARLIER:
+                keep[(kind, rel)] = shas
                 continue
             if hashlib.sha256(p.read_bytes()).hexdigest() not in shas:
                 continue               # changed since resetfx wrote it: the user's now
