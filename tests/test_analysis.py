@@ -235,11 +235,11 @@ def test_shaping_a_for_eq_aaa():
     assert a == pytest.approx(GOLDEN, rel=5e-8) and a == float(f"{GOLDEN:.7g}")
     for wc, wf in ((100, 150), (50, 400), (10, 10)):
         a = an.shaping_a_for(wc, wf)
-        # a carries 7 significant digits: the phase equation holds to ~1e-7 rad
-        assert math.atan(a) - math.atan(1 / a) == pytest.approx(math.atan(wc / wf), abs=1e-7)
+        # a carries 7 significant digits (error <= 5e-7): the phase equation holds to ~1e-6 rad
+        assert math.atan(a) - math.atan(1 / a) == pytest.approx(math.atan(wc / wf), abs=1e-6)
         # the shaping filter then has zero phase at wc (LPF lag compensated)
         cs = m.shaping_filter(wc, wf, a).ss.eval_s(2j * math.pi * wc)
-        assert abs(np.angle(cs)) < 1e-7
+        assert abs(np.angle(cs)) < 1e-6
 
 
 def test_cglp_alpha_is_high_frequency_df_corner():
