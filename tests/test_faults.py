@@ -94,7 +94,11 @@ def test_encoder_glitch_position_error_and_integrator(clean_hold, glitched):
                                                                                  - t0.ref_counts[tail])
     assert shift == pytest.approx(1.0, abs=0.1)          # the stage ends one count (100 nm) off
     assert abs(np.mean(t1.error_counts[tail])) < 0.1     # the error the FPGA sees is back to zero mean
-    assert np.max(np.abs(t1.error_counts[K0:])) <= 1     # a one-count disturbance stays one count
+    # a one-count disturbance adds at most one count to the clean loop's +-1-count limit cycle (which
+    # count the glitch lands on depends on the cycle's phase), and after 10 ms the error is back within it
+    limit_cycle = np.max(np.abs(t0.error_counts[K0 - FS // 2:K0]))
+    assert np.max(np.abs(t1.error_counts[K0:])) <= limit_cycle + 1
+    assert np.max(np.abs(t1.error_counts[K0 + FS // 100:])) <= limit_cycle
 
 
 def test_several_glitches_add_up(setup, ir):

@@ -91,15 +91,18 @@ def test_over_budget_input_is_refused_in_one_line(tmp_path, case):
 
 
 def test_replayed_reproducer_with_huge_n_samples_is_refused(tmp_path):
-    # a reproducer without an IR is rebuilt from its design with n_samples inputs
+    # a complete reproducer as resetfx fuzz writes it, without an IR: a replay rebuilds the design
+    # and would draw n_samples inputs; 10**13 must be refused before anything is allocated
     d = fuzz.random_design(np.random.default_rng([0, 0]), name="fz0")
+    res = fuzz.FuzzResult(d, "mismatch", n_samples=500, failures={"c": "MISMATCH at sample 3"})
+    doc = json.loads(json.dumps(fuzz.reproducer(res, seed=5, index=0)))
+    doc.update(ir=None, input=None, n_samples=10 ** 13)
     rep = tmp_path / "fail.json"
-    rep.write_text(json.dumps({"format": fuzz.REPRODUCER_FORMAT, "version": fuzz.REPRODUCER_VERSION,
-                               "design": d.to_dict(), "ir": None, "n_samples": 10 ** 13, "targets": ["c"]}))
+    rep.write_text(json.dumps(doc))
     r, _ = run_limited(["fuzz", "--replay", str(rep)], tmp_path)
     assert r.returncode == 2, r.stderr[-2000:]
     assert "Traceback" not in r.stderr
-    assert re.fullmatch(rf"resetfx: error: fuzz\.samples: .* {budget.MAX_FUZZ_SAMPLES}\)\n", r.stderr), r.stderr
+    assert re.fullmatch(rf"resetfx: error: n_samples: .* {budget.MAX_FUZZ_SAMPLES}\)\n", r.stderr), r.stderr
 
 
 def test_a_normal_run_passes_under_the_same_limit(tmp_path):

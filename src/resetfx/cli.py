@@ -16,7 +16,7 @@ import numpy as np
 
 from . import toolrun  # light (stdlib only): its Terminated must exist before any import can be interrupted
 from .errors import (EXIT_ENVIRONMENT, EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE,  # noqa: F401
-                     EnvironmentProblem, ResetfxError)
+                     EnvironmentProblem, ResetfxError, VerificationError)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -89,6 +89,10 @@ def main(argv=None) -> int:
     except EnvironmentProblem as exc:
         print(f"resetfx: environment: {_one_line(exc)}", file=sys.stderr)
         return EXIT_ENVIRONMENT
+    except VerificationError as exc:
+        # a finding about the generated code (e.g. a sanitizer report), not a mistake in the input
+        print(f"resetfx: verification FAILED: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAIL
     except ResetfxError as exc:
         print(f"resetfx: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE

@@ -26,14 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
+from . import budget as _budget
 from . import jsoncheck as jc
 from .errors import SpecError
 
 #: Largest reproducer file read (a 20 000-sample reproducer is about 0.3 MB).
 MAX_FILE_BYTES = 64 << 20
-#: Most input samples a replay runs (the fuzz default is 20 000; the C harness writes one row of
-#: int64 per sample and register, so this bounds the disk and memory a replay can ask for).
-MAX_SAMPLES = 2_000_000
+#: Most input samples a replay runs: the same budget as ``fuzz --samples`` (resetfx.budget), so every
+#: reproducer a fuzz run writes replays, and the disk and memory a replay can ask for are bounded.
+MAX_SAMPLES = _budget.MAX_FUZZ_SAMPLES
 #: Most blocks of a fuzz design (the generator draws at most 6).
 MAX_DESIGN_BLOCKS = 16
 _WHAT = "a reproducer JSON written by resetfx fuzz"
