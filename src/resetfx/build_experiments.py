@@ -39,7 +39,8 @@ def own_step_response(spec, design, out, amplitude_m: float = 10e-6, duration_s:
     cfg = replace(loop_config_from_spec(spec), latency_ticks=design.ir.latency_cycles) \
         if "latency_ticks" in loop.LoopConfig.__dataclass_fields__ else loop_config_from_spec(spec)
     sc = Scenario(reference="step", amplitude_m=amplitude_m, duration_s=duration_s, t_ss_s=duration_s / 2)
-    fl = loop.FloatLoopController(design.dc, "half_up", design.policy.input_bits, design.ir.latency_cycles)
+    fl = loop.FloatLoopController(design.dc, "half_up", design.policy.input_bits, design.ir.latency_cycles,
+                                  *design.ir.reset_law)
     br = loop.run_batch([Job(design.ir, sc), Job(fl, sc)], cfg, record=True, parallel=False)
     rows = []
     for label, tr in zip(("fixed point (IR)", "float64"), br.traces):

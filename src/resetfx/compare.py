@@ -170,16 +170,21 @@ def _pair_dist(a: np.ndarray, b: np.ndarray) -> float:
     return worst
 
 
-def float_runs(dc: DiscreteController, signals: dict[str, np.ndarray]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Float controller output and reset log for each signal (computed once, reused by sweeps)."""
-    return {name: FloatController(dc).run(e) for name, e in signals.items()}
+def float_runs(dc: DiscreteController, signals: dict[str, np.ndarray], reset_law: tuple[bool, bool] = (True, True)
+               ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Float controller output and reset log for each signal (computed once, reused by sweeps).
+    ``reset_law`` = ``(zero_test, zeno_guard)``: the IR's (``ir.reset_law``) or the policy's
+    (``policy.reset_law``), so that the float reference resets by the same law as the integers."""
+    zero_test, zeno_guard = reset_law
+    return {name: FloatController(dc, zero_test, zeno_guard).run(e) for name, e in signals.items()}
 
 
 def compare(dc: DiscreteController, ir: ControllerIR, signals: dict[str, np.ndarray] | None = None,
             dac_lsb_v: float = DEFAULT_DAC_LSB_V, floats: dict | None = None) -> ComparisonReport:
-    """Fixed (``ir``) vs float (``dc``) on ``signals`` (default :func:`budget_signals`)."""
+    """Fixed (``ir``) vs float (``dc``) on ``signals`` (default :func:`budget_signals`).  ``floats``
+    (from :func:`float_runs`) must have been run with ``ir.reset_law``."""
     signals = signals if signals is not None else budget_signals(dc.fs_hz)
-    floats = floats if floats is not None else float_runs(dc, signals)
+    floats = floats if floats is not None else float_runs(dc, signals, ir.reset_law)
     dac_max = ir.reg(ir.output).fmt.max_int
     reset_cols = [i for i, b in enumerate(dc.blocks) if b.is_reset]
     out = []
@@ -275,7 +280,8 @@ def _sweep_row(dc, w, base, signals, floats) -> SweepRow:
 def wordlength_sweep(dc: DiscreteController, words=range(16, 49, 2), base: WordLengthPolicy = WordLengthPolicy(),
                      signals: dict[str, np.ndarray] | None = None) -> list[SweepRow]:
     signals = signals if signals is not None else budget_signals(dc.fs_hz)
-    floats = float_runs(dc, signals)
+    # uniform_policy keeps base's Zeno guard: one float reference serves every word length
+    floats = float_runs(dc, signals, base.reset_law)
     return [_sweep_row(dc, w, base, signals, floats) for w in words]
 
 
@@ -286,7 +292,7 @@ def choose_policy(dc: DiscreteController, budget_counts: float = 1.0, base: Word
     if not (isinstance(budget_counts, (int, float)) and budget_counts > 0 and math.isfinite(budget_counts)):
         raise SpecError("fixed_point.error_budget_counts", f"{budget_counts!r} is not a positive number", "> 0 DAC counts")
     signals = signals if signals is not None else budget_signals(dc.fs_hz)
-    floats = float_runs(dc, signals)
+    floats = float_runs(dc, signals, base.reset_law)
     rows = []
     for w in words:
         row = _sweep_row(dc, w, base, signals, floats)

@@ -10,6 +10,10 @@ resets, x <- gamma x, *before* computing its output, when its trigger signal (it
 shaping filter's output) is exactly zero or has the opposite sign of the trigger at k-1, unless it
 reset at k-1 (the paper's Zeno guard: no two consecutive resets).  A_rho = gamma I commutes with
 any change of state coordinates, so the realisation chosen here does not change the reset law.
+The zero test and the Zeno guard are switches of the IR's reset test (``ir.ResetTest``; the guard
+comes from ``WordLengthPolicy.zeno_guard``): :func:`reset_fires` is the one definition of the
+decision in float64, called by :class:`FloatController` and compiled by :mod:`resetfx.loop` for its
+float kernel, so a float reference built for an IR resets by the same law as the integers.
 """
 from __future__ import annotations
 
@@ -191,15 +195,44 @@ def _fastest_corner_hz(controller: Controller) -> float:
     return fastest
 
 
+def trigger_sign(trig: float) -> int:
+    """sign(trig) as -1, 0 or 1 (NaN counts as 0, like a comparison-based sign in the kernels)."""
+    return 1 if trig > 0.0 else (-1 if trig < 0.0 else 0)
+
+
+def reset_fires(sign: int, prev_sign: int, fired_last: bool, zero_test: bool, zeno_guard: bool) -> bool:
+    """The reset decision of one reset element at one sample (the float64 side of the IR's reset law,
+    ``docs/arithmetic.md`` "The reset law" and ``emulate.reference_run``).
+
+    ``sign``/``prev_sign``: sign of the trigger now and at the previous sample (0 before the first);
+    ``fired_last``: the element reset at the previous sample.  Fires on a strict sign change, or on
+    an exactly zero trigger when ``zero_test``; never right after a reset when ``zeno_guard``.
+
+    Plain Python on ints and bools so that :class:`FloatController` calls it directly and
+    :mod:`resetfx.loop` compiles the very same function with numba (as ``fixedpoint.shift_round``
+    is shared by the emulators).
+    """
+    if zeno_guard and fired_last:
+        return False
+    return (zero_test and sign == 0) or sign * prev_sign < 0
+
+
 class FloatController:
     """float64 discrete controller: the reference for the fixed-point IR.
 
     ``step(e)`` consumes one input sample and returns the controller output; ``run(e_array)`` a whole
-    signal.  Also records reset instants per reset element (``reset_log``).
+    signal.  Also records reset instants per reset element (``reset_log``).  ``zero_test`` and
+    ``zeno_guard`` select the reset law (:func:`reset_fires`); a reference for an IR must use the
+    IR's (:func:`resetfx.compare.reset_law`), the defaults are those of the default policy.
     """
 
-    def __init__(self, dc: DiscreteController):
+    def __init__(self, dc: DiscreteController, zero_test: bool = True, zeno_guard: bool = True):
+        for name, v in (("zero_test", zero_test), ("zeno_guard", zeno_guard)):
+            if not isinstance(v, (bool, np.bool_)):
+                raise SpecError(f"controller.{name}", f"{v!r} is not a boolean", "true or false")
         self.dc = dc
+        self.zero_test = bool(zero_test)
+        self.zeno_guard = bool(zeno_guard)
         self._mats = [b.ss.matrices() for b in dc.blocks]
         self._shp = [b.shaping.matrices() if b.shaping is not None else None for b in dc.blocks]
         self.reset()
@@ -223,9 +256,8 @@ class FloatController:
                     xs = self.xs[i]
                     trig = float(Cs[0] @ xs + Ds[0, 0] * u) if xs.size else float(Ds[0, 0] * u)
                     self.xs[i] = As @ xs + Bs[:, 0] * u if xs.size else xs
-                sgn = (trig > 0) - (trig < 0)
-                cond = (sgn == 0) or (sgn * self.prev_sign[i] < 0)
-                fired = bool(cond and not self.prev_reset[i])
+                sgn = trigger_sign(trig)
+                fired = reset_fires(sgn, self.prev_sign[i], self.prev_reset[i], self.zero_test, self.zeno_guard)
                 self.prev_sign[i] = sgn
                 self.prev_reset[i] = fired
                 if fired:

@@ -124,9 +124,9 @@ class PaperSetup:
     def float_controller(self, sequence: int, shaping: bool = False) -> loop.FloatLoopController:
         key = ("fl", sequence, shaping)
         if key not in self._cache:
+            ir = self.ir(sequence, shaping)
             self._cache[key] = loop.FloatLoopController(self.discrete(sequence, shaping), "half_up",
-                                                        self.policy.input_bits,
-                                                        self.ir(sequence, shaping).latency_cycles)
+                                                        self.policy.input_bits, ir.latency_cycles, *ir.reset_law)
         return self._cache[key]
 
     def describe(self) -> dict:

@@ -14,10 +14,11 @@ Two op kinds exist:
 * :class:`Node` ``dst = fit(shift_round(sum_k c_k * reg[src_k] * 2**align_k, shift), dst_fmt)`` with
   the arithmetic of :mod:`resetfx.fixedpoint`; if ``when`` names a flag register the node runs only
   when that flag is 1 (the reset x <- gamma x).
-* :class:`ResetTest` the reset law: ``fire = (t == 0 or (t > 0 and p < 0) or (t < 0 and p > 0))
-  and not (zeno_guard and flag)``; then ``flag = fire``, ``prev_sign = sign(t)`` where ``t`` is the
-  trigger register, ``p`` the previous sign register and ``flag`` (before the write) the previous
-  sample's reset.
+* :class:`ResetTest` the reset law: ``fire = ((zero_test and t == 0) or (t > 0 and p < 0) or
+  (t < 0 and p > 0)) and not (zeno_guard and flag)``; then ``flag = fire``, ``prev_sign = sign(t)``
+  where ``t`` is the trigger register, ``p`` the previous sign register and ``flag`` (before the
+  write) the previous sample's reset.  The float64 reference decides by the same law
+  (``discretise.reset_fires`` with :attr:`ControllerIR.reset_law`).
 
 Registers keep their values between samples (states, previous sign, reset flag).  The latency of
 the datapath is ``len(steps)`` clock cycles: tick 0 latches the input, the DAC code is ready at
@@ -150,6 +151,18 @@ class ControllerIR:
     @property
     def nodes(self) -> tuple[Node, ...]:
         return tuple(op for s in self.steps for op in s.ops if isinstance(op, Node))
+
+    @property
+    def reset_law(self) -> tuple[bool, bool]:
+        """``(zero_test, zeno_guard)`` of the IR's reset tests: what a float reference of this IR
+        (``discretise.FloatController``, ``loop.FloatLoopController``) must use.  An IR without
+        reset tests gives the defaults; reset tests with different switches raise, since the
+        float references take one law for all their reset elements."""
+        laws = {(op.zero_test, op.zeno_guard) for s in self.steps for op in s.ops if isinstance(op, ResetTest)}
+        if len(laws) > 1:
+            raise FormatError(f"IR {self.name}: its reset tests use different laws {sorted(laws)} (zero_test, "
+                              f"zeno_guard); a float reference has one law for every reset element")
+        return (bool(next(iter(laws))[0]), bool(next(iter(laws))[1])) if laws else (True, True)
 
     def meta_dict(self) -> dict:
         return dict(self.meta)

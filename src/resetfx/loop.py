@@ -68,6 +68,7 @@ from typing import Sequence, Union
 import numpy as np
 
 from . import budget, emulate
+from . import discretise
 from .discretise import DiscreteController
 from .emulate import controller_sample_nb, flatten, initial_registers
 from .errors import SpecError
@@ -431,12 +432,16 @@ class FloatLoopController:
     ``dac_rounding``: ``"half_up"`` rounds the output to an integer code like the IR's DAC node,
     ``"none"`` keeps it real (only saturated).  ``input_bits`` saturates the error like the IR's
     input node.  ``latency_ticks`` None = what the IR builder would give this controller.
+    ``zero_test``/``zeno_guard``: the reset law (``discretise.reset_fires``); set them to the IR's
+    (``compare.reset_law``) when this controller is the float reference of an IR.
     """
 
     dc: DiscreteController
     dac_rounding: str = "half_up"
     input_bits: int = 16
     latency_ticks: int | None = None
+    zero_test: bool = True
+    zeno_guard: bool = True
 
     def __post_init__(self):
         if not isinstance(self.dc, DiscreteController):
@@ -444,6 +449,9 @@ class FloatLoopController:
                             "a resetfx.discretise.DiscreteController")
         if self.dac_rounding not in ("half_up", "none"):
             raise SpecError("controller.dac_rounding", f"unknown {self.dac_rounding!r}", "half_up, none")
+        for name in ("zero_test", "zeno_guard"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise SpecError(f"controller.{name}", f"{getattr(self, name)!r} is not a boolean", "true or false")
 
     @property
     def latency_cycles(self) -> int:
@@ -470,15 +478,17 @@ def _as_controller(c) -> ControllerIR | FloatLoopController:
 
 
 _FI_HEAD = 3
-_FI_STRIDE = 8
+_FI_STRIDE = 10
 
 
-def _flatten_float(dc: DiscreteController) -> tuple[np.ndarray, np.ndarray]:
+def _flatten_float(dc: DiscreteController, zero_test: bool = True, zeno_guard: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Float controller as (int layout, float coefficients) for the kernel.
 
     fi = [n_blocks, total states, total shaping states, then per block:
-          n, x_off, coef_off, is_reset, has_shaping, s_n, xs_off, s_coef_off]
+          n, x_off, coef_off, is_reset, has_shaping, s_n, xs_off, s_coef_off, zero_test, zeno_guard]
     per block coefficients: A (n*n, row major), B (n), C (n), D, gamma; shaping: A, B, C, D.
+    The reset-law switches are per block, like the IR's reset tests.
     """
     fi = [len(dc.blocks), 0, 0]
     fc: list[float] = []
@@ -493,7 +503,7 @@ def _flatten_float(dc: DiscreteController) -> tuple[np.ndarray, np.ndarray]:
             As, Bs, Cs, Ds = b.shaping.matrices()
             has_s, sn, sco = 1, b.shaping.order, len(fc)
             fc += list(As.reshape(-1)) + list(Bs.reshape(-1)) + list(Cs.reshape(-1)) + [float(Ds[0, 0])]
-        fi += [n, x_off, co, int(b.is_reset), has_s, sn, xs_off, sco]
+        fi += [n, x_off, co, int(b.is_reset), has_s, sn, xs_off, sco, int(zero_test), int(zeno_guard)]
         x_off += n
         xs_off += sn
     fi[1], fi[2] = x_off, xs_off
@@ -503,6 +513,12 @@ def _flatten_float(dc: DiscreteController) -> tuple[np.ndarray, np.ndarray]:
 # ---------------------------------------------------------------------------------------------
 # Kernels
 # ---------------------------------------------------------------------------------------------
+
+# The float reset law, compiled from its single definition in resetfx.discretise (module globals,
+# not closures, for numba's on-disk cache; see resetfx.emulate).
+_trigger_sign_nb = njit(cache=True, inline="always")(discretise.trigger_sign)
+_reset_fires_nb = njit(cache=True, inline="always")(discretise.reset_fires)
+
 
 @njit(cache=True)
 def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
@@ -533,9 +549,8 @@ def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
                 for j in range(sn):
                     xs[so + j] = tmp[j]
                 trig = t
-            sgn = 1 if trig > 0.0 else (-1 if trig < 0.0 else 0)
-            cond = sgn == 0 or sgn * psign[b] < 0
-            fired = cond and preset[b] == 0
+            sgn = _trigger_sign_nb(trig)
+            fired = _reset_fires_nb(sgn, psign[b], preset[b] != 0, fi[base + 8] == 1, fi[base + 9] == 1)
             psign[b] = sgn
             preset[b] = 1 if fired else 0
             if fired:
@@ -896,7 +911,7 @@ def _controller_arrays(ctrls, cfg: LoopConfig):
             emax.append(float(e.max_int))
             lat = c.latency_cycles
         else:
-            fi, fc = _flatten_float(c.dc)
+            fi, fc = _flatten_float(c.dc, c.zero_test, c.zeno_guard)
             kinds.append(1)
             ops_l.append(np.zeros((0, N_COLS), dtype=np.int64))
             coef_l.append(np.zeros(0, dtype=np.int64))

@@ -76,6 +76,12 @@ class WordLengthPolicy:
             raise SpecError("fixed_point.integrator_headroom", f"{self.integrator_headroom!r} out of range", "1..1e6")
 
     @property
+    def reset_law(self) -> tuple[bool, bool]:
+        """``(zero_test, zeno_guard)`` of the reset tests :func:`build_ir` writes (it always tests for
+        an exactly zero trigger); the law of a float reference for this policy's IRs."""
+        return True, bool(self.zeno_guard)
+
+    @property
     def input_max(self) -> int:
         return (1 << (self.input_bits - 1)) - 1
 
@@ -340,7 +346,8 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
                     ops.append(_make_node(sx, [(As[j, k], sxs[k]) for k in range(len(sxs))] + [(Bs[j, 0], u)], regs,
                                           policy, f"{b.name}: shaping filter state {j}", rnd, ovf))
                 steps.append(Step(tuple(ops), f"{b.name}: shaping filter"))
-            steps.append(Step((ResetTest(flag, trig, sign, True, policy.zeno_guard,
+            zero_test, zeno_guard = policy.reset_law
+            steps.append(Step((ResetTest(flag, trig, sign, zero_test, zeno_guard,
                                          f"{b.name}: zero-crossing test with Zeno guard"),), f"{b.name}: reset test"))
             gamma_fmt = QFormat(policy.coef_bits, policy.coef_bits - 2)
             gamma_int = quantise_value(b.gamma, gamma_fmt, Rounding.HALF_UP, Overflow.SATURATE)
