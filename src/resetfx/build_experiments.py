@@ -84,7 +84,7 @@ def closed_loop_section(spec, design, out, section) -> None:
     if setup is None:
         return
     if spec.experiments.step_response:
-        st = experiments.step_responses(out.path / "steps", setup, quiet=True)
+        st = experiments.step_responses(out.sub("steps"), setup, quiet=True)
         cols = ["sequence", "name", "overshoot_pct", "rise_time_s", "settling_time_s", "final_error_pct", "max_abs_dac_code"]
         cols = [c for c in cols if c in st["rows"][0]]
         section.tables.append(Table(cols, [[_fmt(r[c]) for c in cols] for r in st["rows"]],
@@ -92,14 +92,15 @@ def closed_loop_section(spec, design, out, section) -> None:
         section.images.append(Image("experiments/steps/steps.png", "step responses of the four sequences"))
     if spec.experiments.float_vs_fixed:
         n = model.sequence_number(spec.sequence) or 1
-        rows = experiments.float_vs_fixed(out.path / "float_vs_fixed", setup, sequences=(n,), quiet=True)
+        rows = experiments.float_vs_fixed(out.sub("float_vs_fixed"), setup, sequences=(n,), quiet=True)
         cols = list(rows[0])
         section.tables.append(Table(cols, [[_fmt(r[c]) for c in cols] for r in rows],
                                     "float64 vs fixed point in the same loop (same noise and disturbance)"))
         section.images.append(Image("experiments/float_vs_fixed/float_vs_fixed.png", "closed loop, fixed point vs float64"))
     if spec.experiments.sensitivity_sweep:
-        experiments.sensitivity_sweep(out.path / "sweep", setup, quiet=True)
-        for png in sorted((out.path / "sweep").glob("*.png")):
+        sweep = out.sub("sweep")
+        experiments.sensitivity_sweep(sweep, setup, quiet=True)
+        for png in sorted(sweep.path.glob("*.png")):
             section.images.append(Image(f"experiments/sweep/{png.name}", "pseudo-sensitivity and max control input"))
 
 
@@ -107,7 +108,7 @@ def reproduce_section(spec, out, section, fast: bool = False) -> None:
     from .build import Image, _md_table
     from .reproduce import reproduce
     setup = setup_from_spec(spec)
-    res = reproduce(out.path, setup=setup, fast=fast, quiet=True, print_report=False)
+    res = reproduce(out, setup=setup, fast=fast, quiet=True, print_report=False)
     text = res.report_path.read_text()
     block, title = [], None
     for line in text.splitlines() + [""]:

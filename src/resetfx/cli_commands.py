@@ -215,9 +215,9 @@ def cmd_reproduce(args) -> int:
         from .errors import SpecError
         raise SpecError("controller.type", "the paper's tables need the PI+CgLp structure", "pi_cglp")
     out = OutputDir(args.out, args.force)
-    res = reproduce(out.path, setup=setup_from_spec(spec), fast=args.fast, quiet=args.quiet, print_report=not args.quiet)
+    res = reproduce(out, setup=setup_from_spec(spec), fast=args.fast, quiet=args.quiet, print_report=not args.quiet)
     if args.units_study:
-        units_study(out.path / "units")
+        units_study(out.sub("units"))
     held = sum(c.holds for c in res.claims)
     print(f"{held}/{len(res.claims)} qualitative claims reproduced; report {res.report_path}")
     return EXIT_OK
@@ -246,9 +246,9 @@ def cmd_sweep(args) -> int:
     out = OutputDir(args.out, args.force)
     setup = setup_from_spec(spec)
     freqs = experiments.default_freqs_hz(args.freqs)
-    experiments.sensitivity_sweep(out.path, setup, freqs, quiet=args.quiet)
+    experiments.sensitivity_sweep(out, setup, freqs, quiet=args.quiet)
     if args.shaping:
-        experiments.shaping_sweep(out.path, setup, freqs, quiet=args.quiet)
+        experiments.shaping_sweep(out, setup, freqs, quiet=args.quiet)
     _say(args, f"wrote the sweep to {out.path}/")
     return EXIT_OK
 
@@ -273,7 +273,7 @@ def cmd_step(args) -> int:
         from .errors import SpecError
         raise SpecError("--amplitude-um", f"{args.amplitude_um} is out of range", "0 < A <= 10000 um")
     out = OutputDir(args.out, args.force)
-    st = experiments.step_responses(out.path, setup_from_spec(spec), amplitude_m=args.amplitude_um * 1e-6, quiet=args.quiet)
+    st = experiments.step_responses(out, setup_from_spec(spec), amplitude_m=args.amplitude_um * 1e-6, quiet=args.quiet)
     for r in st["rows"]:
         _say(args, "  " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()))
     return EXIT_OK
@@ -305,7 +305,7 @@ def cmd_fvf(args) -> int:
         raise SpecError("--noise", f"{args.noise:g} % is out of range", "0 .. 100 %")
     out = OutputDir(args.out, args.force)
     n = model.sequence_number(spec.sequence) or 1
-    rows = experiments.float_vs_fixed(out.path, setup_from_spec(spec), freqs_hz=tuple(args.freqs), sequences=(n,),
+    rows = experiments.float_vs_fixed(out, setup_from_spec(spec), freqs_hz=tuple(args.freqs), sequences=(n,),
                                       noise_level=args.noise / 100, quiet=args.quiet)
     for r in rows:
         _say(args, f"  {r['freq_hz']:g} Hz: max|e| fixed {r['fixed_max_abs_e_counts']:g} / float {r['float_max_abs_e_counts']:g} counts, "

@@ -2,7 +2,9 @@
 
 This module owns *which simulations the paper's figures need and how their results are written*.
 Every function runs its simulations through :func:`resetfx.loop.run_batch` (compiled, both cores)
-and writes CSV + JSON + PNG (matplotlib, Agg back-end) into the folder it is given:
+and writes CSV + JSON + PNG (matplotlib, Agg back-end) into the folder it is given, a
+:class:`resetfx.outputs.OutputDir` or a path opened as one (atomic writes, PNGs with fixed
+metadata, the README's folder rules):
 
 * :func:`sensitivity_sweep`: pseudo-sensitivity ``S(w) = max|e(t)| / |r|`` over ``t >= t_ss``
   (paper eq. ``new sensitivity``) and the maximum control input in DAC codes, over frequency x
@@ -29,12 +31,12 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 import json
 import math
 import sys
 import time
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -42,6 +44,7 @@ import numpy as np
 from . import analysis, budget, discretise, loop, model, quantise
 from .errors import SpecError
 from .ir import ControllerIR
+from .outputs import OutputDir
 from .progress import Progress
 from .loop import Job, LoopConfig, Scenario
 
@@ -177,21 +180,23 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
 # Output helpers
 # ---------------------------------------------------------------------------------------------
 
-def _outdir(path) -> Path:
-    p = Path(path)
-    p.mkdir(parents=True, exist_ok=True)
-    return p
+def _outdir(outdir) -> OutputDir:
+    """The folder to write into.  An OutputDir (or a ``sub`` of one) is used as it is, so the files
+    are recorded with the caller's run and cleaned up by it; a path is opened as a new OutputDir.
+    A caller writing several times into one folder converts it once and passes the OutputDir: two
+    OutputDirs opened on one folder would each keep their own record of it."""
+    return outdir if isinstance(outdir, OutputDir) else OutputDir(outdir)
 
 
-def _write_csv(path: Path, rows: list[dict]):
-    if not rows:
-        path.write_text("")
-        return
-    with path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
+def _write_csv(out: OutputDir, name: str, rows: list[dict]):
+    buf = io.StringIO(newline="")
+    if rows:
+        # csv's own line ends (\r\n), byte for byte what a file opened with newline="" held
+        w = csv.DictWriter(buf, fieldnames=list(rows[0].keys()))
         w.writeheader()
         for r in rows:
             w.writerow(r)
+    out.write_text(name, buf.getvalue())
 
 
 def _json_default(o):
@@ -204,8 +209,8 @@ def _json_default(o):
     raise TypeError(type(o).__name__)
 
 
-def _write_json(path: Path, obj):
-    path.write_text(json.dumps(obj, indent=1, default=_json_default))
+def _write_json(out: OutputDir, name: str, obj):
+    out.write_text(name, json.dumps(obj, indent=1, default=_json_default))
 
 
 def _plt():
@@ -297,13 +302,13 @@ def sensitivity_sweep(outdir, setup: PaperSetup | None = None, freqs_hz=None, se
     res = SweepResult(rows, freqs, tuple(sequences), tuple(float(x) for x in noise_levels), shaping, sdf,
                       br.wall_s, br.samples)
     out = _outdir(outdir)
-    _write_csv(out / f"{name}.csv", rows)
-    _write_json(out / f"{name}.json", {"setup": setup.describe(), "amplitude_m": amplitude_m,
+    _write_csv(out, f"{name}.csv", rows)
+    _write_json(out, f"{name}.json", {"setup": setup.describe(), "amplitude_m": amplitude_m,
                                         "disturbance_level": disturbance_level, "noise_model": noise_model,
                                         "seeds": list(seeds), "kernel_wall_s": br.wall_s, "samples": br.samples,
                                         "rows": rows})
     if plot:
-        _plot_sweep(res, out / f"{name}.png")
+        _plot_sweep(res, out, f"{name}.png")
     return res
 
 
@@ -314,7 +319,7 @@ def df_sensitivity_abs(setup: PaperSetup, omega_rad_s, shaping: bool = False) ->
     return np.abs(np.atleast_1d(analysis.df_sensitivity(ctrl, setup.cfg.plant.ss(), omega_rad_s)))
 
 
-def _plot_sweep(res: SweepResult, path: Path):
+def _plot_sweep(res: SweepResult, out: OutputDir, name: str):
     plt = _plt()
     n = len(res.noise_levels)
     fig, axes = plt.subplots(n, 2, figsize=(11, 3.2 * n), squeeze=False)
@@ -333,7 +338,7 @@ def _plot_sweep(res: SweepResult, path: Path):
             ax.set_xlabel("frequency (Hz)")
         ax_s.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    out.savefig(fig, name, dpi=90)
     plt.close(fig)
 
 
@@ -342,6 +347,7 @@ def shaping_sweep(outdir, setup: PaperSetup | None = None, freqs_hz=None, sequen
     """Fig. ``S with additional control2``: sequences 1 and 4 at 3 % noise with and without the
     shaping filter.  Writes ``sweep_shaping.*`` and ``sweep_shaping_compare.png``."""
     setup = setup or PaperSetup()
+    outdir = _outdir(outdir)          # once: the three writers below share one record of the folder
     plain = sensitivity_sweep(outdir, setup, freqs_hz, sequences, (noise_level,), shaping=False, quiet=quiet,
                               plot=False, name="sweep_noshaping", **kw)
     shaped = sensitivity_sweep(outdir, setup, freqs_hz, sequences, (noise_level,), shaping=True, quiet=quiet,
@@ -359,7 +365,7 @@ def shaping_sweep(outdir, setup: PaperSetup | None = None, freqs_hz=None, sequen
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(_outdir(outdir) / "sweep_shaping_compare.png", dpi=90)
+    outdir.savefig(fig, "sweep_shaping_compare.png", dpi=90)
     plt.close(fig)
     return plain, shaped
 
@@ -399,8 +405,8 @@ def step_responses(outdir, setup: PaperSetup | None = None, amplitude_m: float =
                      "dac_saturated_samples": int(np.sum(np.abs(tr.dac) >= setup.cfg.dac_max)),
                      "resets": int(np.sum(tr.resets))})
     out = _outdir(outdir)
-    _write_csv(out / "steps.csv", rows)
-    _write_json(out / "steps.json", {"setup": setup.describe(), "rows": rows})
+    _write_csv(out, "steps.csv", rows)
+    _write_json(out, "steps.json", {"setup": setup.describe(), "rows": rows})
     if plot:
         plt = _plt()
         fig, axes = plt.subplots(2, 1, figsize=(8, 6.5))
@@ -417,7 +423,7 @@ def step_responses(outdir, setup: PaperSetup | None = None, amplitude_m: float =
             ax.set_xlabel("time (s)")
         axes[0].legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(out / "steps.png", dpi=90)
+        out.savefig(fig, "steps.png", dpi=90)
         plt.close(fig)
     return {"rows": rows, "traces": {j.tag[0]: tr for j, tr in zip(jobs, br.traces)}}
 
@@ -455,8 +461,8 @@ def float_vs_fixed(outdir, setup: PaperSetup | None = None, freqs_hz=(1.0, 10.0,
                      "fixed_resets": a[F["resets"]], "float_resets": b[F["resets"]],
                      "fixed_overflow_events": a[F["overflow_events"]]})
     out = _outdir(outdir)
-    _write_csv(out / "float_vs_fixed.csv", rows)
-    _write_json(out / "float_vs_fixed.json", {"setup": setup.describe(), "rows": rows})
+    _write_csv(out, "float_vs_fixed.csv", rows)
+    _write_json(out, "float_vs_fixed.json", {"setup": setup.describe(), "rows": rows})
     if plot and jobs:
         plt = _plt()
         fig, axes = plt.subplots(2, 1, figsize=(8, 6))
@@ -474,6 +480,6 @@ def float_vs_fixed(outdir, setup: PaperSetup | None = None, freqs_hz=(1.0, 10.0,
             ax.legend(fontsize=7)
             ax.set_xlabel("time (s)")
         fig.tight_layout()
-        fig.savefig(out / "float_vs_fixed.png", dpi=90)
+        out.savefig(fig, "float_vs_fixed.png", dpi=90)
         plt.close(fig)
     return rows

@@ -31,9 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from . import analysis, experiments, loop, model
-from .errors import SpecError
+from .errors import OutputDirError, SpecError
 from .experiments import PaperSetup, run_jobs
 from .loop import Job, LoopConfig, Scenario
+from .outputs import OutputDir
 from .plant import PlantSpec
 
 # ---------------------------------------------------------------------------------------------
@@ -337,8 +338,7 @@ def reproduce(outdir, setup: PaperSetup | None = None, settings: ReproSettings |
     t_start = time.perf_counter()
     setup = setup or PaperSetup()
     settings = settings or (ReproSettings.fast() if fast else ReproSettings())
-    out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = experiments._outdir(outdir)
     timings = {}
     t0 = time.perf_counter()
     tables = run_tables(setup, settings, quiet)
@@ -349,20 +349,22 @@ def reproduce(outdir, setup: PaperSetup | None = None, settings: ReproSettings |
                     noise_model=settings.noise_model, seeds=settings.sweep_seeds, quiet=quiet)
     if sweeps:
         t0 = time.perf_counter()
-        sw = experiments.sensitivity_sweep(out / "sweep_hardware", setup, freqs, **sweep_kw)
-        shaped = experiments.shaping_sweep(out / "sweep_hardware", setup, freqs, **sweep_kw)
+        hw = out.sub("sweep_hardware")
+        sw = experiments.sensitivity_sweep(hw, setup, freqs, **sweep_kw)
+        shaped = experiments.shaping_sweep(hw, setup, freqs, **sweep_kw)
         claims += sweep_claims(sw, "hardware", shaped)
         timings["sweep_hardware_s"] = time.perf_counter() - t0
         if ideal_sweep:
             t0 = time.perf_counter()
             ideal = PaperSetup.ideal(setup.kp_native)
-            swi = experiments.sensitivity_sweep(out / "sweep_ideal", ideal, freqs, **sweep_kw)
-            shi = experiments.shaping_sweep(out / "sweep_ideal", ideal, freqs, **sweep_kw)
+            idl = out.sub("sweep_ideal")
+            swi = experiments.sensitivity_sweep(idl, ideal, freqs, **sweep_kw)
+            shi = experiments.shaping_sweep(idl, ideal, freqs, **sweep_kw)
             claims += sweep_claims(swi, "ideal", shi)
             timings["sweep_ideal_s"] = time.perf_counter() - t0
     if steps:
         t0 = time.perf_counter()
-        st = experiments.step_responses(out / "steps", setup, quiet=quiet)
+        st = experiments.step_responses(out.sub("steps"), setup, quiet=quiet)
         claims += step_claims(st)
         timings["steps_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
@@ -391,9 +393,8 @@ def reproduce(outdir, setup: PaperSetup | None = None, settings: ReproSettings |
     lines += ["", f"{held}/{len(claims)} claims reproduced.", "",
               "Timings: " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()), ""]
     text = "\n".join(lines)
-    report = out / "report.md"
-    report.write_text(text)
-    experiments._write_json(out / "tables.json", {
+    report = out.write_text("report.md", text)
+    experiments._write_json(out, "tables.json", {
         "setup": setup.describe(), "settings": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
         "table1_sim": tables.error_01um, "table1_paper": PAPER_TABLE1_ERROR_01UM,
         "table2_sim": tables.dac, "table2_paper": PAPER_TABLE2_DAC,
@@ -458,9 +459,8 @@ def units_study(outdir, settings: ReproSettings | None = None, quiet: bool = Fal
     if not quiet:
         sys.stderr.write("\n")
     rows.sort(key=lambda r: (r["dac_factor"] * r["err_factor"]))
-    out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
-    experiments._write_csv(out / "units_study.csv", rows)
+    out = experiments._outdir(outdir)
+    experiments._write_csv(out, "units_study.csv", rows)
     lines = ["| input | output | Kp reading | DAC LSB | Kp (codes/count) | DF crossover (Hz) | error gm ratio | "
              "error factor | DAC gm ratio | DAC factor | DAC cells within 2x | DAC cells saturated | No.1 1 Hz DAC |",
              "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -470,7 +470,7 @@ def units_study(outdir, settings: ReproSettings | None = None, quiet: bool = Fal
                      f"{r['dac_geo_mean_ratio']:.3g} | {r['dac_factor']:.3g} | {r['dac_cells_within_2x']}/20 | "
                      f"{r['dac_cells_saturated']}/20 | {r['dac_1hz_no1']:.0f} |")
     text = "\n".join(lines) + "\n"
-    (out / "units_study.md").write_text(text)
+    out.write_text("units_study.md", text)
     if print_report:
         print(text)
     return rows
@@ -485,10 +485,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-sweeps", action="store_true")
     a = ap.parse_args(argv)
     try:
-        reproduce(a.outdir, fast=a.fast, quiet=a.quiet, sweeps=not a.no_sweeps)
+        out = OutputDir(a.outdir)         # once: the units study goes into a subfolder of the same run
+        reproduce(out, fast=a.fast, quiet=a.quiet, sweeps=not a.no_sweeps)
         if a.units_study:
-            units_study(Path(a.outdir) / "units", quiet=a.quiet)
-    except SpecError as exc:
+            units_study(out.sub("units"), quiet=a.quiet)
+        out.finish()                       # complete: drop what an earlier run wrote and this one did not
+    except (SpecError, OutputDirError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
