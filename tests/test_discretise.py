@@ -96,3 +96,19 @@ def test_sampling_rate_below_twice_the_fastest_corner_is_rejected():
         discretise(c, 1000.0)
     with pytest.raises(SpecError, match="unknown discretisation method"):
         discretise(c, FS, "euler")
+
+
+@pytest.mark.parametrize("method", ["tustin", "zoh", "matched"])
+def test_second_order_tf_with_constant_numerator_has_no_spurious_corner(method):
+    """docs/checks.md gap 6: ss2tf round-off in the numerator used to read as a zero near 1e19 rad/s,
+    refusing the block at 20 kHz and making matched's exp(s T) overflow.  Real poles 1000 and 5000
+    rad/s: matched gives exactly exp(-p T)."""
+    ss = model.StateSpace.from_tf([5e6], [1, 6000, 5e6])
+    d = discretise_ss(ss, FS, method, field="lp")
+    poles = sorted(np.linalg.eigvals(np.array(d.Ad)).real)
+    assert np.all(np.isfinite(poles))
+    if method == "matched":
+        np.testing.assert_allclose(poles, sorted([np.exp(-5000 / FS), np.exp(-1000 / FS)]), rtol=1e-14)
+    # DC gain 1 on every method (the zero-free block is matched at DC)
+    A, B, C, D = d.matrices()
+    assert (C @ np.linalg.solve(np.eye(2) - A, B))[0, 0] + D[0, 0] == pytest.approx(1.0, rel=1e-9)
