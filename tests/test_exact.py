@@ -38,7 +38,7 @@ def test_matched_maps_poles_and_keeps_dc_gain():
     num, den = [1.0, 300.0], np.polymul([1, 100], [1, 2000])
     A, B, C, D = signal.tf2ss(num, den)
     T = 1 / 20_000
-    ad, bd, cd, dd = exact.matched(tuple(map(tuple, A)), tuple(B[:, 0]), tuple(C[0]), float(D[0, 0]), T, None)
+    ad, bd, cd, dd = exact.matched(tuple(map(tuple, A)), tuple(B[:, 0]), tuple(C[0]), float(D[0, 0]), T)
     Ad, Bd, Cd = np.array(ad), np.array(bd).reshape(-1, 1), np.array(cd).reshape(1, -1)
     np.testing.assert_allclose(sorted(np.linalg.eigvals(Ad).real), sorted([math.exp(-2000 * T), math.exp(-100 * T)]),
                                rtol=1e-12)

@@ -489,20 +489,27 @@ def _wait_for_verilator(proc: subprocess.Popen, work: Path, timeout: float = 600
     pytest.fail("no Verilator build started")
 
 
-@pytest.mark.tools
-def test_sigterm_ends_tool_groups_and_removes_the_build_folder(tmp_path):
+def _stop_verify_during_verilator(tmp_path, sig):
+    """Start ``resetfx verify``, send ``sig`` once Verilator's build runs below it; returns the exit
+    status, stderr, the tool processes seen (pid -> (pgid, name)) and the work folder."""
     if not _tools():
         pytest.skip("gcc not installed")
     proc, work = _start_verify(tmp_path)
     try:
         kids = _wait_for_verilator(proc, work)
-        groups = {pg for pg, _ in kids.values()}
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         rc = proc.wait(timeout=15)
         err = proc.stderr.read().decode()
     finally:
         if proc.poll() is None:
             proc.kill()
+    return rc, err, kids, work
+
+
+@pytest.mark.tools
+def test_sigterm_ends_tool_groups_and_removes_the_build_folder(tmp_path):
+    rc, err, kids, work = _stop_verify_during_verilator(tmp_path, signal.SIGTERM)
+    groups = {pg for pg, _ in kids.values()}
     assert rc == toolrun.EXIT_TERMINATED and err.strip().splitlines()[-1] == "resetfx: terminated", err
     deadline = time.monotonic() + 5
     while any(_alive(p) for p in kids) and time.monotonic() < deadline:
@@ -514,17 +521,8 @@ def test_sigterm_ends_tool_groups_and_removes_the_build_folder(tmp_path):
 
 @pytest.mark.tools
 def test_after_sigkill_the_next_run_ends_leftovers_and_cleans_up(tmp_path):
-    if not _tools():
-        pytest.skip("gcc not installed")
     from resetfx import verify_hdl
-    proc, work = _start_verify(tmp_path)
-    try:
-        kids = _wait_for_verilator(proc, work)
-        proc.kill()                        # no chance to clean up
-        proc.wait(timeout=15)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    _, _, kids, work = _stop_verify_during_verilator(tmp_path, signal.SIGKILL)   # no chance to clean up
     assert list(work.glob(".build-*")), "the killed run left its temporary build folder"
     verify_hdl._workdir(work)              # what the next run does first
     deadline = time.monotonic() + 5

@@ -152,7 +152,7 @@ def discretise_ss(ss: StateSpace, fs_hz: float, method: str = "tustin", prewarp_
     elif method == "zoh":
         Ad, Bd, Cd, Dd = exact.zoh(A, B, C, D, dt)
     else:
-        Ad, Bd, Cd, Dd = exact.matched(A, B, C, D, dt, None)
+        Ad, Bd, Cd, Dd = exact.matched(A, B, C, D, dt)
     flat = [v for row in Ad for v in row] + list(Bd) + list(Cd) + [Dd]
     if not all(math.isfinite(v) for v in flat):
         raise SpecError(field, f"{method} discretisation gave non-finite coefficients", "a block with moderate coefficients")

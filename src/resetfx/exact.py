@@ -177,11 +177,10 @@ def _roots(c):
     return list(lam)
 
 
-def matched(A, B, C, D: float, dt: float, s_gain: complex | None):
+def matched(A, B, C, D: float, dt: float):
     """Matched pole-zero: poles and finite zeros mapped by ``z = exp(s dt)``, zeros at infinity to
-    ``z = -1``, the gain matched at ``s_gain`` (0 = DC); realised in scipy's ``tf2ss`` controller
-    canonical form.  ``s_gain = None`` picks DC unless the DC gain is 0 or infinite, else
-    ``j 2 pi fs / 100``."""
+    ``z = -1``, the gain matched at DC, or at ``j 2 pi fs / 100`` when the DC gain is 0 or infinite;
+    realised in scipy's ``tf2ss`` controller canonical form."""
     n = len(B)
     Am, Bm, Cm = _mat(A), _col(B), _col(C).T
     Dm = _MP.mpf(float(D))
@@ -278,11 +277,6 @@ def spectral_radius(A) -> float:
     """max |eig(A)|, rounded from the exact path."""
     lam, _ = _MP.eig(_mat(A))
     return max(_flt(abs(v)) for v in lam)
-
-
-def dot(a, b) -> float:
-    """Correctly rounded dot product of two float vectors: no kernel-dependent summation order."""
-    return float(_MP.fsum(_MP.mpf(float(x)) * _MP.mpf(float(y)) for x, y in zip(a, b)))
 
 
 def impulse_l1(A, B, C, D: float, n_terms: int) -> tuple[list[float], float]:

@@ -21,6 +21,7 @@ import re
 from typing import Any, Iterable
 
 from .errors import SpecError
+from .spec_values import show
 
 #: Characters allowed in free text that ends up in generated comments (see the module docstring).
 SAFE_TEXT = re.compile(r"[A-Za-z0-9 _.,:;=+\-()\[\]<>%]*\Z")
@@ -38,9 +39,9 @@ def type_name(x: Any) -> str:
 
 
 def _show(x: Any) -> str:
-    """A short, one-line rendering of a refused value (never the whole of a huge one)."""
-    text = repr(x)
-    return text if len(text) <= 60 else text[:57] + "..."
+    """A short, one-line rendering of a refused value (never the whole of a huge one): the spec
+    readers' own :func:`resetfx.spec_values.show`, at 60 characters."""
+    return show(x, 60)
 
 
 def obj(x: Any, path: str, required: Iterable[str], optional: Iterable[str] = ()) -> dict:
