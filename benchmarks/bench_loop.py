@@ -37,9 +37,11 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
-from resetfx import emulate, experiments, loop, reproduce  # noqa: E402
-from resetfx.codegen import c_lang, render  # noqa: E402
-from resetfx.loop import Job, Scenario  # noqa: E402
+from resetfx.emulation import emulate, loop
+from resetfx.experiments import paper as experiments, reproduce  # noqa: E402
+from resetfx.codegen import c_lang  # noqa: E402
+from resetfx.core.templates import render  # noqa: E402
+from resetfx.emulation.loop import Job, Scenario  # noqa: E402
 
 I64P = ctypes.POINTER(ctypes.c_int64)
 F64P = ctypes.POINTER(ctypes.c_double)
@@ -118,7 +120,7 @@ def build_ref(workdir: Path) -> ctypes.CDLL:
 def run_ref(lib, ir, cfg: loop.LoopConfig, sig: loop.Signals, record: bool):
     f = emulate.flatten(ir)
     if (emulate.N_COLS, emulate.K_ZENO, emulate.KIND_RESET) != (14, 13, 1):
-        raise RuntimeError("resetfx.emulate op table layout changed; update closed_loop_ref.c")
+        raise RuntimeError("resetfx.emulation.emulate op table layout changed; update closed_loop_ref.c")
     regs = emulate.initial_registers(ir)
     res = np.zeros(2 * f.ops.shape[0], dtype=np.int64)
     z, a = _loop_args(ir, cfg, sig)

@@ -1,8 +1,8 @@
 /* Reference closed loop in C for benchmarks/bench_loop.py (gcc -O2 -shared -fPIC).
  *
- * The same loop as resetfx.loop's numba kernel (fixed-point controller only): a generic
- * interpreter of the flat IR arrays of resetfx.emulate.flatten (op table, coefficients, sources,
- * align shifts, step starts), the arithmetic of resetfx.fixedpoint (shift_round, fit), the reset
+ * The same loop as resetfx.emulation.loop's numba kernel (fixed-point controller only): a generic
+ * interpreter of the flat IR arrays of resetfx.emulation.emulate.flatten (op table, coefficients, sources,
+ * align shifts, step starts), the arithmetic of resetfx.fixedpoint.arithmetic (shift_round, fit), the reset
  * test, the exact split-ZOH plant, the encoder latch and the DAC timeline.  It is written
  * independently of the Python code so the benchmark also checks the emulator bit for bit.
  */

@@ -1,4 +1,4 @@
-"""What the paper's controller does under each fault of resetfx.faults: the numbers of docs/faults.md.
+"""What the paper's controller does under each fault of resetfx.emulation.faults: the numbers of docs/faults.md.
 
 Run:  PYTHONPATH=src python benchmarks/fault_effects.py [--sequence 1]
 
@@ -23,9 +23,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from resetfx import emulate, experiments, loop  # noqa: E402
-from resetfx.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac  # noqa: E402
-from resetfx.loop import Scenario  # noqa: E402
+from resetfx.emulation import emulate, loop
+from resetfx.experiments import paper as experiments  # noqa: E402
+from resetfx.emulation.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac  # noqa: E402
+from resetfx.emulation.loop import Scenario  # noqa: E402
 
 FS = 20_000
 

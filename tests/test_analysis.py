@@ -1,4 +1,4 @@
-"""Tests of resetfx.analysis against independent truths.
+"""Tests of resetfx.analysis.hosidf against independent truths.
 
 * HOSIDF formulas (paper eqs. ``DF``, ``HOSIDF`` and the shaping-filter H_n) against an exact
   time-domain simulation of the reset element followed by an FFT of one steady-state period;
@@ -15,9 +15,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from resetfx import analysis as an
-from resetfx import model as m
-from resetfx.errors import SpecError
+from resetfx.analysis import hosidf as an
+from resetfx.model import blocks as m
+from resetfx.core.errors import SpecError
 
 WR_HZ = 15.43
 WR = 2 * math.pi * WR_HZ
@@ -202,7 +202,7 @@ def test_default_design_crossover_and_phase_margin():
     kp = an.kp_for_crossover(design, plant)
     wc = 2 * math.pi * design.wc_hz
     l1_hand = _hand_l1(design, kp, wc)
-    # Kp is snapped to 7 significant digits (resetfx.exact.DESIGN_DIGITS): |L_1| = 1 within 5e-8
+    # Kp is snapped to 7 significant digits (resetfx.model.exact.DESIGN_DIGITS): |L_1| = 1 within 5e-8
     assert abs(l1_hand) == pytest.approx(1.0, rel=6e-8)
     assert kp == float(f"{kp:.7g}")
     assert kp == pytest.approx(43.48, rel=1e-3)
@@ -231,7 +231,7 @@ def test_paper_kp_with_fore_as_one_over_s_plus_wr():
 def test_shaping_a_for_eq_aaa():
     a = an.shaping_a_for(100, 200)
     assert a == pytest.approx(1.62, abs=0.005)
-    # snapped to 7 significant digits (resetfx.exact.DESIGN_DIGITS), like every auto-tuned parameter
+    # snapped to 7 significant digits (resetfx.model.exact.DESIGN_DIGITS), like every auto-tuned parameter
     assert a == pytest.approx(GOLDEN, rel=5e-8) and a == float(f"{GOLDEN:.7g}")
     for wc, wf in ((100, 150), (50, 400), (10, 10)):
         a = an.shaping_a_for(wc, wf)

@@ -1,7 +1,7 @@
 """Bad input gives one clear, specific error line, exit status 2, no traceback, no half-written output.
 
-Everything goes through the real command line: ``resetfx.cli.main([...])`` in-process (stderr
-captured) for the many spec cases, and ``python -m resetfx.cli`` in a subprocess for a
+Everything goes through the real command line: ``resetfx.app.cli.main([...])`` in-process (stderr
+captured) for the many spec cases, and ``python -m resetfx.app.cli`` in a subprocess for a
 representative few.  Messages are pinned on the dotted field name and on the allowed values.
 Errors found at spec load come before any output folder is made; errors found later in the
 pipeline (discretisation, word lengths, latency) leave at most the folder's ``.resetfx`` marker.
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from resetfx import cli
-from resetfx.errors import FormatError, SpecError
+from resetfx.app import cli
+from resetfx.core.errors import FormatError, SpecError
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
@@ -253,8 +253,9 @@ def test_pipeline_error_is_clear_exit_2_and_leaves_no_half_written_output(text, 
 def test_formats_needing_more_than_64_bit_products_are_refused_with_the_register_named():
     """Not reachable from a spec (it has no per-register formats): the library refuses an override
     whose node would need a left shift past the 64-bit accumulator, naming the register."""
-    from resetfx import discretise, model, quantise
-    from resetfx.fixedpoint import QFormat
+    from resetfx.model import discretise, blocks as model
+    from resetfx.fixedpoint import quantise
+    from resetfx.fixedpoint.arithmetic import QFormat
     dc = discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20_000)
     with pytest.raises(FormatError, match=r"lead_y.*64-bit"):
         quantise.build_ir(dc, quantise.WordLengthPolicy(overrides=(("lead_y", QFormat(48, 90)),)))
@@ -336,7 +337,7 @@ def test_usage_errors_exit_2():
 
 
 # ---------------------------------------------------------------------------------------------
-# The real process: python -m resetfx.cli
+# The real process: python -m resetfx.app.cli
 # ---------------------------------------------------------------------------------------------
 
 SUBPROCESS_CASES = [
@@ -353,7 +354,7 @@ def test_real_process_exit_status_and_message(command, text, pattern, tmp_path):
     spec.write_text(text, encoding="utf-8")
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(SRC)}
-    proc = subprocess.run([sys.executable, "-m", "resetfx.cli", command, str(spec), "-o", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "resetfx.app.cli", command, str(spec), "-o", str(out)],
                           capture_output=True, text=True, env=env, cwd=str(tmp_path), timeout=300)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr

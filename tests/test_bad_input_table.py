@@ -1,6 +1,6 @@
 """One line and exit 2 for every bad input of issue 10 (spec, model and option side), never a traceback.
 
-Each case is a row of docs/checks.md: the CLI runs in-process (``resetfx.cli.main``), and the test
+Each case is a row of docs/checks.md: the CLI runs in-process (``resetfx.app.cli.main``), and the test
 asserts the exit status, exactly one stderr line starting ``resetfx: error: <field>``, and that no
 output folder was made.  A few cases run in a real subprocess to prove there is no traceback.  The
 two correctness defects of part 5 are pinned too: ``kp = "auto"`` tunes the controller that is
@@ -19,8 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from resetfx import analysis, cli
-from resetfx.spec import parse_spec
+from resetfx.analysis import hosidf as analysis
+from resetfx.app import cli
+from resetfx.flow.spec import parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
@@ -252,7 +253,7 @@ def test_auto_kp_follows_the_sign_of_the_plant():
     assert spec.design.kp < 0
     l1 = analysis.open_loop_hosidf(spec.controller, spec.plant.ss(), 2 * math.pi * spec.design.wc_hz, 1)
     assert abs(abs(l1) - 1) < 1e-6
-    from resetfx.errors import SpecError
+    from resetfx.core.errors import SpecError
     with pytest.raises(SpecError, match=r"^controller\.kp: 40 has the opposite sign"):
         parse_spec({"plant": {"num": [-1.0]}, "controller": {"kp": 40.0}})
 

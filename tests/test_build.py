@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from resetfx.build import SECTION_TITLES
+from resetfx.app.build import SECTION_TITLES
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from resetfx import cli
-from resetfx.spec import default_spec, load_spec
+from resetfx.app import cli
+from resetfx.flow.spec import default_spec, load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,6 +1,6 @@
-"""Tests of the C target (resetfx.codegen.c_lang, templates/c, resetfx.verify_c).
+"""Tests of the C target (resetfx.codegen.c_lang, templates/c, resetfx.verification.c_target).
 
-The truth is the IR emulator (resetfx.emulate.run_controller): the generated C, compiled with gcc,
+The truth is the IR emulator (resetfx.emulation.emulate.run_controller): the generated C, compiled with gcc,
 must give the same DAC code and the same value of every persisting register after every sample,
 for sequences 1-4, with and without the shaping filter, under several word-length policies and
 every rounding and overflow mode, over more than 10^6 samples with resets and DAC saturation.  The
@@ -23,12 +23,15 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from resetfx import discretise, emulate, model, quantise, vectors
-from resetfx import ir as irmod
+from resetfx.model import discretise, blocks as model
+from resetfx.emulation import emulate
+from resetfx.fixedpoint import quantise
+from resetfx.verification import vectors
+from resetfx.fixedpoint import ir as irmod
 from resetfx.codegen import c_lang
-from resetfx.errors import FormatError, SpecError, ToolError, VerificationError
-from resetfx.fixedpoint import Overflow, QFormat, Rounding
-from resetfx.verify_c import WARNING_FLAGS, CVerifyResult, build_c, compile_c, verify_c
+from resetfx.core.errors import FormatError, SpecError, ToolError, VerificationError
+from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding
+from resetfx.verification.c_target import WARNING_FLAGS, CVerifyResult, build_c, compile_c, verify_c
 
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
@@ -118,7 +121,7 @@ def test_render_is_deterministic():
     # the same IR after a JSON round trip renders to the same bytes
     assert c_lang.render_c(irmod.from_json(irmod.to_json(ir))) == a
     # ... and so does a fresh interpreter with another hash seed (no set/dict-order dependence)
-    code = ("import sys, hashlib; from resetfx import ir; from resetfx.codegen import c_lang; "
+    code = ("import sys, hashlib; from resetfx.fixedpoint import ir; from resetfx.codegen import c_lang; "
             "f = c_lang.render_c(ir.from_json(sys.stdin.read())); "
             "print(hashlib.sha256(repr(sorted(f.items())).encode()).hexdigest())")
     env = dict(os.environ, PYTHONHASHSEED="12345", PYTHONPATH=os.pathsep.join(sys.path))

@@ -1,6 +1,6 @@
-"""Tests of the Verilog back-end: resetfx.codegen.verilog_lang, templates/verilog, resetfx.verify_hdl.
+"""Tests of the Verilog back-end: resetfx.codegen.verilog_lang, templates/verilog, resetfx.verification.hdl_target.
 
-Independent truth: the IR emulator (resetfx.emulate.run_controller, itself checked against the
+Independent truth: the IR emulator (resetfx.emulation.emulate.run_controller, itself checked against the
 plain-Python reference interpreter).  The Verilog is simulated cycle by cycle with Verilator and
 must agree bit for bit on the DAC code and every persisting register, with the strobe-to-valid
 latency equal to ir.latency_cycles, for
@@ -25,11 +25,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from resetfx import discretise, emulate, model, quantise, vectors, verify_hdl
+from resetfx.model import discretise, blocks as model
+from resetfx.emulation import emulate
+from resetfx.fixedpoint import quantise
+from resetfx.verification import vectors, hdl_target as verify_hdl
 from resetfx.codegen import verilog_lang
-from resetfx.errors import FormatError, SpecError, ToolError
-from resetfx.fixedpoint import Overflow, QFormat, Rounding, bits_for_int_range
-from resetfx.ir import ControllerIR, Node, Register, ResetTest, Step, Term
+from resetfx.core.errors import FormatError, SpecError, ToolError
+from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding, bits_for_int_range
+from resetfx.fixedpoint.ir import ControllerIR, Node, Register, ResetTest, Step, Term
 
 N_RANDOM = 100_000
 DESIGN = model.PiCgLpDesign(kp=43.48)

@@ -8,7 +8,7 @@ of them (in subprocesses: both are read when numpy loads) and the IRs, digests a
 file must be identical, and equal to the committed ``generated/`` folder.  Time zone and locale are
 varied on the way (nothing the firmware holds may depend on them either).
 
-The same check failed before the exact path (:mod:`resetfx.exact`): range bounds of the shaping
+The same check failed before the exact path (:mod:`resetfx.model.exact`): range bounds of the shaping
 designs differed in the last digits between ``Haswell`` and ``SkylakeX``.
 """
 from __future__ import annotations

@@ -36,7 +36,9 @@ def _h(data) -> str:
 
 
 def _irs():
-    from resetfx import discretise, fuzz, model, quantise
+    from resetfx.model import discretise, blocks as model
+    from resetfx.verification import fuzz
+    from resetfx.fixedpoint import quantise
     out = {}
     design = model.PiCgLpDesign(kp=43.48, gamma=-0.3)
     for seq in (1, 2, 3, 4):
@@ -57,8 +59,9 @@ def _irs():
 
 def fingerprint() -> dict:
     """Hashes of everything the determinism tests compare (run in a subprocess per configuration)."""
-    from resetfx import emulate, fuzz, loop, vectors
-    from resetfx import ir as irmod
+    from resetfx.emulation import emulate, loop
+    from resetfx.verification import fuzz, vectors
+    from resetfx.fixedpoint import ir as irmod
     from resetfx.codegen import c_lang
     fp: dict = {}
     fp["designs"] = _h(json.dumps([fuzz.random_design(np.random.default_rng([99, i]), name=f"fz{i}").to_dict()
@@ -91,7 +94,7 @@ def fingerprint() -> dict:
 
 
 def _irs_dc():
-    from resetfx import discretise, model
+    from resetfx.model import discretise, blocks as model
     return discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20_000)
 
 
@@ -126,8 +129,8 @@ def test_in_process_run_matches_the_subprocesses(fingerprints):
 
 
 def test_repeated_builds_give_identical_ir_and_code():
-    from resetfx import fuzz
-    from resetfx import ir as irmod
+    from resetfx.verification import fuzz
+    from resetfx.fixedpoint import ir as irmod
     from resetfx.codegen import c_lang
     for i in range(5):
         d1 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
@@ -146,7 +149,7 @@ def test_repeated_builds_give_identical_ir_and_code():
 @pytest.mark.tools
 @pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
 def test_fuzz_run_is_a_function_of_its_seed(tmp_path):
-    from resetfx import fuzz
+    from resetfx.verification import fuzz
     a = fuzz.run_fuzz(None, 3, tmp_path / "a", max_designs=4, n_samples=2_000)
     b = fuzz.run_fuzz(None, 3, tmp_path / "b", max_designs=4, n_samples=2_000)
     strip = lambda s: {k: v for k, v in s.to_dict().items() if k not in ("seconds", "designs_per_s")}
@@ -158,7 +161,7 @@ def test_fuzz_run_is_a_function_of_its_seed(tmp_path):
 
 def _cli_files(out: Path, argv: list[str], threads: int) -> dict[str, str]:
     env = {**os.environ, "PYTHONPATH": str(SRC), "NUMBA_NUM_THREADS": str(threads), "PYTHONHASHSEED": str(threads)}
-    proc = subprocess.run([sys.executable, "-m", "resetfx.cli", *argv, "-o", str(out), "-q"], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "resetfx.app.cli", *argv, "-o", str(out), "-q"], capture_output=True,
                           text=True, env=env, cwd=str(ROOT), timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return {p.relative_to(out).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()

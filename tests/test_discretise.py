@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from resetfx import model
-from resetfx.discretise import FloatController, discretise, discretise_ss
-from resetfx.errors import SpecError
+from resetfx.model import blocks as model
+from resetfx.model.discretise import FloatController, discretise, discretise_ss
+from resetfx.core.errors import SpecError
 
 FS = 20_000.0
 BLOCKS = [model.lead(25, 600), model.pi(43.48, 10), model.lowpass(200), model.shaping_filter(100, 200, 1.618),

@@ -1,4 +1,4 @@
-"""The exact path (resetfx.exact) against scipy's float formulas and against its own contract."""
+"""The exact path (resetfx.model.exact) against scipy's float formulas and against its own contract."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from resetfx import exact
+from resetfx.model import exact
 
 RNG = np.random.default_rng(7)
 

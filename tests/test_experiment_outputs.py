@@ -1,4 +1,4 @@
-"""Experiment files (resetfx.experiments, resetfx.reproduce) are written through OutputDir.
+"""Experiment files (resetfx.experiments.paper, resetfx.experiments.reproduce) are written through OutputDir.
 
 Truths independent of the writers: SHA-256 of the files on disk against the folder's record, the
 PNG chunk list read byte by byte (no ``Software`` text chunk: fixed metadata), ``csv`` parsing the
@@ -13,9 +13,9 @@ import struct
 
 import pytest
 
-from resetfx import experiments, reproduce
-from resetfx.errors import OutputDirError
-from resetfx.outputs import MARKER, OutputDir
+from resetfx.experiments import paper as experiments, reproduce
+from resetfx.core.errors import OutputDirError
+from resetfx.reports.outputs import MARKER, OutputDir
 
 
 def _png_text_keys(data: bytes) -> list[bytes]:

@@ -1,4 +1,4 @@
-"""The kernel specialised per IR (resetfx.codegen.python_lang + templates/python/kernel.py.j2)
+"""The kernel specialised per IR (resetfx.emulation.kernel_source + templates/python/kernel.py.j2)
 against the two interpreters it must equal bit for bit:
 
 * ``emulate.reference_run`` (plain Python ints, straight from the IR dataclasses) and the generic
@@ -8,7 +8,7 @@ against the two interpreters it must equal bit for bit:
   negative shifts, inputs beyond the input format);
 * the generic closed-loop kernel: the closed loop with the controller inlined gives the same
   traces and statistics, with and without faults, single and batched;
-* the generated source calls the arithmetic of resetfx.fixedpoint and never re-derives it, is
+* the generated source calls the arithmetic of resetfx.fixedpoint.arithmetic and never re-derives it, is
   deterministic, and is cached on disk so a second process loads it instead of compiling it;
 * without a usable cache folder everything falls back to the generic interpreter.
 """
@@ -25,12 +25,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from resetfx import discretise, emulate, fuzz, loop, model, quantise
-from resetfx.codegen import python_lang
-from resetfx.experiments import PaperSetup
-from resetfx.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac
-from resetfx.fixedpoint import Overflow, Rounding
-from resetfx.loop import Job, Scenario
+from resetfx.model import discretise, blocks as model
+from resetfx.emulation import emulate, loop
+from resetfx.verification import fuzz
+from resetfx.fixedpoint import quantise
+from resetfx.emulation import kernel_source as python_lang
+from resetfx.experiments.paper import PaperSetup
+from resetfx.emulation.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac
+from resetfx.fixedpoint.arithmetic import Overflow, Rounding
+from resetfx.emulation.loop import Job, Scenario
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -190,7 +193,7 @@ def test_batch_mixes_specialised_generic_and_float_jobs(setup):
 
 
 def test_fast_flag_validation():
-    from resetfx.errors import SpecError
+    from resetfx.core.errors import SpecError
     with pytest.raises(SpecError) as ei:
         loop.run_batch([Job(gain_ir(), Scenario(duration_s=0.01, t_ss_s=0.0))], fast="sometimes")
     assert ei.value.field == "fast"
@@ -205,8 +208,8 @@ def test_generated_source_calls_the_single_arithmetic(setup):
     src = python_lang.render_kernel(ir)
     assert src == python_lang.render_kernel(ir)                   # deterministic
     compile(src, "<kernel>", "exec")
-    assert "from resetfx.emulate import shift_round_nb as shift_round" in src
-    assert "from resetfx.emulate import fit_nb as fit" in src
+    assert "from resetfx.emulation.emulate import shift_round_nb as shift_round" in src
+    assert "from resetfx.emulation.emulate import fit_nb as fit" in src
     assert ">>" not in src                                        # no shift or rounding re-derived
     assert " & " not in src and "min(" not in src and "max(" not in src.replace("max(N_OPS", "")
     n_nodes = len(ir.nodes)
@@ -214,8 +217,8 @@ def test_generated_source_calls_the_single_arithmetic(setup):
     assert len(re.findall(r"\bshift_round\(acc, ", src)) == 3 * n_nodes
     assert len(re.findall(r"\bfit\(v, ", src)) == 3 * n_nodes
     assert ir.digest() in src and python_lang.dependency_fingerprint() in src
-    # the shared numba functions are the compilations of resetfx.fixedpoint's
-    from resetfx import fixedpoint
+    # the shared numba functions are the compilations of resetfx.fixedpoint.arithmetic's
+    from resetfx.fixedpoint import arithmetic as fixedpoint
     assert emulate.shift_round_nb.py_func is fixedpoint.shift_round
     assert emulate.fit_nb.py_func is fixedpoint.fit
 

@@ -1,4 +1,4 @@
-"""Faults in the closed loop (resetfx.faults): each one runs, is visible in the trace, does what
+"""Faults in the closed loop (resetfx.emulation.faults): each one runs, is visible in the trace, does what
 docs/faults.md says, and the generated C fed the error counts the emulated controller saw under
 the fault gives bit-identical DAC codes and states (the controller is the same under every
 fault; only its inputs or its actuator change).  A NaN or infinite user reference is refused up
@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from resetfx import emulate, loop
-from resetfx.errors import SpecError
-from resetfx.experiments import PaperSetup
-from resetfx.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac, check_reference
-from resetfx.loop import Job, Scenario
+from resetfx.emulation import emulate, loop
+from resetfx.core.errors import SpecError
+from resetfx.experiments.paper import PaperSetup
+from resetfx.emulation.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac, check_reference
+from resetfx.emulation.loop import Job, Scenario
 
 FS = 20_000
 SINE = dict(amplitude_m=10e-6, freq_hz=1.0, duration_s=3.0, t_ss_s=2.0)
@@ -170,7 +170,7 @@ def test_fault_windows_end_at_the_run(setup, ir):
 @pytest.mark.tools
 @pytest.mark.parametrize("case", ["glitched", "stuck", "saturated"])
 def test_generated_c_matches_the_emulator_under_the_fault(request, ir, case):
-    from resetfx.verify_c import verify_c
+    from resetfx.verification.c_target import verify_c
     _, tr, replay = request.getfixturevalue(case)
     res = verify_c(ir, tr.error_counts)
     assert res.ok, res.describe()

@@ -12,11 +12,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from resetfx import compare, loop, model, quantise
-from resetfx.discretise import FloatController, discretise, reset_fires
-from resetfx.emulate import run_controller
-from resetfx.errors import FormatError, SpecError
-from resetfx.ir import ResetTest, Step
+from resetfx.flow import compare
+from resetfx.emulation import loop
+from resetfx.model import blocks as model
+from resetfx.fixedpoint import quantise
+from resetfx.model.discretise import FloatController, discretise, reset_fires
+from resetfx.emulation.emulate import run_controller
+from resetfx.core.errors import FormatError, SpecError
+from resetfx.fixedpoint.ir import ResetTest, Step
 
 FS = 20_000.0
 ALT = np.tile([5, -5], 50).astype(np.int64)                     # 100 alternating +-5

@@ -1,4 +1,4 @@
-"""Three-way equivalence under random designs (resetfx.fuzz): emulator = C = Verilog, bit for bit.
+"""Three-way equivalence under random designs (resetfx.verification.fuzz): emulator = C = Verilog, bit for bit.
 
 * Hypothesis draws random valid designs (1-4 linear blocks, 1-2 FORE/Clegg reset elements with
   partial reset and optional shaping filter, corners 0.1-5 kHz at 20 kHz, random word lengths,
@@ -24,25 +24,27 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, assume, given, note, settings, strategies as st
 
-from resetfx import emulate, fuzz, model, vectors
-from resetfx import ir as irmod
-from resetfx.discretise import DiscreteController, FloatController
-from resetfx.errors import FormatError, OutputDirError, SpecError
-from resetfx.quantise import prove_bounds
+from resetfx.emulation import emulate
+from resetfx.verification import fuzz, vectors
+from resetfx.model import blocks as model
+from resetfx.fixedpoint import ir as irmod
+from resetfx.model.discretise import DiscreteController, FloatController
+from resetfx.core.errors import FormatError, OutputDirError, SpecError
+from resetfx.fixedpoint.quantise import prove_bounds
 
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
 N = 20_000
 
 try:
-    from resetfx import verify_hdl as _verify_hdl  # noqa: F401
+    from resetfx.verification import hdl_target as _verify_hdl  # noqa: F401
     try:
         _verify_hdl.verilator_command()
         HDL_SKIP = ""
     except Exception as exc:  # ToolError: Verilator missing
         HDL_SKIP = f"Verilator not available: {exc}"
 except ImportError as exc:
-    HDL_SKIP = f"resetfx.verify_hdl is not importable (Verilog back-end absent): {exc}"
+    HDL_SKIP = f"resetfx.verification.hdl_target is not importable (Verilog back-end absent): {exc}"
 
 COMMON = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
                                                                        HealthCheck.data_too_large])
@@ -114,8 +116,8 @@ def test_second_order_block_with_real_poles_discretises_and_quantises(method):
     refuses the block ("sampling rate 20000 Hz is below twice the highest corner frequency
     2e+18 Hz"); with only that check relaxed, the matched method overflows exp(s T) and the
     builder crashes with a NaN ValueError (found by resetfx fuzz).  Fix in model.StateSpace.tf."""
-    from resetfx.discretise import discretise
-    from resetfx.quantise import build_ir
+    from resetfx.model.discretise import discretise
+    from resetfx.fixedpoint.quantise import build_ir
     wn = 2 * np.pi * 600.0
     blk = model.custom_tf([wn * wn], [1.0, 2 * 1.25 * wn, wn * wn], name="lp2")
     ctrl = model.Controller("c2", (blk, model.fore(200.0, 0.0, name="r")))
@@ -240,9 +242,9 @@ def test_most_negative_input_is_inside_the_proven_range():
     |e| <= 2^(b-1)-1.  A gain whose bound sits just below a power of two then overflows at
     e = -2^(b-1): with wrap, -129 becomes +127 (the controller output flips sign).  Found by the
     adversarial test below (bug in quantise.py; see the report)."""
-    from resetfx.discretise import discretise
-    from resetfx.fixedpoint import Overflow
-    from resetfx.quantise import WordLengthPolicy, build_ir
+    from resetfx.model.discretise import discretise
+    from resetfx.fixedpoint.arithmetic import Overflow
+    from resetfx.fixedpoint.quantise import WordLengthPolicy, build_ir
     k = 128 / 127 * (1 - 1e-4)
     ctrl = model.Controller("g1", (model.gain(k, name="g"), model.fore(100.0, 0.0, name="r")))
     ir = build_ir(discretise(ctrl, 20_000.0), WordLengthPolicy(input_bits=8, overflow=Overflow.WRAP))
@@ -292,7 +294,7 @@ def test_range_analysis_formats_never_overflow_on_adversarial_inputs(design):
 
 def _lsb_fault(monkeypatch):
     """Make the C target compile a rendering whose largest coefficient is one LSB off."""
-    from resetfx import verify_c
+    from resetfx.verification import c_target as verify_c
     from resetfx.codegen import c_lang
     real_build = verify_c.build_c
 
@@ -376,8 +378,8 @@ def test_fuzz_cli_run_summary_and_output_folder_rules(tmp_path, capsys):
 
 def test_fuzz_subcommand_is_registered_in_the_cli(tmp_path):
     """`resetfx fuzz` is a registered subcommand and runs."""
-    from resetfx import cli
-    from resetfx import cli_commands  # noqa: F401
+    from resetfx.app import cli
+    from resetfx.app import commands as cli_commands  # noqa: F401
     names = [n for n, _, _ in cli._EXTRA_COMMANDS]
     assert "fuzz" in names
     if not HAVE_GCC:

@@ -5,7 +5,7 @@ they are compared separately: present, and consistent with the Verilog they desc
 import json
 from pathlib import Path
 
-from resetfx.generate import paper_set_files
+from resetfx.flow.generate import paper_set_files
 
 ROOT = Path(__file__).resolve().parents[1] / "generated"
 
@@ -34,7 +34,7 @@ def test_generated_folder_is_up_to_date():
 
 
 def test_rendering_is_deterministic():
-    from resetfx import ir as irmod
-    from resetfx.generate import render_all
+    from resetfx.fixedpoint import ir as irmod
+    from resetfx.flow.generate import render_all
     ir = irmod.from_json((ROOT / "picglp_seq1_shaping" / "ir.json").read_text())
     assert render_all(ir, "picglp_seq1_shaping") == render_all(irmod.from_json(irmod.to_json(ir)), "picglp_seq1_shaping")

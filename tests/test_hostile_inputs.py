@@ -30,10 +30,12 @@ import numpy as np
 import pytest
 
 import resetfx
-from resetfx import cli, fuzz, fuzz_load
-from resetfx import ir as irmod
-from resetfx.codegen import c_lang, python_lang, verilog_lang
-from resetfx.errors import SpecError
+from resetfx.app import cli
+from resetfx.verification import fuzz, fuzz_load
+from resetfx.fixedpoint import ir as irmod
+from resetfx.codegen import c_lang, verilog_lang
+from resetfx.emulation import kernel_source as python_lang
+from resetfx.core.errors import SpecError
 
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")

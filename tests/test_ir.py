@@ -6,11 +6,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from resetfx import compare, emulate, ir as irmod, model, quantise, vectors
-from resetfx.discretise import DiscreteController, FloatController, discretise
-from resetfx.errors import FormatError
-from resetfx.fixedpoint import Overflow, Rounding
-from resetfx.quantise import POLICIES, WordLengthPolicy, build_ir, prove_bounds
+from resetfx.flow import compare
+from resetfx.emulation import emulate
+from resetfx.fixedpoint import ir as irmod, quantise
+from resetfx.model import blocks as model
+from resetfx.verification import vectors
+from resetfx.model.discretise import DiscreteController, FloatController, discretise
+from resetfx.core.errors import FormatError
+from resetfx.fixedpoint.arithmetic import Overflow, Rounding
+from resetfx.fixedpoint.quantise import POLICIES, WordLengthPolicy, build_ir, prove_bounds
 
 FS = 20_000.0
 GOLDEN = Path(__file__).parent / "golden"
@@ -160,7 +164,7 @@ def test_policy_needing_more_than_64_bits_is_rejected():
 
 
 def test_fixed_point_hosidf_of_fore_matches_analytic():
-    from resetfx import analysis
+    from resetfx.analysis import hosidf as analysis
     c = model.Controller("fore", (model.fore(15.43, 0.0),))
     ir = build_ir(discretise(c, FS), POLICIES["wide"])
     fh = compare.fixed_point_hosidf(ir, [1.5, 5, 15.43, 50, 100, FS / 100])

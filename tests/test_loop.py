@@ -1,4 +1,4 @@
-"""Tests of resetfx.plant and resetfx.loop against independent truths.
+"""Tests of resetfx.model.plant and resetfx.emulation.loop against independent truths.
 
 * the exact sub-sample ZOH: the plant's response to a DAC step written at tick L matches the
   analytic continuous step response delayed by L clock ticks (scipy.signal.step);
@@ -22,11 +22,13 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from resetfx import discretise, emulate, loop, model, quantise
-from resetfx.errors import SpecError
-from resetfx.experiments import PaperSetup
-from resetfx.loop import Job, LoopConfig, Scenario
-from resetfx.plant import PlantSpec, SplitZoh, encoder_counts, zoh_matrices
+from resetfx.model import discretise, blocks as model
+from resetfx.emulation import emulate, loop
+from resetfx.fixedpoint import quantise
+from resetfx.core.errors import SpecError
+from resetfx.experiments.paper import PaperSetup
+from resetfx.emulation.loop import Job, LoopConfig, Scenario
+from resetfx.model.plant import PlantSpec, SplitZoh, encoder_counts, zoh_matrices
 
 KP_100HZ = 43.482688248490035
 
@@ -314,7 +316,7 @@ def test_disturbance_is_sized_to_ten_percent_open_loop_deviation(setup):
 
 
 def test_closed_loop_error_trace_for_spec():
-    from resetfx import pipeline, spec
+    from resetfx.flow import pipeline, spec
     s = spec.default_spec()
     ir = quantise.build_ir(pipeline.discrete_controller(s), s.fixed_point.policy)
     e = loop.closed_loop_error_trace(s, ir, 5000)
@@ -348,8 +350,9 @@ def test_validation_names_the_field(make, field):
 def test_noise_entry_point_is_configurable():
     """Sensor noise reaches the controller directly (many more resets); actuator noise only through
     the plant; both are seeded and reproducible."""
-    from resetfx import discretise, model, quantise
-    from resetfx.loop import LoopConfig, Scenario, simulate
+    from resetfx.model import discretise, blocks as model
+    from resetfx.fixedpoint import quantise
+    from resetfx.emulation.loop import LoopConfig, Scenario, simulate
     ir = quantise.build_ir(discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20000))
     runs = {}
     for at in ("sensor", "plant_input"):

@@ -3,8 +3,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from resetfx import model
-from resetfx.optimise import distinct_orderings, rank_orderings
+from resetfx.model import blocks as model
+from resetfx.experiments.orderings import distinct_orderings, rank_orderings
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 

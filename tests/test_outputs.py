@@ -1,6 +1,6 @@
 """Output folders, files and tool child processes (issue 10, parts 4 and 5).
 
-Each test pins one rule of ``resetfx.outputs`` / ``resetfx.toolrun`` by its observable effect: the
+Each test pins one rule of ``resetfx.reports.outputs`` / ``resetfx.toolchain.run`` by its observable effect: the
 mode of a written file, the exit status and the single stderr line of a refused path, what is (not)
 left in a folder, which processes are (not) still running.
 """
@@ -20,10 +20,12 @@ from pathlib import Path
 
 import pytest
 
-from resetfx import cli, outputs, toolrun
-from resetfx.build import manifest_files
-from resetfx.errors import OutputDirError, ToolMissingError
-from resetfx.outputs import MARKER, OutputBusyError, OutputDir
+from resetfx.app import cli
+from resetfx.reports import outputs
+from resetfx.toolchain import run as toolrun
+from resetfx.app.build import manifest_files
+from resetfx.core.errors import OutputDirError, ToolMissingError
+from resetfx.reports.outputs import MARKER, OutputBusyError, OutputDir
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 
@@ -53,7 +55,7 @@ def _main(capsys, *argv) -> tuple[int, list[str]]:
 
 @pytest.mark.parametrize("mask,mode", [(0o022, 0o644), (0o002, 0o664)])
 def test_files_get_the_mode_the_umask_gives(tmp_path, mask, mode):
-    code = (f"import os, sys; os.umask({mask}); from resetfx.outputs import OutputDir; from resetfx.cli import main\n"
+    code = (f"import os, sys; os.umask({mask}); from resetfx.reports.outputs import OutputDir; from resetfx.app.cli import main\n"
             f"o = OutputDir(sys.argv[1]); o.write_text('a.txt', 'x'); o.sub('s').write_bytes('b.bin', b'y')\n"
             f"sys.exit(main(['init', sys.argv[2]]))")
     r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out"), str(tmp_path / "spec.toml")],
@@ -441,7 +443,7 @@ def test_timeout_ends_the_whole_group():
 def test_missing_program_is_tool_missing(tmp_path, monkeypatch, capsys):
     with pytest.raises(ToolMissingError):
         toolrun.run([str(tmp_path / "no-such-tool")])
-    from resetfx import verify_c
+    from resetfx.verification import c_target as verify_c
     monkeypatch.setenv("CC", "no-such-cc-resetfx")
     with pytest.raises(ToolMissingError):
         verify_c.find_compiler()
@@ -521,7 +523,7 @@ def test_sigterm_ends_tool_groups_and_removes_the_build_folder(tmp_path):
 
 @pytest.mark.tools
 def test_after_sigkill_the_next_run_ends_leftovers_and_cleans_up(tmp_path):
-    from resetfx import verify_hdl
+    from resetfx.verification import hdl_target as verify_hdl
     _, _, kids, work = _stop_verify_during_verilator(tmp_path, signal.SIGKILL)   # no chance to clean up
     assert list(work.glob(".build-*")), "the killed run left its temporary build folder"
     verify_hdl._workdir(work)              # what the next run does first

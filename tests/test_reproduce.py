@@ -1,6 +1,6 @@
-"""Tests of resetfx.reproduce: the paper's tables reproduced on the fixed-point loop (fast settings).
+"""Tests of resetfx.experiments.reproduce: the paper's tables reproduced on the fixed-point loop (fast settings).
 
-The truth here is the paper itself (its numbers are kept verbatim in resetfx.reproduce): the DAC
+The truth here is the paper itself (its numbers are kept verbatim in resetfx.experiments.reproduce): the DAC
 ranking of TABLE 2experiment, every DAC cell within a factor 2, and the qualitative claims the
 simulation does reproduce.  Claims it does not reproduce are listed in the report (and in the
 final report of the issue), not asserted either way.
@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-from resetfx import reproduce as rp
+from resetfx.experiments import reproduce as rp
 
 
 @pytest.fixture(scope="module")

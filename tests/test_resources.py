@@ -1,6 +1,6 @@
 """In-range values must not exhaust the machine (issue 10, part 3).
 
-Every size derived from input is checked against a budget of :mod:`resetfx.budget` before it is
+Every size derived from input is checked against a budget of :mod:`resetfx.core.budget` before it is
 allocated.  The CLI cases run in a subprocess under an address-space limit (``RLIMIT_AS``) and a
 timeout: before the budgets, these inputs grew to tens of GB or ran for minutes, so under the limit
 they ended in a MemoryError (exit 3) or the timeout, never in the one-line exit-2 refusal asserted
@@ -22,8 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from resetfx import budget, compare, fuzz, loop
-from resetfx.errors import SpecError
+from resetfx.core import budget
+from resetfx.flow import compare
+from resetfx.verification import fuzz
+from resetfx.emulation import loop
+from resetfx.core.errors import SpecError
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 #: numba/LLVM reserve 1-2 GB of address space at start; a default generate runs under 1.5 GB.
@@ -194,7 +197,7 @@ def test_loop_run_longer_than_the_budget_is_refused_before_allocation():
 
 
 def test_loop_batch_over_the_memory_budget_is_refused(monkeypatch):
-    from resetfx.experiments import PaperSetup
+    from resetfx.experiments.paper import PaperSetup
     setup = PaperSetup()
     ir = setup.ir(1)
     jobs = [loop.Job(ir, loop.Scenario(reference="zero", duration_s=0.5, t_ss_s=0.0, seed=s)) for s in range(4)]
@@ -204,7 +207,7 @@ def test_loop_batch_over_the_memory_budget_is_refused(monkeypatch):
         loop.run_batch(jobs, setup.cfg)
     assert ei.value.field == "loop.rate_hz" and "memory budget" in str(ei.value)
     # run_jobs splits such a batch into chunks that fit, with the same results
-    from resetfx.experiments import run_jobs
+    from resetfx.experiments.paper import run_jobs
     chunked = run_jobs(jobs, setup.cfg, quiet=True, parallel=False)
     monkeypatch.setattr(budget, "MEMORY_BUDGET_BYTES", 1 << 30)
     whole = loop.run_batch(jobs, setup.cfg, parallel=False)

@@ -17,7 +17,7 @@ Templates (``templates/c``):
   functions would warn), init/reset, and ``_step`` as a loop over steps; each step declares one
   ``int64_t`` temporary per destination, evaluates its ops, then commits (parallel assignment);
 * ``_ops.j2``: one macro per IR op kind (node, reset test), looping over the node's terms;
-* ``harness.c.j2``: the verification harness used by :mod:`resetfx.verify_c`.
+* ``harness.c.j2``: the verification harness used by :mod:`resetfx.verification.c_target`.
 
 How the generated code stays free of undefined and implementation-defined behaviour (C99):
 
@@ -35,18 +35,18 @@ How the generated code stays free of undefined and implementation-defined behavi
 * two's-complement wrap is computed on ``uint64_t`` and converted back only once the value is in
   ``[0, 2**W - 1]`` with ``W <= 63``, where the conversion is exact.
 
-The arithmetic itself is the one of :mod:`resetfx.fixedpoint`; nothing here decides a rounding or
+The arithmetic itself is the one of :mod:`resetfx.fixedpoint.arithmetic`; nothing here decides a rounding or
 an overflow, it only spells what the IR says.
 """
 from __future__ import annotations
 
 import re
 
-from .. import fixedpoint
-from ..errors import FormatError, SpecError
-from ..fixedpoint import Overflow, QFormat, Rounding
-from ..ir import ControllerIR, Node, ResetTest
-from . import render
+from resetfx.fixedpoint import arithmetic as fixedpoint
+from resetfx.core.errors import FormatError, SpecError
+from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding
+from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
+from resetfx.core.templates import render
 
 #: C99 keywords plus the C11/C23 ones a C99 file might meet in a newer compiler.
 C_KEYWORDS = frozenset("""
@@ -126,7 +126,7 @@ def typed_literal(value: int, ctype: str) -> str:
 def comment_text(text: str) -> str:
     """Text safe inside a ``/* ... */`` comment on one line, whatever ``text`` holds.
 
-    Defence in depth: IR files are validated on load (:mod:`resetfx.ir_load`), but a hand-built
+    Defence in depth: IR files are validated on load (:mod:`resetfx.fixedpoint.ir_load`), but a hand-built
     IR reaches this module unchecked.  Every non-printable character (newlines, NUL, other
     controls, Unicode line separators and bidi overrides) becomes a space and runs of white space
     collapse; a backslash (a line splice) becomes ``/`` *before* the comment delimiters are

@@ -1,10 +1,10 @@
 """Verilog spelling of the quantised IR: the render context of ``templates/verilog/controller.v.j2``.
 
-Owns everything Verilog-specific about turning a :class:`resetfx.ir.ControllerIR` into a
+Owns everything Verilog-specific about turning a :class:`resetfx.fixedpoint.ir.ControllerIR` into a
 synthesizable Verilog-2001 module: identifier and keyword rules, sized literals (``-54'sd2535673``),
 the widths of every intermediate net (accumulator, rounded value), which rounding/fit variant a
 node needs, and which bits of which nets are intentionally unused.  The arithmetic itself is the
-one defined in :mod:`resetfx.fixedpoint`; this module only decides how wide the nets are so that
+one defined in :mod:`resetfx.fixedpoint.arithmetic`; this module only decides how wide the nets are so that
 Verilog's modular arithmetic gives exactly those integers.  Python never assembles Verilog text
 here beyond single literals and identifiers; the template holds the shape.
 
@@ -17,7 +17,7 @@ Width rules (why the Verilog is exact)
   arithmetic modulo ``2**A`` is exact;
 * ``shift_round`` for ``s > 0`` is ``q = acc >>> s`` (arithmetic shift of a signed net, still
   ``A`` bits, so ``acc`` is widened to at least ``s + 2`` bits) plus the rounding increment,
-  formed from bits of ``acc`` exactly as the :mod:`resetfx.fixedpoint` table says; ``q + 1``
+  formed from bits of ``acc`` exactly as the :mod:`resetfx.fixedpoint.arithmetic` table says; ``q + 1``
   cannot overflow ``A`` bits because ``|q| <= 2**(A-1-s)``.  ``s < 0`` appends ``-s`` zero bits
   (an exact left shift); ``s == 0`` passes ``acc`` on;
 * ``fit`` knows the range the rounded value can really take and emits only the checks that range
@@ -32,11 +32,11 @@ from __future__ import annotations
 
 import re
 
-from .. import __version__
-from ..errors import FormatError, SpecError
-from ..fixedpoint import Overflow, Rounding, bits_for_int_range
-from ..ir import ControllerIR, Node, Register, ResetTest
-from . import render
+from resetfx import __version__
+from resetfx.core.errors import FormatError, SpecError
+from resetfx.fixedpoint.arithmetic import Overflow, Rounding, bits_for_int_range
+from resetfx.fixedpoint.ir import ControllerIR, Node, Register, ResetTest
+from resetfx.core.templates import render
 
 #: Verilog-2005 (IEEE 1364) and SystemVerilog-2017 (IEEE 1800) reserved words: a module or net
 #: named like one of these breaks some tool in the flow (Verilator parses SystemVerilog keywords).
@@ -160,7 +160,7 @@ def _reg_context(ir: ControllerIR, r: Register, writers: dict[str, list[int]], r
 
 
 def _formula(node: Node) -> str:
-    """The node as in :func:`resetfx.ir.to_text` (a comment in the generated code)."""
+    """The node as in :func:`resetfx.fixedpoint.ir.to_text` (a comment in the generated code)."""
     terms = " + ".join(f"{t.coef}*{t.src}" + (f"<<{t.align}" if t.align else "") for t in node.terms) or "0"
     gate = f"if {node.when}: " if node.when else ""
     return (f"{gate}{node.dst} = {node.rounding.value}/{node.overflow.value}(({terms}) >> {node.shift})"

@@ -1,0 +1,164 @@
+"""``resetfx optimise-sequence``: rank the orderings of a controller's parts by the HOSIDF criterion.
+
+Owns the paper's METHODOLOGY as a tool: linear parts commute with each other, so the distinct
+orderings around one reset element are the ways of splitting the linear parts into those before it
+(C_L1) and those after it (C_L2).  Each split is scored by the magnitude of the higher harmonics of
+the open loop, eq. ``DFHOSIDFol``:
+
+    J = mean over a log-spaced band of  sum_{n = 3, 5, ...} |L_n(j w)| / |L_1(j w)|
+
+(L_1, the DF, is the same for every ordering, so J ranks the orderings by their harmonics alone).
+The paper's conclusion - lead before, lag after the reset element - is the smallest J for its
+PI+CgLp; ``tests/test_optimise.py`` checks that it comes out.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from resetfx.analysis import hosidf as analysis
+from resetfx.model import blocks as model
+from resetfx.core.errors import SpecError
+
+
+@dataclass(frozen=True)
+class OrderingScore:
+    order: tuple[str, ...]
+    name: str
+    score: float
+    l3_at_band_mid: float
+    paper_number: int | None
+
+
+def distinct_orderings(parts: dict[str, model.Block]) -> list[tuple[str, ...]]:
+    resets = [n for n, b in parts.items() if b.is_reset]
+    if len(resets) != 1:
+        raise SpecError("controller", f"optimise-sequence needs exactly one reset element, got {len(resets)}",
+                        "one reset element and any number of linear parts")
+    # within a side the parts commute; list leads first, as the paper names its sequences
+    linear = sorted((n for n, b in parts.items() if not b.is_reset), key=lambda n: (parts[n].role != "lead", n))
+    out = []
+    for k in range(len(linear) + 1):
+        for before in itertools.combinations(linear, k):
+            after = tuple(n for n in linear if n not in before)
+            out.append(tuple(before) + (resets[0],) + after)
+    return out
+
+
+def _paper_number(parts, order) -> int | None:
+    """TABLE T1 number of a split, by which roles sit before and after the reset element."""
+    roles = [("reset" if parts[p].is_reset else parts[p].role) for p in order]
+    k = roles.index("reset")
+    key = (frozenset(roles[:k]), frozenset(roles[k + 1:]))
+    for n, seq in model.SEQUENCES.items():
+        i = seq.index("reset")
+        if (frozenset(seq[:i]), frozenset(seq[i + 1:])) == key:
+            return n
+    return None
+
+
+#: Frequencies the band may span (Hz): the analysis grid of the DF/HOSIDF, well inside float range.
+BAND_RANGE_HZ = (1e-3, 1e6)
+
+
+def check_band(band_hz) -> tuple[float, float]:
+    """(f_lo, f_hi) as two floats with BAND_RANGE_HZ[0] <= f_lo < f_hi <= BAND_RANGE_HZ[1], or a
+    one-line :class:`SpecError` showing the two numbers (never an array)."""
+    try:
+        lo, hi = (float(x) for x in band_hz)
+    except (TypeError, ValueError, OverflowError):
+        raise SpecError("--band", f"expected two frequencies, got {band_hz!r}"[:120], "F_LO_HZ F_HI_HZ") from None
+    allowed = f"{BAND_RANGE_HZ[0]:g} <= F_LO_HZ < F_HI_HZ <= {BAND_RANGE_HZ[1]:g} (Hz)"
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise SpecError("--band", f"{lo:g} {hi:g} is not a pair of finite frequencies", allowed)
+    if not (BAND_RANGE_HZ[0] <= lo < hi <= BAND_RANGE_HZ[1]):
+        raise SpecError("--band", f"{lo:g} {hi:g} is not an increasing pair of frequencies in range", allowed)
+    return lo, hi
+
+
+def rank_orderings(parts: dict[str, model.Block], plant: model.StateSpace | None, band_hz=(1.0, 1000.0),
+                   harmonics=(3, 5, 7), points: int = 120) -> list[OrderingScore]:
+    lo, hi = check_band(band_hz)
+    f = np.logspace(math.log10(lo), math.log10(hi), points)
+    w = 2 * np.pi * f
+    scores = []
+    for order in distinct_orderings(parts):
+        c = model.build_controller(parts, order, name="candidate")
+        if plant is None:
+            l1 = np.abs(analysis.controller_hosidf(c, w, 1))
+            ln = sum(np.abs(analysis.controller_hosidf(c, w, n)) for n in harmonics)
+            l3 = np.abs(analysis.controller_hosidf(c, w, 3))
+        else:
+            l1 = np.abs(analysis.open_loop_hosidf(c, plant, w, 1))
+            ln = sum(np.abs(analysis.open_loop_hosidf(c, plant, w, n)) for n in harmonics)
+            l3 = np.abs(analysis.open_loop_hosidf(c, plant, w, 3))
+        j = float(np.mean(ln / l1))
+        scores.append(OrderingScore(order, "-".join(p.capitalize() for p in order), j,
+                                    float(np.interp(math.sqrt(lo * hi), f, l3)), _paper_number(parts, order)))
+    return sorted(scores, key=lambda s: s.score)
+
+
+def plot_orderings(parts, plant, scores, band_hz, path_or_out, name="orderings_l3.png"):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    f = np.logspace(math.log10(band_hz[0]), math.log10(band_hz[1]), 200)
+    w = 2 * np.pi * f
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for s in scores:
+        c = model.build_controller(parts, s.order, name="candidate")
+        l3 = analysis.open_loop_hosidf(c, plant, w, 3) if plant is not None else analysis.controller_hosidf(c, w, 3)
+        tag = f" (No.{s.paper_number})" if s.paper_number else ""
+        ax.loglog(f, np.abs(l3), label=f"{s.name}{tag}: J = {s.score:.3g}")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("$|L_3(j\\omega)|$")
+    ax.set_title("orderings ranked by the HOSIDF criterion (smallest J first)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path_or_out.savefig(fig, name)
+    plt.close(fig)
+
+
+@dataclass(frozen=True)
+class SimulatedScore:
+    order: tuple[str, ...]
+    name: str
+    mean_pseudo_sensitivity: float
+    max_dac_code: float
+    paper_number: int | None
+
+
+def rank_by_simulation(spec, parts: dict[str, model.Block], freqs_hz=(1.0, 5.0, 10.0, 20.0, 50.0),
+                       amplitude_m: float = 10e-6, noise_level: float = 0.001, seeds=(0, 1)) -> list[SimulatedScore]:
+    """Closed-loop ranking on the fixed-point loop emulator: mean pseudo-sensitivity (eq. ``new
+    sensitivity``) over ``freqs_hz`` and seeds, each ordering quantised with the same policy."""
+    from dataclasses import replace as _replace
+    from resetfx.flow.compare import uniform_policy
+    from resetfx.model.discretise import discretise
+    from resetfx.emulation.loop import Job, Scenario, loop_config_from_spec, run_batch
+    from resetfx.fixedpoint.quantise import build_ir
+    from resetfx.flow.spec import counts_controller
+
+    cfg = loop_config_from_spec(spec)
+    policy = _replace(uniform_policy(36, spec.fixed_point.policy), dac_bits=spec.loop.dac_bits)
+    jobs, orders = [], distinct_orderings(parts)
+    for oi, order in enumerate(orders):
+        c = model.build_controller(parts, order, name=f"cand{oi}")
+        ir = build_ir(discretise(counts_controller(_replace(spec, controller=c)), spec.loop.rate_hz, spec.method), policy)
+        for f in freqs_hz:
+            for s in seeds:
+                jobs.append(Job(ir, Scenario(amplitude_m=amplitude_m, freq_hz=float(f), noise_level=noise_level,
+                                             disturbance_level=0.1, seed=int(s)), tag=(oi,)))
+    br = run_batch(jobs, cfg)
+    e = br.field("max_abs_e_counts") * cfg.encoder_resolution_m / amplitude_m
+    dac = br.field("max_abs_dac")
+    out = []
+    for oi, order in enumerate(orders):
+        sel = [i for i, j in enumerate(jobs) if j.tag[0] == oi]
+        out.append(SimulatedScore(order, "-".join(p.capitalize() for p in order), float(np.mean(e[sel])),
+                                  float(np.max(dac[sel])), _paper_number(parts, order)))
+    return sorted(out, key=lambda s: s.mean_pseudo_sensitivity)

@@ -1,0 +1,292 @@
+"""The quantised controller IR: the single bit-true description every back-end consumes.
+
+The IR is plain data (frozen dataclasses): a register file, and a *schedule* of steps.  One control
+sample is executed as
+
+1. the loop writes the raw error (encoder counts, int32) into register ``ir.raw_input``;
+2. the steps run in order; **each step is a parallel assignment**: every op of a step reads the
+   registers as they were when the step began, and all writes land when it ends (one clock cycle
+   of the Verilog datapath, a block of temporaries in C, a tmp array in the emulator);
+3. the DAC code is register ``ir.output``.
+
+Two op kinds exist:
+
+* :class:`Node` ``dst = fit(shift_round(sum_k c_k * reg[src_k] * 2**align_k, shift), dst_fmt)`` with
+  the arithmetic of :mod:`resetfx.fixedpoint.arithmetic`; if ``when`` names a flag register the node runs only
+  when that flag is 1 (the reset x <- gamma x).
+* :class:`ResetTest` the reset law: ``fire = ((zero_test and t == 0) or (t > 0 and p < 0) or
+  (t < 0 and p > 0)) and not (zeno_guard and flag)``; then ``flag = fire``, ``prev_sign = sign(t)``
+  where ``t`` is the trigger register, ``p`` the previous sign register and ``flag`` (before the
+  write) the previous sample's reset.  The float64 reference decides by the same law
+  (``discretise.reset_fires`` with :attr:`ControllerIR.reset_law`).
+
+Registers keep their values between samples (states, previous sign, reset flag).  The latency of
+the datapath is ``len(steps)`` clock cycles: tick 0 latches the input, the DAC code is ready at
+tick ``latency_cycles``.
+
+The IR serialises to JSON and back losslessly (:func:`to_json`, :func:`from_json`) and has a
+canonical text form for reviews and golden tests (:func:`to_text`); its hash identifies generated
+code in manifests.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Union
+
+from resetfx.core.errors import FormatError, SpecError
+from resetfx.fixedpoint.arithmetic import ACC_MAGNITUDE_LIMIT_BITS, Overflow, QFormat, Rounding
+
+IR_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Register:
+    """One storage element.  ``role``: raw_input, input, state, signal, trigger, sign, flag, output."""
+
+    name: str
+    fmt: QFormat
+    role: str
+    block: str = ""
+    bound: float = 0.0            # proven |value| bound in real units (0 when not applicable)
+    can_saturate: bool = False    # True when the format can be exceeded and the node saturates
+    init: int = 0
+
+
+@dataclass(frozen=True)
+class Term:
+    coef: int
+    coef_fmt: QFormat
+    src: str
+    align: int
+    coef_real: float = 0.0        # the real-valued coefficient it approximates (documentation)
+
+
+@dataclass(frozen=True)
+class Node:
+    dst: str
+    terms: tuple[Term, ...]
+    acc_frac: int
+    acc_bits: int
+    shift: int
+    rounding: Rounding
+    overflow: Overflow
+    when: str = ""                # flag register gating the node ("" = always)
+    label: str = ""
+    kind: str = "node"
+
+
+@dataclass(frozen=True)
+class ResetTest:
+    flag: str
+    trigger: str
+    prev_sign: str
+    zero_test: bool = True
+    zeno_guard: bool = True
+    label: str = ""
+    kind: str = "reset_test"
+
+
+Op = Union[Node, ResetTest]
+
+
+@dataclass(frozen=True)
+class Step:
+    ops: tuple[Op, ...]
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class BlockInfo:
+    """Documentation of one controller block as realised (for reports and generated headers)."""
+
+    name: str
+    role: str
+    is_reset: bool
+    states: tuple[str, ...]
+    input: str
+    output: str
+    gamma: float = 1.0
+    gamma_int: int = 0
+    gamma_fmt: QFormat | None = None
+    trigger: str = ""
+    shaping_states: tuple[str, ...] = ()
+    flag: str = ""
+
+
+@dataclass(frozen=True)
+class ControllerIR:
+    name: str
+    fs_hz: float
+    method: str
+    registers: tuple[Register, ...]
+    steps: tuple[Step, ...]
+    blocks: tuple[BlockInfo, ...]
+    raw_input: str
+    output: str
+    meta: tuple[tuple[str, str], ...] = ()
+    version: int = IR_VERSION
+    _index: dict = field(default=None, compare=False, hash=False, repr=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "_index", {r.name: i for i, r in enumerate(self.registers)})
+        validate(self)
+
+    @property
+    def latency_cycles(self) -> int:
+        return len(self.steps)
+
+    def reg(self, name: str) -> Register:
+        return self.registers[self._index[name]]
+
+    def reg_index(self, name: str) -> int:
+        return self._index[name]
+
+    @property
+    def state_registers(self) -> tuple[Register, ...]:
+        """Registers that persist between samples (what the bit-exact checks compare)."""
+        return tuple(r for r in self.registers if r.role in ("state", "sign", "flag"))
+
+    @property
+    def nodes(self) -> tuple[Node, ...]:
+        return tuple(op for s in self.steps for op in s.ops if isinstance(op, Node))
+
+    @property
+    def reset_law(self) -> tuple[bool, bool]:
+        """``(zero_test, zeno_guard)`` of the IR's reset tests: what a float reference of this IR
+        (``discretise.FloatController``, ``loop.FloatLoopController``) must use.  An IR without
+        reset tests gives the defaults; reset tests with different switches raise, since the
+        float references take one law for all their reset elements."""
+        laws = {(op.zero_test, op.zeno_guard) for s in self.steps for op in s.ops if isinstance(op, ResetTest)}
+        if len(laws) > 1:
+            raise FormatError(f"IR {self.name}: its reset tests use different laws {sorted(laws)} (zero_test, "
+                              f"zeno_guard); a float reference has one law for every reset element")
+        return (bool(next(iter(laws))[0]), bool(next(iter(laws))[1])) if laws else (True, True)
+
+    def meta_dict(self) -> dict:
+        return dict(self.meta)
+
+    def digest(self) -> str:
+        return hashlib.sha256(to_json(self).encode()).hexdigest()[:16]
+
+
+def validate(ir: ControllerIR) -> None:
+    """Structural checks: every referenced register exists; each register is written at most once
+    per *step* (reads of a step's own destinations see the old value: a parallel assignment);
+    accumulators, left shifts and align shifts fit int64; registers are at most 63 bits."""
+    names = ir._index
+    for si, step in enumerate(ir.steps):
+        step_writes: list[str] = []
+        for op in step.ops:
+            if isinstance(op, Node):
+                for t in op.terms:
+                    if t.src not in names:
+                        raise FormatError(f"IR step {si}: node {op.dst} reads unknown register {t.src!r}")
+                if op.dst not in names:
+                    raise FormatError(f"IR step {si}: unknown destination {op.dst!r}")
+                if op.when and op.when not in names:
+                    raise FormatError(f"IR step {si}: unknown flag {op.when!r}")
+                if op.acc_bits > 64:
+                    raise FormatError(f"IR node {op.dst}: accumulator of {op.acc_bits} bits exceeds 64")
+                bound = sum(abs(t.coef) * (1 << (ir.reg(t.src).fmt.word_bits - 1)) << t.align for t in op.terms)
+                if bound > (1 << ACC_MAGNITUDE_LIMIT_BITS):
+                    raise FormatError(f"IR node {op.dst}: |acc| can reach 2^{bound.bit_length()}, over 2^{ACC_MAGNITUDE_LIMIT_BITS}")
+                if not -62 <= op.shift <= 62 or any(not 0 <= t.align <= 62 for t in op.terms):
+                    raise FormatError(f"IR node {op.dst}: shift {op.shift} / align outside -62..62")
+                if op.shift < 0 and (bound << -op.shift) > (1 << ACC_MAGNITUDE_LIMIT_BITS):
+                    raise FormatError(f"IR node {op.dst}: left shift by {-op.shift} overflows the 64-bit accumulator")
+                if ir.reg(op.dst).fmt.word_bits > 63:
+                    raise FormatError(f"IR register {op.dst}: {ir.reg(op.dst).fmt.word_bits} bits; at most 63 are supported")
+                step_writes.append(op.dst)
+            else:
+                for n in (op.flag, op.trigger, op.prev_sign):
+                    if n not in names:
+                        raise FormatError(f"IR step {si}: reset test uses unknown register {n!r}")
+                step_writes += [op.flag, op.prev_sign]
+        if len(set(step_writes)) != len(step_writes):
+            raise FormatError(f"IR step {si}: a register is written twice in one step")
+    if ir.raw_input not in names or ir.output not in names:
+        raise FormatError("IR: raw input or output register missing")
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON round trip
+# ---------------------------------------------------------------------------------------------
+
+def _fmt(f: QFormat | None):
+    return None if f is None else f.to_dict()
+
+
+def to_dict(ir: ControllerIR) -> dict:
+    def op_dict(op):
+        if isinstance(op, Node):
+            return {"kind": "node", "dst": op.dst, "label": op.label, "when": op.when,
+                    "acc_frac": op.acc_frac, "acc_bits": op.acc_bits, "shift": op.shift,
+                    "rounding": op.rounding.value, "overflow": op.overflow.value,
+                    "terms": [{"coef": t.coef, "coef_fmt": _fmt(t.coef_fmt), "src": t.src, "align": t.align,
+                               "coef_real": t.coef_real.hex()} for t in op.terms]}
+        return {"kind": "reset_test", "flag": op.flag, "trigger": op.trigger, "prev_sign": op.prev_sign,
+                "zero_test": op.zero_test, "zeno_guard": op.zeno_guard, "label": op.label}
+
+    return {
+        "version": ir.version, "name": ir.name, "fs_hz": ir.fs_hz.hex(), "method": ir.method,
+        "raw_input": ir.raw_input, "output": ir.output, "meta": [list(kv) for kv in ir.meta],
+        "registers": [{"name": r.name, "fmt": _fmt(r.fmt), "role": r.role, "block": r.block,
+                       "bound": float(r.bound).hex(), "can_saturate": r.can_saturate, "init": r.init}
+                      for r in ir.registers],
+        "blocks": [{"name": b.name, "role": b.role, "is_reset": b.is_reset, "states": list(b.states),
+                    "input": b.input, "output": b.output, "gamma": float(b.gamma).hex(), "gamma_int": b.gamma_int,
+                    "gamma_fmt": _fmt(b.gamma_fmt), "trigger": b.trigger,
+                    "shaping_states": list(b.shaping_states), "flag": b.flag} for b in ir.blocks],
+        "steps": [{"label": s.label, "ops": [op_dict(op) for op in s.ops]} for s in ir.steps],
+    }
+
+
+def from_dict(d: dict) -> ControllerIR:
+    """The IR of JSON data ``d`` (as :func:`to_dict` writes it), fully validated as untrusted input:
+    see :mod:`resetfx.fixedpoint.ir_load`.  Refusals are :class:`~resetfx.core.errors.SpecError` naming the JSON
+    path (``ir.registers[3].name``), never ``KeyError`` or ``TypeError``."""
+    from resetfx.fixedpoint.ir_load import ir_from_dict
+    return ir_from_dict(d)
+
+
+def to_json(ir: ControllerIR) -> str:
+    return json.dumps(to_dict(ir), indent=1, sort_keys=True)
+
+
+def from_json(text: str) -> ControllerIR:
+    try:
+        d = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # RecursionError: absurdly deep nesting
+        raise SpecError("ir", f"not JSON: {type(exc).__name__}: {exc}", "an IR JSON written by resetfx") from None
+    return from_dict(d)
+
+
+# ---------------------------------------------------------------------------------------------
+# Canonical text form
+# ---------------------------------------------------------------------------------------------
+
+def to_text(ir: ControllerIR) -> str:
+    lines = [f"controller {ir.name}  (IR v{ir.version}, fs = {ir.fs_hz:g} Hz, {ir.method}, "
+             f"latency {ir.latency_cycles} cycles)"]
+    for k, v in ir.meta:
+        lines.append(f"  meta {k} = {v}")
+    lines.append("registers:")
+    for r in ir.registers:
+        extra = f" bound={r.bound:.6g}" if r.bound else ""
+        extra += " SAT" if r.can_saturate else ""
+        lines.append(f"  {r.name:<14} {r.role:<9} {r.fmt.q():<10} {r.fmt.labview():<12}{extra}")
+    lines.append("schedule:")
+    for si, s in enumerate(ir.steps):
+        lines.append(f"  cycle {si}: {s.label}")
+        for op in s.ops:
+            if isinstance(op, Node):
+                terms = " + ".join(f"{t.coef}*{t.src}" + (f"<<{t.align}" if t.align else "") for t in op.terms) or "0"
+                gate = f"if {op.when}: " if op.when else ""
+                lines.append(f"    {gate}{op.dst} = {op.rounding.value}/{op.overflow.value}(({terms}) >> {op.shift})"
+                             f"   [acc {op.acc_bits}b frac {op.acc_frac}]")
+            else:
+                lines.append(f"    {op.flag}, {op.prev_sign} = reset_test({op.trigger}, {op.prev_sign}, {op.flag};"
+                             f" zero={int(op.zero_test)} zeno={int(op.zeno_guard)})")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,365 @@
+"""Float vs fixed point: deviation, SQNR, pole/zero displacement, word-length sweep, fixed-point HOSIDF.
+
+Owns everything that puts the bit-true controller (the IR run by :mod:`resetfx.emulation.emulate`) next to
+the float64 discrete controller (:class:`resetfx.model.discretise.FloatController`) and next to the
+continuous design (:mod:`resetfx.analysis.hosidf`):
+
+* :func:`compare` - deviation of the DAC code from the float controller's output (max/RMS, in DAC
+  counts and volts), SQNR, reset instants that differ, per-block pole/zero displacement and
+  frequency responses of the quantised blocks;
+* :func:`wordlength_sweep` and :func:`choose_policy` - total word length vs error, and the cheapest
+  uniform word length meeting an error budget (default: within 1 DAC count on the test signals);
+* :func:`fixed_point_hosidf` - drive the bit-true controller open loop with sinusoids and extract
+  the steady-state harmonics by FFT, to set against the analytic HOSIDF.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from resetfx.model.discretise import DiscreteController, DiscreteSS, FloatController
+from resetfx.emulation.emulate import run_controller
+from resetfx.core.errors import FormatError, SpecError
+from resetfx.fixedpoint.ir import ControllerIR, Node
+from resetfx.fixedpoint.quantise import WordLengthPolicy, build_ir
+
+DEFAULT_DAC_LSB_V = 20.0 / 65536
+
+
+# ---------------------------------------------------------------------------------------------
+# Test signals
+# ---------------------------------------------------------------------------------------------
+
+def budget_signals(fs_hz: float = 20_000.0, seed: int = 0, amplitude_counts: int = 50) -> dict[str, np.ndarray]:
+    """The default signals of the error budget (integer error counts, sized like the paper's tracking
+    errors of a few micrometres so the controller stays inside the DAC range and its anti-windup
+    clamp, where float and fixed point legitimately differ): a noisy 5 Hz sine, a small random
+    signal (many resets), and steps.
+
+    Sized by :func:`resetfx.core.budget.budget_signal_plan`: five periods of the sine (one second of
+    5 Hz up to 40 kHz; above, a faster sine in the capped number of samples), never one second of
+    an arbitrary sample rate."""
+    from resetfx.core.budget import budget_signal_plan
+    f_sine, n = budget_signal_plan(fs_hz)
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / fs_hz
+    sine = np.round(amplitude_counts * np.sin(2 * np.pi * f_sine * t) + rng.normal(0, 1.0, n)).astype(np.int64)
+    small = rng.integers(-20, 21, size=n // 2).astype(np.int64)
+    steps = np.concatenate([np.zeros(500), np.full(2000, amplitude_counts // 5), np.full(2000, -amplitude_counts // 10),
+                            np.zeros(1500)]).astype(np.int64)
+    return {"sine_5hz_noisy": sine, "random_small": small, "steps": steps}
+
+
+# ---------------------------------------------------------------------------------------------
+# Quantised blocks as real-valued state space (what the integers actually implement)
+# ---------------------------------------------------------------------------------------------
+
+def _node(ir: ControllerIR, dst: str, gated: bool = False) -> Node:
+    for n in ir.nodes:
+        if n.dst == dst and bool(n.when) == gated:
+            return n
+    raise KeyError(dst)
+
+
+def quantised_block_ss(ir: ControllerIR, block: str, shaping: bool = False) -> DiscreteSS:
+    """The discrete state space the IR's integer coefficients realise for ``block`` (real units):
+    coefficient value = integer * 2**-coef_frac, exactly what the datapath multiplies by."""
+    info = next((b for b in ir.blocks if b.name == block), None)
+    if info is None:
+        raise SpecError("block", f"no block {block!r} in the IR", ", ".join(b.name for b in ir.blocks))
+    if shaping:
+        states, out, u = list(info.shaping_states), info.trigger, info.input
+    else:
+        states, out, u = list(info.states), info.output, info.input
+    n = len(states)
+
+    def coefs(dst):
+        nd = _node(ir, dst)
+        row = np.zeros(n)
+        d = 0.0
+        for t in nd.terms:
+            v = t.coef * t.coef_fmt.lsb
+            # dst_int * 2**-f_dst = sum (c_int * 2**-f_c) * (src_int * 2**-f_src): in real units the
+            # coefficient is c_int * 2**-f_c, whatever the align and shift
+            if t.src in states:
+                row[states.index(t.src)] += v
+            elif t.src == u:
+                d += v
+        return row, d
+
+    A = np.zeros((n, n))
+    B = np.zeros(n)
+    for j, x in enumerate(states):
+        A[j], B[j] = coefs(x)
+    C, D = coefs(out)
+    return DiscreteSS.from_matrices(A, B, C, D, 1.0 / ir.fs_hz)
+
+
+# ---------------------------------------------------------------------------------------------
+# Comparison
+# ---------------------------------------------------------------------------------------------
+
+@dataclass
+class SignalComparison:
+    name: str
+    n_samples: int
+    max_dev_counts: float
+    rms_dev_counts: float
+    max_dev_v: float
+    rms_dev_v: float
+    sqnr_db: float
+    resets_float: int
+    resets_fixed: int
+    reset_instants_differing: int
+    first_reset_difference: int | None
+
+
+@dataclass
+class BlockDisplacement:
+    block: str
+    poles_float: list[complex]
+    poles_fixed: list[complex]
+    zeros_float: list[complex]
+    zeros_fixed: list[complex]
+    max_pole_shift: float
+    max_zero_shift: float
+    dc_gain_error_rel: float
+
+
+@dataclass
+class ComparisonReport:
+    policy: str
+    signals: list[SignalComparison]
+    blocks: list[BlockDisplacement]
+    saturating_nodes: list[str]
+    overflow_events: dict[str, int]
+
+    @property
+    def max_dev_counts(self) -> float:
+        return max(s.max_dev_counts for s in self.signals)
+
+    def table(self) -> str:
+        lines = ["| signal | samples | max dev (counts) | RMS dev (counts) | max dev (V) | SQNR (dB) | resets float/fixed | differing reset instants |",
+                 "|---|---:|---:|---:|---:|---:|---:|---:|"]
+        for s in self.signals:
+            lines.append(f"| {s.name} | {s.n_samples} | {s.max_dev_counts:.3g} | {s.rms_dev_counts:.3g} | {s.max_dev_v:.3g} | "
+                         f"{s.sqnr_db:.1f} | {s.resets_float}/{s.resets_fixed} | {s.reset_instants_differing} |")
+        return "\n".join(lines)
+
+
+def _float_dac(y: np.ndarray, dac_max: int) -> np.ndarray:
+    """The float controller's output seen through an ideal DAC of the same code range (no rounding):
+    deviations then include the fixed path's final rounding, as the budget intends."""
+    return np.clip(y, -dac_max - 1, dac_max)
+
+
+def _pair_dist(a: np.ndarray, b: np.ndarray) -> float:
+    if len(a) == 0 and len(b) == 0:
+        return 0.0
+    if len(a) != len(b):
+        return math.inf
+    # greedy matching (orders are tiny)
+    b = list(b)
+    worst = 0.0
+    for x in a:
+        j = int(np.argmin([abs(x - y) for y in b]))
+        worst = max(worst, abs(x - b[j]))
+        b.pop(j)
+    return worst
+
+
+def float_runs(dc: DiscreteController, signals: dict[str, np.ndarray], reset_law: tuple[bool, bool] = (True, True)
+               ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Float controller output and reset log for each signal (computed once, reused by sweeps).
+    ``reset_law`` = ``(zero_test, zeno_guard)``: the IR's (``ir.reset_law``) or the policy's
+    (``policy.reset_law``), so that the float reference resets by the same law as the integers."""
+    zero_test, zeno_guard = reset_law
+    return {name: FloatController(dc, zero_test, zeno_guard).run(e) for name, e in signals.items()}
+
+
+def compare(dc: DiscreteController, ir: ControllerIR, signals: dict[str, np.ndarray] | None = None,
+            dac_lsb_v: float = DEFAULT_DAC_LSB_V, floats: dict | None = None) -> ComparisonReport:
+    """Fixed (``ir``) vs float (``dc``) on ``signals`` (default :func:`budget_signals`).  ``floats``
+    (from :func:`float_runs`) must have been run with ``ir.reset_law``."""
+    signals = signals if signals is not None else budget_signals(dc.fs_hz)
+    floats = floats if floats is not None else float_runs(dc, signals, ir.reset_law)
+    dac_max = ir.reg(ir.output).fmt.max_int
+    reset_cols = [i for i, b in enumerate(dc.blocks) if b.is_reset]
+    out = []
+    ovf_total: dict[str, int] = {}
+    for name, e in signals.items():
+        yf, rf = floats[name]
+        tr = run_controller(ir, e)
+        ref = _float_dac(yf, dac_max)
+        dev = tr.dac.astype(float) - ref
+        p_sig = float(np.mean(ref ** 2))
+        p_err = float(np.mean(dev ** 2))
+        rf_sel = rf[:, reset_cols].astype(int) if reset_cols else np.zeros((len(e), 0), int)
+        diff = np.any(rf_sel != tr.resets, axis=1) if reset_cols else np.zeros(len(e), bool)
+        first = int(np.argmax(diff)) if diff.any() else None
+        out.append(SignalComparison(name, len(e), float(np.max(np.abs(dev))), float(np.sqrt(p_err)),
+                                    float(np.max(np.abs(dev))) * dac_lsb_v, float(np.sqrt(p_err)) * dac_lsb_v,
+                                    10 * math.log10(p_sig / p_err) if p_err > 0 and p_sig > 0 else math.inf,
+                                    int(rf_sel.sum()), int(tr.resets.sum()), int(diff.sum()), first))
+        for k, v in tr.overflow_events.items():
+            ovf_total[k] = ovf_total.get(k, 0) + v
+    blocks = []
+    for b in dc.blocks:
+        q = quantised_block_ss(ir, b.name)
+        pf, pq = b.ss.poles(), q.poles()
+        zf, zq = b.ss.zeros(), q.zeros()
+        gf = b.ss.freq_response([1e-3])[0] if np.all(np.abs(pf - 1) > 1e-12) else b.ss.freq_response([2 * np.pi])[0]
+        gq = q.freq_response([1e-3])[0] if np.all(np.abs(pf - 1) > 1e-12) else q.freq_response([2 * np.pi])[0]
+        blocks.append(BlockDisplacement(b.name, list(pf), list(pq), list(zf), list(zq), _pair_dist(pf, pq), _pair_dist(zf, zq),
+                                        float(abs(gq - gf) / max(abs(gf), 1e-300))))
+    sat = [r.name for r in ir.registers if r.can_saturate]
+    return ComparisonReport(ir.meta_dict().get("policy", ""), out, blocks, sat, ovf_total)
+
+
+def plot_block_responses(dc: DiscreteController, ir: ControllerIR, out, name: str = "block_responses.png") -> None:
+    """Bode magnitude/phase of every float vs quantised block (PNG written atomically into ``out``)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = np.logspace(-1, math.log10(dc.fs_hz / 2 * 0.99), 400)
+    w = 2 * np.pi * f
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for b in dc.blocks:
+        hf = b.ss.freq_response(w)
+        hq = quantised_block_ss(ir, b.name).freq_response(w)
+        l, = a1.semilogx(f, 20 * np.log10(np.abs(hf)), label=f"{b.name} float")
+        a1.semilogx(f, 20 * np.log10(np.abs(hq)), "--", color=l.get_color(), label=f"{b.name} fixed")
+        a2.semilogx(f, np.degrees(np.angle(hf)), color=l.get_color())
+        a2.semilogx(f, np.degrees(np.angle(hq)), "--", color=l.get_color())
+    a1.set_ylabel("|H| (dB)")
+    a2.set_ylabel("phase (deg)")
+    a2.set_xlabel("frequency (Hz)")
+    a1.legend(fontsize=7, ncol=2)
+    a1.set_title(f"float vs quantised blocks ({ir.meta_dict().get('policy', '')})")
+    fig.tight_layout()
+    out.savefig(fig, name)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------
+# Word-length sweep and selection
+# ---------------------------------------------------------------------------------------------
+
+def uniform_policy(word_bits: int, base: WordLengthPolicy = WordLengthPolicy()) -> WordLengthPolicy:
+    """Signals and states ``word_bits`` wide; coefficients as wide as the 64-bit products allow
+    (at least 16, at most ``word_bits``)."""
+    coef = min(word_bits, max(16, 62 - word_bits))
+    return replace(base, signal_bits=word_bits, state_bits=word_bits, coef_bits=coef)
+
+
+@dataclass
+class SweepRow:
+    word_bits: int
+    total_bits: int
+    max_dev_counts: float
+    rms_dev_counts: float
+    reset_instants_differing: int
+    error: str = ""
+
+
+def _sweep_row(dc, w, base, signals, floats) -> SweepRow:
+    pol = uniform_policy(w, base)
+    try:
+        ir = build_ir(dc, pol)
+    except FormatError as exc:
+        return SweepRow(w, 0, math.inf, math.inf, 0, str(exc))
+    rep = compare(dc, ir, signals, floats=floats)
+    total = sum(r.fmt.word_bits for r in ir.registers if r.role in ("state", "signal", "trigger"))
+    return SweepRow(w, total, rep.max_dev_counts, max(s.rms_dev_counts for s in rep.signals),
+                    sum(s.reset_instants_differing for s in rep.signals))
+
+
+def wordlength_sweep(dc: DiscreteController, words=range(16, 49, 2), base: WordLengthPolicy = WordLengthPolicy(),
+                     signals: dict[str, np.ndarray] | None = None) -> list[SweepRow]:
+    signals = signals if signals is not None else budget_signals(dc.fs_hz)
+    # uniform_policy keeps base's Zeno guard: one float reference serves every word length
+    floats = float_runs(dc, signals, base.reset_law)
+    return [_sweep_row(dc, w, base, signals, floats) for w in words]
+
+
+def choose_policy(dc: DiscreteController, budget_counts: float = 1.0, base: WordLengthPolicy = WordLengthPolicy(),
+                  signals: dict[str, np.ndarray] | None = None, words=range(16, 49, 2)) -> tuple[WordLengthPolicy, list[SweepRow]]:
+    """Cheapest uniform word length whose DAC codes stay within ``budget_counts`` of the float
+    controller on ``signals``."""
+    if not (isinstance(budget_counts, (int, float)) and budget_counts > 0 and math.isfinite(budget_counts)):
+        raise SpecError("fixed_point.error_budget_counts", f"{budget_counts!r} is not a positive number", "> 0 DAC counts")
+    signals = signals if signals is not None else budget_signals(dc.fs_hz)
+    floats = float_runs(dc, signals, base.reset_law)
+    rows = []
+    for w in words:
+        row = _sweep_row(dc, w, base, signals, floats)
+        rows.append(row)
+        if row.max_dev_counts <= budget_counts:
+            return uniform_policy(w, base), rows
+    raise FormatError(f"no word length in {list(words)[0]}..{list(words)[-1]} bits meets the error budget of "
+                      f"{budget_counts} DAC counts (best: {min(r.max_dev_counts for r in rows):.3g}); "
+                      f"relax fixed_point.error_budget_counts")
+
+
+def plot_sweep(rows: list[SweepRow], out, name: str = "wordlength_sweep.png", budget_counts: float | None = None) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ok = [r for r in rows if math.isfinite(r.max_dev_counts)]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.semilogy([r.word_bits for r in ok], [max(r.max_dev_counts, 1e-3) for r in ok], "o-", label="max |dev|")
+    ax.semilogy([r.word_bits for r in ok], [max(r.rms_dev_counts, 1e-3) for r in ok], "s--", label="RMS dev")
+    if budget_counts:
+        ax.axhline(budget_counts, color="k", lw=0.8, ls=":", label="budget")
+    ax.set_xlabel("signal/state word length (bits)")
+    ax.set_ylabel("deviation from float (DAC counts)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    out.savefig(fig, name)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------
+# Fixed-point HOSIDF
+# ---------------------------------------------------------------------------------------------
+
+@dataclass
+class FixedHosidf:
+    freq_hz: np.ndarray
+    harmonics: dict[int, np.ndarray]   # n -> complex H_n (output units per input unit)
+
+
+def fixed_point_hosidf(ir: ControllerIR, freqs_hz, amplitude_counts: float | None = None, n_harmonics=(1, 3, 5),
+                       settle_s: float = 1.0, periods: int = 4) -> FixedHosidf:
+    """Harmonics of the bit-true controller's output (its last signal register, before the DAC)
+    for a sinusoidal error input.  Each frequency is snapped to fs/N with N even, so a period holds
+    an integer number of samples and the input's zero crossings fall on samples."""
+    emax = ir.reg("e").fmt.max_int
+    if amplitude_counts is None:
+        amplitude_counts = 0.9 * emax
+    if not (0 < amplitude_counts <= emax):
+        raise SpecError("hosidf.amplitude_counts", f"{amplitude_counts!r} is outside the input format", f"0 < A <= {emax}")
+    out_reg = ir.blocks[-1].output
+    lsb = ir.reg(out_reg).fmt.lsb
+    fs = ir.fs_hz
+    res = {n: [] for n in n_harmonics}
+    used = []
+    for f in np.atleast_1d(freqs_hz):
+        N = max(4, int(round(fs / f / 2)) * 2)
+        f_used = fs / N
+        n_settle = int(math.ceil(settle_s * f_used)) * N
+        k = np.arange(n_settle + periods * N)
+        e = np.round(amplitude_counts * np.sin(2 * np.pi * k / N)).astype(np.int64)
+        tr = run_controller(ir, e, probes=(out_reg,))
+        y = tr.probes[out_reg][-periods * N:].astype(float) * lsb
+        Y = np.fft.rfft(y) / (periods * N / 2)
+        for n in n_harmonics:
+            c = Y[n * periods]
+            # y = sum |H| sin(n w t + arg H) -> rfft coefficient of sin(.+phi) is -j e^{j phi}
+            res[n].append(1j * c / amplitude_counts)
+        used.append(f_used)
+    return FixedHosidf(np.array(used), {n: np.array(v) for n, v in res.items()})

@@ -1,0 +1,78 @@
+"""The pipeline from a spec to the quantised IR, in one place for every subcommand.
+
+spec -> counts-scaled continuous controller -> discrete controller -> word-length policy (from the
+error budget when the spec says ``policy = "auto"``) -> quantised IR.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from resetfx.flow.compare import SweepRow, choose_policy
+from resetfx.model.discretise import DiscreteController, discretise
+from resetfx.core.errors import FormatError, SpecError
+from resetfx.fixedpoint.ir import ControllerIR
+from resetfx.fixedpoint.quantise import WordLengthPolicy, build_ir
+from resetfx.flow.compare import uniform_policy
+from resetfx.flow.spec import Spec, counts_controller
+
+
+@dataclass(frozen=True)
+class Design:
+    spec: Spec
+    dc: DiscreteController
+    policy: WordLengthPolicy
+    ir: ControllerIR
+    sweep: tuple[SweepRow, ...] = ()
+
+
+def discrete_controller(spec: Spec) -> DiscreteController:
+    return discretise(counts_controller(spec), spec.loop.rate_hz, spec.method, spec.prewarp_hz)
+
+
+def design_from_spec(spec: Spec) -> Design:
+    dc = discrete_controller(spec)
+    sweep: tuple = ()
+    if spec.fixed_point.auto:
+        try:
+            policy, rows = choose_policy(dc, spec.fixed_point.error_budget_counts, spec.fixed_point.policy)
+        except FormatError:
+            _refuse_unrealisable_gain(spec, dc)
+            raise
+        sweep = tuple(rows)
+    else:
+        policy = spec.fixed_point.policy
+    ir = build_ir(dc, policy)
+    check_name_free(spec.name, ir, "name")
+    budget = spec.loop.latency_budget_cycles
+    if budget is not None and ir.latency_cycles > budget:
+        raise SpecError("loop.latency_budget_cycles", f"the datapath needs {ir.latency_cycles} cycles, more than the budget of {budget}",
+                        f">= {ir.latency_cycles}")
+    if ir.latency_cycles >= spec.loop.ticks_per_period:
+        raise SpecError("loop.rate_hz", f"latency {ir.latency_cycles} cycles does not fit the loop period of "
+                        f"{spec.loop.ticks_per_period} ticks", f"a period longer than {ir.latency_cycles} ticks")
+    return Design(spec, dc, policy, ir, sweep)
+
+
+def check_name_free(name: str, ir: ControllerIR, field_name: str) -> str:
+    """The design's name becomes the Verilog module and C prefix: it must not also be a register
+    (net) of the design, e.g. ``name = "lead_y"``."""
+    regs = [r.name for r in ir.registers]
+    if name in regs:
+        raise SpecError(field_name, f"{name!r} is also the name of a register of this design", "a name other than "
+                        + ", ".join(regs[:12]) + (", ..." if len(regs) > 12 else ""))
+    return name
+
+
+def _refuse_unrealisable_gain(spec: Spec, dc: DiscreteController) -> None:
+    """When no word length builds at all (``best: inf``: the error budget is not the problem), name
+    the gain; the widest datapath's own reason says why, e.g. a coefficient would need 2^700."""
+    reason = None
+    for w in (16, 32, 48):
+        try:
+            build_ir(dc, uniform_policy(w, spec.fixed_point.policy))
+            return                       # some word length builds: the budget message stands
+        except FormatError as exc:
+            reason = exc
+    field_name = "controller.kp" if spec.design is not None and not spec.kp_auto else "controller"
+    raise SpecError(field_name, f"the controller's gains cannot be represented in the 64-bit fixed-point datapath "
+                    f"at any word length ({reason})", "gains and coefficients of moderate size")

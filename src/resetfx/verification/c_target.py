@@ -1,0 +1,296 @@
+"""Bit-exact verification of the generated C against the IR emulator, with gcc.
+
+Owns: compiling the rendered controller together with a test harness (``templates/c/harness.c.j2``),
+driving it with integer error sequences through binary files, and comparing its DAC code and
+every persisting register, sample by sample and bit for bit, with
+:func:`resetfx.emulation.emulate.run_controller`.  It decides nothing about the arithmetic: both sides come
+from the same IR.
+
+The harness is compiled with the same warning flags every generated file must pass
+(:data:`WARNING_FLAGS`, ``-Werror``); ``sanitize=True`` builds it with UBSan and ASan instead
+(``-fno-sanitize-recover=all``: the first undefined operation aborts the run, which is reported as
+a verification failure).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from resetfx.emulation import emulate
+from resetfx.codegen import c_lang
+import re
+
+from resetfx.toolchain import run as toolrun
+from resetfx.core.errors import EnvironmentProblem, SpecError, ToolError, ToolMissingError, VerificationError
+from resetfx.fixedpoint.ir import ControllerIR
+
+#: Flags the generated C must compile cleanly with (the project's C contract).
+WARNING_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror")
+#: Optimised build used for the long comparisons.
+OPT_FLAGS = ("-O2",)
+#: Sanitizer build: undefined behaviour and memory errors abort the run.
+SANITIZE_FLAGS = ("-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=undefined,address",
+                  "-fno-sanitize-recover=all")
+#: Inputs shown before the first mismatch.
+HISTORY = 8
+#: Harness exit codes that mean "could not do its job" rather than "the controller misbehaved".
+_HARNESS_USAGE, _HARNESS_IO = 2, 3
+#: What the sanitizer runtime prints when it cannot start (address-space limits, ulimit -v, a
+#: sandbox, a preloaded library): the machine's problem, raised before the controller runs at all.
+_SANITIZER_STARTUP = re.compile(r"AddressSanitizer failed to|ReserveShadowMemoryRange|Shadow memory range interleaves|"
+                                r"ASan cannot proceed|ASan runtime does not come first|AddressSanitizer: CHECK failed|"
+                                r"Sanitizer: failed to (?:allocate|reserve|mmap)|ERROR: Failed to mmap")
+
+
+def find_compiler(cc: str | None = None) -> str:
+    """Path of the C compiler (``cc``, else ``$CC``, else ``gcc``); :class:`ToolError` if missing."""
+    name = cc or os.environ.get("CC") or "gcc"
+    path = shutil.which(name)
+    if path is None:
+        raise ToolMissingError(f"C compiler {name!r} not found on PATH; install gcc (e.g. 'apt-get install gcc') "
+                        f"or set CC to a gcc-compatible compiler")
+    return path
+
+
+def compile_c(sources: list[Path], exe: Path, flags, cc: str | None = None, workdir: Path | None = None) -> Path:
+    """Compile ``sources`` into ``exe``; :class:`ToolError` with the compiler's stderr on failure."""
+    compiler = find_compiler(cc)
+    cmd = [compiler, *flags, *[str(s) for s in sources], "-o", str(exe)]
+    try:
+        proc = toolrun.run(cmd, cwd=workdir, timeout=300)      # own process group, ended on signals
+    except subprocess.TimeoutExpired as exc:
+        raise ToolError(f"C compilation timed out after {exc.timeout} s: {' '.join(cmd)}") from exc
+    if proc.returncode != 0:
+        raise ToolError(f"C compilation failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr.strip()}")
+    if proc.stderr.strip():
+        # with -Werror a warning is an error; anything left on stderr (notes) is still worth failing
+        raise ToolError(f"C compiler printed diagnostics: {' '.join(cmd)}\n{proc.stderr.strip()}")
+    return exe
+
+
+@dataclass
+class CBuild:
+    """A compiled harness for one IR (compile once, run many vector sets)."""
+
+    ir: ControllerIR
+    workdir: Path
+    exe: Path
+    sanitize: bool
+    sources: dict[str, str]
+    compile_seconds: float
+    state_names: tuple[str, ...]
+
+    def run(self, vectors: np.ndarray, reset_at: int | None = None, tag: str = "run") -> tuple[np.ndarray, np.ndarray]:
+        """Run the harness on ``vectors``; returns (dac codes, states) as int64 arrays of shapes
+        (n,) and (n, n_state_registers).  ``reset_at`` calls ``_reset`` before that sample."""
+        e = _as_int32(vectors)
+        inp = self.workdir / f"{tag}_in.bin"
+        out = self.workdir / f"{tag}_out.bin"
+        e.tofile(inp)
+        cmd = [str(self.exe), str(inp), str(out)] + ([str(int(reset_at))] if reset_at is not None else [])
+        env = dict(os.environ)
+        if self.sanitize:
+            # the controller and harness use no heap; LeakSanitizer only adds a failure mode
+            # (it cannot run under some ptrace/seccomp sandboxes), so leaks are not checked
+            env.setdefault("ASAN_OPTIONS", "detect_leaks=0")
+            env.setdefault("UBSAN_OPTIONS", "print_stacktrace=1:halt_on_error=1")
+        proc = toolrun.run(cmd, env=env, timeout=3600)
+        if proc.returncode in (_HARNESS_USAGE, _HARNESS_IO):
+            raise ToolError(f"C harness could not run (exit {proc.returncode}): {proc.stderr.strip()}")
+        if self.sanitize and proc.returncode != 0 and _SANITIZER_STARTUP.search(proc.stderr):
+            first = next((ln for ln in proc.stderr.splitlines() if _SANITIZER_STARTUP.search(ln)), "").strip()
+            raise EnvironmentProblem(f"the sanitizer runtime could not start the C harness (exit {proc.returncode}): "
+                                     f"{first[:300]}; raise the address-space limit (ulimit -v) or run without "
+                                     f"the sanitizer build")
+        if proc.returncode != 0 or proc.stderr.strip():
+            what = "sanitizer report" if self.sanitize else "crash"
+            raise VerificationError(f"generated C for {self.ir.name} failed at run time ({what}, exit "
+                                    f"{proc.returncode}):\n{proc.stderr.strip()[-4000:]}")
+        width = 1 + len(self.state_names)
+        raw = np.fromfile(out, dtype=np.int64)
+        if raw.size != e.size * width:
+            raise ToolError(f"C harness wrote {raw.size} values, expected {e.size} samples x {width}")
+        rows = raw.reshape(e.size, width)
+        inp.unlink(missing_ok=True)
+        out.unlink(missing_ok=True)
+        return rows[:, 0].copy(), rows[:, 1:].copy()
+
+
+def _as_int32(vectors) -> np.ndarray:
+    arr = np.asarray(vectors)
+    if arr.ndim != 1:
+        raise SpecError("vectors", f"expected a 1-D sequence of error counts, got shape {arr.shape}", "1-D int array")
+    if arr.dtype.kind not in "iu":
+        raise SpecError("vectors", f"expected integer error counts, got dtype {arr.dtype}", "integer dtype")
+    if arr.size and (arr.min() < -(1 << 31) or arr.max() > (1 << 31) - 1):
+        raise SpecError("vectors", "error counts outside int32", f"{-(1 << 31)}..{(1 << 31) - 1}")
+    return np.ascontiguousarray(arr, dtype=np.int32)
+
+
+def build_c(ir: ControllerIR, workdir: Path, sanitize: bool = False, sources: dict[str, str] | None = None,
+            prefix: str | None = None, cc: str | None = None) -> CBuild:
+    """Render (or take ``sources``), write and compile the controller and its harness in ``workdir``.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller; its state registers define the harness output layout.
+    workdir : Path
+        Folder for the sources, binary and I/O files (created if missing).
+    sanitize : bool
+        UBSan + ASan build instead of the ``-O2`` one.
+    sources : dict, optional
+        Pre-rendered ``{"<prefix>.h": ..., "<prefix>.c": ...}`` (e.g. hand-modified) to compile
+        instead of ``render_c(ir, prefix)``; their prefix must be the one of ``prefix``/``ir.name``.
+    """
+    workdir = Path(workdir).resolve()  # gcc runs with cwd=workdir: absolute paths only
+    workdir.mkdir(parents=True, exist_ok=True)
+    ctx = c_lang.c_context(ir, prefix)
+    files = dict(sources) if sources is not None else c_lang.render_c_context(ctx)
+    if set(files) != {ctx["header"], ctx["source"]}:
+        raise SpecError("sources", f"expected files {ctx['header']!r} and {ctx['source']!r}, got {sorted(files)}",
+                        "the two files render_c returns")
+    for name, text in files.items():
+        (workdir / name).write_text(text)
+    (workdir / "harness.c").write_text(c_lang.render_harness(ctx))
+    flags = (*WARNING_FLAGS, *(SANITIZE_FLAGS if sanitize else OPT_FLAGS))
+    exe = workdir / ("harness_san" if sanitize else "harness")
+    t0 = time.perf_counter()
+    compile_c([workdir / "harness.c", workdir / ctx["source"]], exe, flags, cc=cc, workdir=workdir)
+    return CBuild(ir, workdir, exe, sanitize, files, time.perf_counter() - t0,
+                  tuple(r.name for r in ir.state_registers))
+
+
+@dataclass
+class CVerifyResult:
+    """Outcome of one C-versus-emulator comparison.
+
+    ``n_resets`` counts reset events (samples x reset elements whose flag was set);
+    ``n_dac_saturations`` counts samples whose DAC code is the minimum or maximum code.
+    ``first_mismatch`` is ``None`` or a dict with ``sample``, ``input``, ``emulator`` and ``c``
+    (each ``{"dac": int, "states": {name: int}}``), ``differing`` (names of what differs) and
+    ``previous_inputs`` (up to :data:`HISTORY` inputs before it, oldest first).
+    """
+
+    ok: bool
+    n_samples: int
+    n_resets: int
+    n_dac_saturations: int
+    first_mismatch: dict | None
+    ir_name: str = ""
+    ir_digest: str = ""
+    sanitize: bool = False
+    n_mismatched_samples: int = 0
+    overflow_events: dict = field(default_factory=dict)
+    compile_seconds: float = 0.0
+    run_seconds: float = 0.0
+
+    def describe(self) -> str:
+        build = "sanitizer build" if self.sanitize else "-O2 build"
+        head = (f"C target of {self.ir_name} (IR {self.ir_digest}, {build}): {self.n_samples} samples, "
+                f"{self.n_resets} reset events, {self.n_dac_saturations} samples at a DAC limit")
+        if self.ok:
+            return head + " -- bit-exact with the emulator (DAC code and every state register)."
+        m = self.first_mismatch or {}
+        lines = [head + f" -- MISMATCH in {self.n_mismatched_samples} samples.",
+                 f"first differing sample {m.get('sample')} (input {m.get('input')}); differs: "
+                 f"{', '.join(m.get('differing', []))}",
+                 f"  previous inputs: {m.get('previous_inputs')}",
+                 f"  {'register':<16}{'emulator':>22}{'C':>22}"]
+        em, c = m.get("emulator", {}), m.get("c", {})
+        lines.append(f"  {'dac':<16}{em.get('dac')!s:>22}{c.get('dac')!s:>22}"
+                     + ("   <--" if em.get("dac") != c.get("dac") else ""))
+        for name, v in em.get("states", {}).items():
+            cv = c.get("states", {}).get(name)
+            lines.append(f"  {name:<16}{v!s:>22}{cv!s:>22}" + ("   <--" if v != cv else ""))
+        return "\n".join(lines)
+
+
+def compare(ir: ControllerIR, vectors, c_dac: np.ndarray, c_states: np.ndarray,
+            trace: emulate.ControllerTrace) -> tuple[int, dict | None]:
+    """Number of differing samples and the first mismatch record (``None`` when bit-exact)."""
+    e = np.asarray(vectors, dtype=np.int64)
+    em_states = trace.states
+    bad = (c_dac != trace.dac) | np.any(c_states != em_states, axis=1)
+    n_bad = int(np.count_nonzero(bad))
+    if n_bad == 0:
+        return 0, None
+    k = int(np.argmax(bad))
+    names = trace.state_names
+    em = {"dac": int(trace.dac[k]), "states": {n: int(em_states[k, j]) for j, n in enumerate(names)}}
+    cc = {"dac": int(c_dac[k]), "states": {n: int(c_states[k, j]) for j, n in enumerate(names)}}
+    differing = (["dac"] if em["dac"] != cc["dac"] else []) + [n for n in names if em["states"][n] != cc["states"][n]]
+    return n_bad, {"sample": k, "input": int(e[k]), "emulator": em, "c": cc, "differing": differing,
+                   "previous_inputs": [int(x) for x in e[max(0, k - HISTORY):k]]}
+
+
+def verify_build(build: CBuild, vectors, trace: emulate.ControllerTrace | None = None,
+                 tag: str = "run") -> CVerifyResult:
+    """Run a compiled harness on ``vectors`` and compare with the emulator (``trace`` if given,
+    which must come from ``run_controller(ir, vectors, record_states=True)``)."""
+    ir = build.ir
+    e = np.asarray(vectors)
+    if trace is None:
+        trace = emulate.run_controller(ir, e, record_states=True)
+    if trace.states is None or trace.states.shape[0] != e.shape[0]:
+        raise SpecError("trace", "emulator trace must have recorded states for every sample",
+                        "run_controller(ir, vectors, record_states=True)")
+    t0 = time.perf_counter()
+    c_dac, c_states = build.run(e, tag=tag)
+    run_s = time.perf_counter() - t0
+    n_bad, first = compare(ir, e, c_dac, c_states, trace)
+    dac_fmt = ir.reg(ir.output).fmt
+    n_sat = int(np.count_nonzero((trace.dac == dac_fmt.min_int) | (trace.dac == dac_fmt.max_int)))
+    return CVerifyResult(ok=n_bad == 0, n_samples=int(e.shape[0]), n_resets=int(trace.resets.sum()),
+                         n_dac_saturations=n_sat, first_mismatch=first, ir_name=ir.name, ir_digest=ir.digest(),
+                         sanitize=build.sanitize, n_mismatched_samples=n_bad,
+                         overflow_events=dict(trace.overflow_events), compile_seconds=build.compile_seconds,
+                         run_seconds=run_s)
+
+
+def verify_c(ir: ControllerIR, vectors: np.ndarray, workdir: Path | None = None, sanitize: bool = False, *,
+             sources: dict[str, str] | None = None, prefix: str | None = None, cc: str | None = None) -> CVerifyResult:
+    """Compile the generated C with gcc, run it on ``vectors`` and compare it bit for bit with the
+    emulator (the DAC code and every persisting register after every sample).
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller.
+    vectors : np.ndarray
+        1-D integer error counts (int32 range).
+    workdir : Path, optional
+        Where sources, binary and I/O files go (kept); a temporary folder (removed) by default.
+    sanitize : bool
+        Build with ``-fsanitize=undefined,address -fno-sanitize-recover=all`` instead of ``-O2``.
+    sources : dict, optional
+        Compile these rendered files instead of ``render_c(ir, prefix)`` (fault injection, review
+        of edited code).
+    prefix, cc : str, optional
+        C prefix (default ``ir.name``) and compiler (default ``$CC`` or ``gcc``).
+
+    Returns
+    -------
+    CVerifyResult
+        ``ok`` is False on any differing sample; nothing is raised for a mismatch.
+
+    Raises
+    ------
+    ToolError
+        gcc missing, compilation failed (message holds the compiler's stderr) or the harness could
+        not read/write its files.
+    VerificationError
+        The compiled controller crashed or a sanitizer reported undefined behaviour.
+    """
+    e = _as_int32(vectors)  # validate before spending a compile
+    if workdir is None:
+        with toolrun.temp_dir(Path(tempfile.gettempdir()), "resetfx_c_") as tmp:
+            return verify_build(build_c(ir, tmp, sanitize, sources, prefix, cc), e)
+    return verify_build(build_c(ir, Path(workdir), sanitize, sources, prefix, cc), e)

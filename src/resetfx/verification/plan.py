@@ -1,0 +1,100 @@
+"""``resetfx verify``: the generated C and Verilog against the emulator, bit for bit.
+
+Owns the verification plan: which vector families drive which target (long random inputs over the
+full input range, small random inputs with many resets, edge cases, closed-loop error traces from
+the loop emulator), running gcc and Verilator through :mod:`resetfx.verification.c_target` and
+:mod:`resetfx.verification.hdl_target`, and the verdict: every output sample and every persisting register
+equal, and the Verilog latency equal to the IR's.  The first mismatch is reported with the inputs
+and the states of all sides.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from resetfx.verification import vectors as vec
+from resetfx.fixedpoint.ir import ControllerIR
+
+
+@dataclass
+class TargetResult:
+    target: str
+    family: str
+    ok: bool
+    n_samples: int
+    n_resets: int
+    n_dac_saturations: int
+    detail: str = ""
+    latency_measured: int | None = None
+
+
+@dataclass
+class VerifyReport:
+    ir_digest: str
+    latency_cycles: int
+    results: list[TargetResult] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.results) and all(r.ok for r in self.results)
+
+    def table(self) -> str:
+        lines = ["| target | vectors | samples | resets | DAC saturations | latency | result |", "|---|---|---:|---:|---:|---:|---|"]
+        for r in self.results:
+            lat = "" if r.latency_measured is None else f"{r.latency_measured} (IR {self.latency_cycles})"
+            lines.append(f"| {r.target} | {r.family} | {r.n_samples} | {r.n_resets} | {r.n_dac_saturations} | {lat} | "
+                         f"{'bit-exact' if r.ok else 'MISMATCH'} |")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        return {"ok": self.ok, "ir_digest": self.ir_digest, "latency_cycles": self.latency_cycles,
+                "results": [r.__dict__ for r in self.results]}
+
+
+def vector_families(ir: ControllerIR, n: int, seed: int = 0, closed_loop: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    fams = {
+        "edge cases": vec.edge_cases(ir, seed),
+        "random small (resets)": vec.random_small(ir, max(1000, n // 2), seed + 1),
+        "random full range (saturation)": vec.random_full_range(ir, max(1000, n - n // 2), seed + 2),
+    }
+    if closed_loop is not None and len(closed_loop):
+        fams["closed-loop trace"] = np.asarray(closed_loop, dtype=np.int64)
+    return fams
+
+
+def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_000, verilog: bool = True,
+                  closed_loop: np.ndarray | None = None, workdir=None, seed: int = 0, progress=None) -> VerifyReport:
+    from resetfx.core.budget import MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, check_verify
+    from resetfx.verification.c_target import verify_c
+    # the lengths size every vector and trace below: checked (and refused with one line) first
+    n_states = len(ir.state_registers)
+    n_c = check_verify("experiments.verify_samples_c", n_c, MAX_VERIFY_SAMPLES_C, n_states)
+    if verilog:
+        n_verilog = check_verify("experiments.verify_samples_verilog", n_verilog, MAX_VERIFY_SAMPLES_VERILOG, n_states)
+    rep = VerifyReport(ir.digest(), ir.latency_cycles)
+    c_vecs = np.concatenate(list(vector_families(ir, n_c, seed, closed_loop).values()))
+    r = verify_c(ir, c_vecs, workdir=workdir)
+    rep.results.append(TargetResult("C (gcc -O2)", "edge + random + closed loop", r.ok, r.n_samples, r.n_resets,
+                                    r.n_dac_saturations, "" if r.ok else r.describe()))
+    if progress:
+        progress.step("C verified")
+    rs = verify_c(ir, np.concatenate([vec.edge_cases(ir, seed), vec.random_small(ir, 50_000, seed + 5)]),
+                  workdir=workdir, sanitize=True)
+    rep.results.append(TargetResult("C (UBSan+ASan)", "edge + random small", rs.ok, rs.n_samples, rs.n_resets,
+                                    rs.n_dac_saturations, "" if rs.ok else rs.describe()))
+    if progress:
+        progress.step("C sanitizers")
+    if verilog:
+        from resetfx.verification.hdl_target import verify_verilog
+        v_vecs = np.concatenate(list(vector_families(ir, n_verilog, seed + 10,
+                                                     None if closed_loop is None else closed_loop[: n_verilog // 2]).values()))
+        rv = verify_verilog(ir, v_vecs, workdir=workdir)
+        lat = getattr(rv, "latency_cycles_measured", None)
+        ok = rv.ok and (lat is None or lat == ir.latency_cycles)
+        rep.results.append(TargetResult("Verilog (Verilator)", "edge + random + closed loop", ok, rv.n_samples, rv.n_resets,
+                                        rv.n_dac_saturations, "" if rv.ok else rv.describe(), lat))
+        if progress:
+            progress.step("Verilog verified")
+    return rep
