@@ -1,8 +1,12 @@
 """resetfx: reset controllers to verified fixed-point firmware.
 
-Pipeline (one way): spec -> :mod:`model` (continuous blocks) -> :mod:`discretise` (discrete blocks)
--> :mod:`quantise` (range analysis, word lengths) -> :mod:`ir` (the quantised IR, single source of
-truth) -> {:mod:`emulate`, :mod:`codegen` (C, Verilog), reports}.  Integer arithmetic is defined in
-:mod:`fixedpoint` only.
+The pipeline, one way (docs/architecture.md): spec (:mod:`resetfx.flow`) -> continuous blocks and plant
+(:mod:`resetfx.model`) -> discrete blocks (:mod:`resetfx.model.discretise`) -> range analysis and the
+quantised IR, the single source of truth (:mod:`resetfx.fixedpoint`) -> {emulator
+(:mod:`resetfx.emulation`), C and Verilog (:mod:`resetfx.codegen`), proofs with real tools
+(:mod:`resetfx.verification`), studies (:mod:`resetfx.experiments`), reports (:mod:`resetfx.reports`)}.
+The integer arithmetic is defined once, in :mod:`resetfx.fixedpoint.arithmetic`.
 """
-__version__ = "0.1.0"
+from resetfx.core.version import VERSION as __version__
+
+__all__ = ["__version__"]

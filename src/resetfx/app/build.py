@@ -14,7 +14,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from resetfx import __version__
+from resetfx.core.version import VERSION as __version__
 from resetfx.core.templates import render
 from resetfx.reports.outputs import OutputDir
 from resetfx.core.progress import Progress
@@ -85,7 +85,7 @@ def manifest_files(root: Path) -> list[str]:
 
 def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool | None = None,
           n_c: int | None = None, n_verilog: int | None = None, design=None) -> BuildResult:
-    from resetfx.flow.generate import write_generated
+    from resetfx.flow.generate import generated_files
     from resetfx.flow.pipeline import design_from_spec
     from resetfx.reports.analysis_report import analyse
     from resetfx.reports.compare_report import run_compare
@@ -131,7 +131,7 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
 
     # 3. code
     code_dir = out.sub("code")
-    files = write_generated(ir, code_dir, spec.name, verilog=True, synth=False)
+    files = code_dir.write_files(generated_files(ir, spec.name, verilog=True, synth=False))
     s = Section(SECTION_TITLES[2], [f"IR digest {ir.digest()}. Files: " + ", ".join(f"code/{f}" for f in sorted(files)) + ".",
                                     "C: C99, integer only, state struct with init/reset/step. Verilog: Verilog-2001, "
                                     f"one IR step per clock cycle, DAC code valid {ir.latency_cycles} cycles after the strobe."])

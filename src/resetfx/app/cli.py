@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from resetfx.toolchain import run as toolrun  # light (stdlib only): its Terminated must exist before any import can be interrupted
-from resetfx.core.errors import EXIT_ENVIRONMENT, EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, EnvironmentProblem, ResetfxError, VerificationError
+from resetfx.core.errors import (EXIT_ENVIRONMENT, EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE,
+                                 EnvironmentProblem, ResetfxError, VerificationError)
 
 
 class _Parser(argparse.ArgumentParser):

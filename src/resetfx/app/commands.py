@@ -20,7 +20,7 @@ def _setup_generate(p):
 
 
 def cmd_generate(args) -> int:
-    from resetfx.flow.generate import write_generated
+    from resetfx.flow.generate import generated_files
     from resetfx.reports.outputs import OutputDir
     from resetfx.flow.pipeline import design_from_spec
     from resetfx.flow.spec import check_identifier, load_spec
@@ -33,7 +33,7 @@ def cmd_generate(args) -> int:
         from resetfx.flow.pipeline import check_name_free
         check_name_free(name, design.ir, "--name")
     out = OutputDir(args.out, args.force)
-    files = write_generated(design.ir, out, name, verilog=not args.no_verilog, synth=args.synth)
+    files = out.write_files(generated_files(design.ir, name, verilog=not args.no_verilog, synth=args.synth))
     _say(args, f"generated {', '.join(sorted(files))} for {spec.controller.sequence_name} "
                f"(policy {design.policy.label()}, latency {design.ir.latency_cycles} cycles, IR {design.ir.digest()})",
          f"wrote {len(out.written)} files to {out.path}/")
@@ -65,7 +65,8 @@ def _setup_verify(p):
 
 
 def _sample_options(p):
-    from resetfx.core.budget import MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, MIN_VERIFY_SAMPLES, count_arg
+    from resetfx.core.budget import (MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, MIN_VERIFY_SAMPLES,
+                                     count_arg)
     p.add_argument("--samples-c", type=count_arg, default=None,
                    help=f"C verification samples, {MIN_VERIFY_SAMPLES}..{MAX_VERIFY_SAMPLES_C} "
                         "(default: the spec's verify_samples_c)")
@@ -77,7 +78,8 @@ def _sample_options(p):
 def _sample_counts(args, spec) -> tuple[int, int]:
     """The verification lengths: the options when given (checked against the budgets before
     anything is built; 0 is refused, not read as "unset"), else the spec's."""
-    from resetfx.core.budget import MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, MIN_VERIFY_SAMPLES, check_count
+    from resetfx.core.budget import (MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, MIN_VERIFY_SAMPLES,
+                                     check_count)
     n_c = spec.experiments.verify_samples_c if args.samples_c is None else \
         check_count("--samples-c", args.samples_c, MAX_VERIFY_SAMPLES_C, MIN_VERIFY_SAMPLES)
     n_v = spec.experiments.verify_samples_verilog if args.samples_verilog is None else \

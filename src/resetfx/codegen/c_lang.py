@@ -46,16 +46,9 @@ from resetfx.fixedpoint import arithmetic as fixedpoint
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding
 from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
+from resetfx.core.identifiers import C_KEYWORDS
 from resetfx.core.templates import render
 
-#: C99 keywords plus the C11/C23 ones a C99 file might meet in a newer compiler.
-C_KEYWORDS = frozenset("""
-auto break case char const continue default do double else enum extern float for goto if inline
-int long register restrict return short signed sizeof static struct switch typedef union unsigned
-void volatile while _Bool _Complex _Imaginary _Alignas _Alignof _Atomic _Generic _Noreturn
-_Static_assert _Thread_local alignas alignof bool constexpr false nullptr static_assert
-thread_local true typeof typeof_unqual _BitInt _Decimal32 _Decimal64 _Decimal128
-""".split())
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _IDENT_ALLOWED = ("a C identifier [A-Za-z][A-Za-z0-9_]* that is not a C keyword and does not start "

@@ -32,43 +32,15 @@ from __future__ import annotations
 
 import re
 
-from resetfx import __version__
+from resetfx.core.version import VERSION as __version__
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.arithmetic import Overflow, Rounding, bits_for_int_range
 from resetfx.fixedpoint.ir import ControllerIR, Node, Register, ResetTest
+from resetfx.core.identifiers import VERILOG_INTERNAL_NET, VERILOG_KEYWORDS, VERILOG_PORT_NAMES
 from resetfx.core.templates import render
 
-#: Verilog-2005 (IEEE 1364) and SystemVerilog-2017 (IEEE 1800) reserved words: a module or net
-#: named like one of these breaks some tool in the flow (Verilator parses SystemVerilog keywords).
-VERILOG_KEYWORDS = frozenset("""
-accept_on alias always always_comb always_ff always_latch and assert assign assume automatic before
-begin bind bins binsof bit break buf bufif0 bufif1 byte case casex casez cell chandle checker class
-clocking cmos config const constraint context continue cover covergroup coverpoint cross deassign
-default defparam design disable dist do edge else end endcase endchecker endclass endclocking
-endconfig endfunction endgenerate endgroup endinterface endmodule endpackage endprimitive
-endprogram endproperty endspecify endsequence endtable endtask enum event eventually expect export
-extends extern final first_match for force foreach forever fork forkjoin function generate genvar
-global highz0 highz1 if iff ifnone ignore_bins illegal_bins implements implies import incdir
-include initial inout input inside instance int integer interconnect interface intersect join
-join_any join_none large let liblist library local localparam logic longint macromodule matches
-medium modport module nand negedge nettype new nexttime nmos nor noshowcancelled not notif0 notif1
-null or output package packed parameter pmos posedge primitive priority program property
-protected pull0 pull1 pulldown pullup pulsestyle_ondetect pulsestyle_onevent pure rand randc
-randcase randsequence rcmos real realtime ref reg reject_on release repeat restrict return rnmos
-rpmos rtran rtranif0 rtranif1 s_always s_eventually s_nexttime s_until s_until_with scalared
-sequence shortint shortreal showcancelled signed small soft solve specify specparam static string
-strong strong0 strong1 struct super supply0 supply1 sync_accept_on sync_reject_on table tagged task
-this throughout time timeprecision timeunit tran tranif0 tranif1 tri tri0 tri1 triand trior trireg
-type typedef union unique unique0 unsigned until until_with untyped use uwire var vectored virtual
-void wait wait_order wand weak weak0 weak1 while wildcard wire with within wor xnor xor
-""".split())
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-#: Names the generated module uses for itself: ports and control nets.  Internal datapath nets are
-#: ``n<step>_<op>_...``; a register may not look like one of those either.
-RESERVED_NAMES = frozenset({"clk", "rst", "strobe", "error_counts", "dac_code", "valid", "start", "busy",
-                            "stage", "unused_bits"})
-_INTERNAL = re.compile(r"^n\d+_\d+_")
 #: Width of the error_counts port: the IR's raw input must be exactly this (int32 encoder counts).
 INPUT_PORT_BITS = 32
 
@@ -268,16 +240,16 @@ def _reset_context(ir: ControllerIR, op: ResetTest, si: int, oi: int) -> dict:
 def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
     """The complete render context of the controller module (plain data, deterministic)."""
     module = check_identifier(ir.name if module is None else module, "module" if module is not None else "ir.name")
-    if module in RESERVED_NAMES or _INTERNAL.match(module):
+    if module in VERILOG_PORT_NAMES or VERILOG_INTERNAL_NET.match(module):
         raise SpecError("module", f"{module!r} clashes with a net of the generated module", "another identifier")
     L = ir.latency_cycles
     if L < 1:
         raise FormatError("IR has no steps: a controller needs at least one clock cycle")
     for r in ir.registers:
         check_identifier(r.name, f"ir.registers[{r.name!r}].name")
-        if r.name in RESERVED_NAMES or _INTERNAL.match(r.name) or r.name == module:
+        if r.name in VERILOG_PORT_NAMES or VERILOG_INTERNAL_NET.match(r.name) or r.name == module:
             raise SpecError(f"ir.registers[{r.name!r}].name", "clashes with a port or net of the generated module",
-                            "a name other than " + ", ".join(sorted(RESERVED_NAMES)) + ", n<k>_<k>_*")
+                            "a name other than " + ", ".join(sorted(VERILOG_PORT_NAMES)) + ", n<k>_<k>_*")
     raw = ir.reg(ir.raw_input)
     if not (raw.fmt.signed and raw.fmt.word_bits == INPUT_PORT_BITS):
         raise FormatError(f"raw input {raw.name} must be a signed {INPUT_PORT_BITS}-bit integer (the error_counts port)")

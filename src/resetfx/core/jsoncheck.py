@@ -21,6 +21,7 @@ import re
 from typing import Any, Iterable
 
 from resetfx.core.errors import SpecError
+from resetfx.core.identifiers import check_identifier
 from resetfx.core.spec_values import show
 
 #: Characters allowed in free text that ends up in generated comments (see the module docstring).
@@ -136,7 +137,6 @@ def choice(x: Any, path: str, choices: Iterable[str]) -> str:
 
 
 def identifier(x: Any, path: str, max_chars: int = 48) -> str:
-    """A name that reaches generated code: the spec's own rule (:func:`resetfx.flow.spec.check_identifier`:
-    an identifier of C, Verilog and Python, no reserved word, no internal Verilog net)."""
-    from resetfx.flow.spec import check_identifier
+    """A name that reaches generated code: the one rule (:func:`resetfx.core.identifiers.check_identifier`:
+    an identifier of C, Verilog, VHDL and Python, no reserved word, no internal Verilog net)."""
     return check_identifier(x, path, max_chars=max_chars)

@@ -24,7 +24,7 @@ given (the trace records both the code it commanded, ``Trace.dac_command``, and 
 put out, ``Trace.dac``).  An encoder glitch changes the error it is given.  In every case the
 controller itself runs unchanged, so its DAC codes and states under a fault are a function of the
 error counts it saw: the generated C fed the same counts reproduces them bit for bit (see
-``tests/test_faults.py``).  What the controller *does* in each case is measured in
+``tests/emulation/test_faults.py``).  What the controller *does* in each case is measured in
 ``docs/faults.md``.
 
 A user-supplied reference (``Scenario.reference_m``) with NaN or infinite values is a fault of the

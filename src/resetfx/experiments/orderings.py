@@ -9,7 +9,7 @@ the open loop, eq. ``DFHOSIDFol``:
 
 (L_1, the DF, is the same for every ordering, so J ranks the orderings by their harmonics alone).
 The paper's conclusion - lead before, lag after the reset element - is the smallest J for its
-PI+CgLp; ``tests/test_optimise.py`` checks that it comes out.
+PI+CgLp; ``tests/experiments/test_optimise.py`` checks that it comes out.
 """
 from __future__ import annotations
 

@@ -24,7 +24,7 @@ Registers keep their values between samples (states, previous sign, reset flag).
 the datapath is ``len(steps)`` clock cycles: tick 0 latches the input, the DAC code is ready at
 tick ``latency_cycles``.
 
-The IR serialises to JSON and back losslessly (:func:`to_json`, :func:`from_json`) and has a
+The IR serialises to JSON and back losslessly (:func:`to_json`, :func:`resetfx.fixedpoint.ir_load.from_json`) and has a
 canonical text form for reviews and golden tests (:func:`to_text`); its hash identifies generated
 code in manifests.
 """
@@ -243,24 +243,9 @@ def to_dict(ir: ControllerIR) -> dict:
     }
 
 
-def from_dict(d: dict) -> ControllerIR:
-    """The IR of JSON data ``d`` (as :func:`to_dict` writes it), fully validated as untrusted input:
-    see :mod:`resetfx.fixedpoint.ir_load`.  Refusals are :class:`~resetfx.core.errors.SpecError` naming the JSON
-    path (``ir.registers[3].name``), never ``KeyError`` or ``TypeError``."""
-    from resetfx.fixedpoint.ir_load import ir_from_dict
-    return ir_from_dict(d)
-
-
 def to_json(ir: ControllerIR) -> str:
+    """The IR as canonical JSON text (sorted keys); read back with :func:`resetfx.fixedpoint.ir_load.from_json`."""
     return json.dumps(to_dict(ir), indent=1, sort_keys=True)
-
-
-def from_json(text: str) -> ControllerIR:
-    try:
-        d = json.loads(text)
-    except (ValueError, RecursionError) as exc:  # RecursionError: absurdly deep nesting
-        raise SpecError("ir", f"not JSON: {type(exc).__name__}: {exc}", "an IR JSON written by resetfx") from None
-    return from_dict(d)
 
 
 # ---------------------------------------------------------------------------------------------

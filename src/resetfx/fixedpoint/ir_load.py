@@ -8,7 +8,7 @@ back-end sees it:
   nothing raises ``KeyError``/``TypeError``/``AttributeError``: each refusal is a
   :class:`~resetfx.core.errors.SpecError` naming the JSON path (``ir.registers[3].name``);
 * the IR, block and register names follow the spec's identifier rule
-  (:func:`resetfx.flow.spec.check_identifier`), register names are unique, every register a step or a
+  (:func:`resetfx.core.identifiers.check_identifier`), register names are unique, every register a step or a
   block refers to exists;
 * free text (step and op labels, meta keys and values, block roles) is restricted to
   :data:`resetfx.core.jsoncheck.SAFE_TEXT` and at most :data:`~resetfx.core.jsoncheck.MAX_TEXT_CHARS`
@@ -25,9 +25,12 @@ bound) then run as for every IR.
 """
 from __future__ import annotations
 
+import json
+
 from resetfx.core import jsoncheck as jc
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.arithmetic import MAX_ACC_BITS, Overflow, QFormat, Rounding
+from resetfx.fixedpoint.ir import IR_VERSION, BlockInfo, ControllerIR, Node, Register, ResetTest, Step, Term
 
 #: Upper bounds on the sizes an IR file may ask for (the paper's designs use about 20 registers,
 #: 10 steps, 4 terms per node; the fuzz designs at most about 40 registers).
@@ -65,7 +68,6 @@ def _register_ref(x, path: str, names: set[str], optional: bool = False) -> str:
 
 
 def _registers(x, path: str):
-    from resetfx.fixedpoint.ir import Register
     regs, seen = [], set()
     for i, r in enumerate(jc.array(x, path, LIMITS["registers"], 2)):
         p = f"{path}[{i}]"
@@ -86,7 +88,6 @@ def _registers(x, path: str):
 
 
 def _node(d: dict, p: str, regs: dict):
-    from resetfx.fixedpoint.ir import Node, Term
     d = jc.obj(d, p, _NODE_KEYS)
     names = set(regs)
     terms = []
@@ -112,7 +113,6 @@ def _node(d: dict, p: str, regs: dict):
 
 
 def _reset_test(d: dict, p: str, regs: dict):
-    from resetfx.fixedpoint.ir import ResetTest
     d = jc.obj(d, p, _RESET_KEYS)
     names = set(regs)
     return ResetTest(_register_ref(d["flag"], f"{p}.flag", names), _register_ref(d["trigger"], f"{p}.trigger", names),
@@ -122,7 +122,6 @@ def _reset_test(d: dict, p: str, regs: dict):
 
 
 def _steps(x, path: str, regs: dict):
-    from resetfx.fixedpoint.ir import Step
     steps, n_ops = [], 0
     for si, s in enumerate(jc.array(x, path, LIMITS["steps"], 1)):
         p = f"{path}[{si}]"
@@ -141,7 +140,6 @@ def _steps(x, path: str, regs: dict):
 
 
 def _blocks(x, path: str, regs: dict):
-    from resetfx.fixedpoint.ir import BlockInfo
     names, out = set(regs), []
     for bi, b in enumerate(jc.array(x, path, LIMITS["blocks"])):
         p = f"{path}[{bi}]"
@@ -176,7 +174,6 @@ def ir_from_dict(x, path: str = "ir"):
     """A validated :class:`~resetfx.fixedpoint.ir.ControllerIR` from the JSON value ``x`` (see the module
     docstring); :class:`SpecError` naming the JSON path (rooted at ``path``) otherwise."""
     from resetfx.model.discretise import METHODS
-    from resetfx.fixedpoint.ir import IR_VERSION, ControllerIR
     d = jc.obj(x, path, _IR_KEYS)
     if isinstance(d["version"], bool) or d["version"] != IR_VERSION:
         raise SpecError(f"{path}.version", f"IR version {jc._show(d['version'])} not supported", str(IR_VERSION))
@@ -198,3 +195,19 @@ def ir_from_dict(x, path: str = "ir"):
                             raw_input=raw.name, output=output, meta=meta, version=IR_VERSION)
     except FormatError as exc:  # ir.validate: the structural rules; the message names the node
         raise SpecError(path, str(exc), "an IR the resetfx builder could have made") from None
+
+
+def from_dict(d: dict) -> ControllerIR:
+    """The IR of JSON data ``d`` (as :func:`resetfx.fixedpoint.ir.to_dict` writes it), fully validated as untrusted input:
+    see :mod:`resetfx.fixedpoint.ir_load`.  Refusals are :class:`~resetfx.core.errors.SpecError` naming the JSON
+    path (``ir.registers[3].name``), never ``KeyError`` or ``TypeError``."""
+    return ir_from_dict(d)
+
+
+def from_json(text: str) -> ControllerIR:
+    """The IR of JSON text (as :func:`resetfx.fixedpoint.ir.to_json` writes it), validated like :func:`from_dict`."""
+    try:
+        d = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # RecursionError: absurdly deep nesting
+        raise SpecError("ir", f"not JSON: {type(exc).__name__}: {exc}", "an IR JSON written by resetfx") from None
+    return from_dict(d)

@@ -37,7 +37,9 @@ from dataclasses import dataclass, field, replace
 from resetfx.model import exact
 from resetfx.model.discretise import DiscreteController, DiscreteSS
 from resetfx.core.errors import FormatError, SpecError
-from resetfx.fixedpoint.arithmetic import ACC_MAGNITUDE_LIMIT_BITS, MAX_WORD_BITS, Overflow, QFormat, Rounding, bits_for_int_range, coefficient_format, int_bits_for, quantise_value
+from resetfx.fixedpoint.arithmetic import (ACC_MAGNITUDE_LIMIT_BITS, MAX_WORD_BITS, Overflow, QFormat,
+                                           Rounding, bits_for_int_range, coefficient_format, int_bits_for,
+                                           quantise_value)
 from resetfx.fixedpoint.ir import BlockInfo, ControllerIR, Node, Register, ResetTest, Step, Term
 
 

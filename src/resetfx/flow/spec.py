@@ -9,9 +9,7 @@ Everything downstream receives frozen dataclasses, never the raw dict.
 """
 from __future__ import annotations
 
-import keyword
 import math
-import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -19,41 +17,17 @@ from typing import Any
 from resetfx.model import blocks as model
 from resetfx.core import budget as _budget
 from resetfx.core.errors import SpecError, SpecTypeError
+from resetfx.core.identifiers import check_identifier
 from resetfx.fixedpoint.arithmetic import parse_overflow, parse_rounding
 from resetfx.fixedpoint.quantise import POLICIES, WordLengthPolicy
-from resetfx.core.spec_values import boolean as _bool, freq as _freq, key_path, matrix, num as _num, num_list as _num_list, read_toml, string as _str, table_of as _table, unknown_keys as _unknown_keys, vector
+from resetfx.core.spec_values import (boolean as _bool, freq as _freq, key_path, matrix, num as _num, num_list
+                                      as _num_list, read_toml, string as _str, table_of as _table,
+                                      unknown_keys as _unknown_keys, vector)
 
 # ---------------------------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------------------------
 
-_IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*\Z")
-#: VHDL words (a VHDL back-end may follow; VHDL is case-insensitive).  The C and Verilog reserved
-#: words and the generated module's own port and net names come from the back-ends themselves.
-VHDL_RESERVED = frozenset("entity architecture process signal variable begin end is port map library use".split())
-
-
-def _reserved() -> frozenset:
-    from resetfx.codegen.c_lang import C_KEYWORDS
-    from resetfx.codegen.verilog_lang import RESERVED_NAMES, VERILOG_KEYWORDS
-    return frozenset(w.lower() for w in C_KEYWORDS | VERILOG_KEYWORDS | RESERVED_NAMES | VHDL_RESERVED)
-
-
-def check_identifier(value: Any, field_name: str, max_chars: int = 48) -> str:
-    """A name that reaches generated C/Verilog: an identifier of both languages, not reserved.
-    ``max_chars``: 48 for names a user writes; IR register names add a suffix (``_flag``)."""
-    if not isinstance(value, str) or len(value) > max_chars or not _IDENT.match(value):
-        shown = repr(value) if not isinstance(value, str) or len(value) <= 60 else repr(value[:57]) + "..."
-        raise SpecError(field_name, f"{shown} is not a valid identifier",
-                        f"a letter followed by letters, digits or _ (at most {max_chars} characters)")
-    if value.lower() in _reserved() or keyword.iskeyword(value) or value.startswith("__"):
-        raise SpecError(field_name, f"{value!r} is a reserved word in C, Verilog or VHDL", "another name")
-    from resetfx.codegen.verilog_lang import _INTERNAL
-    # register names are <name>_<suffix>: they must not look like the Verilog datapath's own nets
-    if _INTERNAL.match(value + "_"):
-        raise SpecError(field_name, f"{value!r} looks like an internal net of the generated Verilog (n<k>_<k>_...)",
-                        "another name")
-    return value
 
 
 # ---------------------------------------------------------------------------------------------

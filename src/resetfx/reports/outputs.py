@@ -355,6 +355,12 @@ class OutputDir:
     def write_bytes(self, name: str, data: bytes) -> Path:
         return self._write(name, data)
 
+    def write_files(self, files: dict[str, str]) -> dict[str, str]:
+        """Write every ``name -> text`` of ``files`` (atomically, each one); returns ``files``."""
+        for name, text in files.items():
+            self.write_text(name, text)
+        return files
+
     def savefig(self, fig, name: str, dpi: int = 110) -> Path:
         import io
         buf = io.BytesIO()

@@ -44,6 +44,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from resetfx.fixedpoint import ir_load
 from resetfx.core import budget
 from resetfx.emulation import emulate
 from resetfx.model import blocks as model
@@ -591,7 +592,7 @@ def _check_one(ir: ControllerIR, e: np.ndarray, res: FuzzResult, targets, wd: Pa
     res.overflow_events = {k: v for k, v in trace.overflow_events.items() if v}
     res.n_resets = int(trace.resets.sum())
     try:  # the reproducer stores the IR as JSON: the round trip must be lossless
-        if irmod.from_json(irmod.to_json(ir)) != ir:
+        if ir_load.from_json(irmod.to_json(ir)) != ir:
             res.status = "mismatch"
             res.failures["ir_json"] = "the IR changes in a JSON round trip (ir.to_json / ir.from_json)"
     except Exception as exc:

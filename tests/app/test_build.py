@@ -11,7 +11,7 @@ import pytest
 
 from resetfx.app.build import SECTION_TITLES
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
 ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
 

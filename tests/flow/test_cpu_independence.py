@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src"
 
 _EMIT = r"""
@@ -91,7 +91,7 @@ def test_generated_files_identical_under_every_blas_kernel(results):
 
 def test_every_kernel_reproduces_the_committed_folder(results):
     """Each configuration renders exactly what generated/ holds (manifests hold Yosys figures that
-    this flow does not run, so they are compared by tests/test_generated.py instead)."""
+    this flow does not run, so they are compared by tests/flow/test_generated.py instead)."""
     for key, digest in results["unset"]["files"].items():
         if key.endswith("manifest.json"):
             continue

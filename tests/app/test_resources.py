@@ -28,7 +28,7 @@ from resetfx.verification import fuzz
 from resetfx.emulation import loop
 from resetfx.core.errors import SpecError
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 #: numba/LLVM reserve 1-2 GB of address space at start; a default generate runs under 1.5 GB.
 AS_LIMIT = 3 << 30
 #: "refused within N seconds": a refusal happens while the spec loads, long before this.

@@ -35,7 +35,7 @@ from resetfx.emulation.faults import ActuatorSaturation, EncoderGlitch, Faults, 
 from resetfx.fixedpoint.arithmetic import Overflow, Rounding
 from resetfx.emulation.loop import Job, Scenario
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ from resetfx.analysis import hosidf as analysis
 from resetfx.app import cli
 from resetfx.flow.spec import parse_spec
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src"
 BIG = "9" * 400          # an integer no float can hold
 CUSTOM = '[controller]\ntype = "custom"\n'

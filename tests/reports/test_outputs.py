@@ -27,7 +27,7 @@ from resetfx.app.build import manifest_files
 from resetfx.core.errors import OutputDirError, ToolMissingError
 from resetfx.reports.outputs import MARKER, OutputBusyError, OutputDir
 
-SRC = str(Path(__file__).resolve().parents[1] / "src")
+SRC = str(Path(__file__).resolve().parents[2] / "src")
 
 
 def _env():

@@ -1,7 +1,7 @@
 """Determinism: the same inputs and seed give the same bits and the same generated files, across
 runs, across hash seeds and across one-core and two-core execution (NUMBA_NUM_THREADS=1 vs 2).
 
-The fingerprint (``python tests/test_determinism.py --emit``) covers: random fuzz designs and their
+The fingerprint (``python tests/flow/test_determinism.py --emit``) covers: random fuzz designs and their
 input vectors, the quantised IR (JSON hash), the rendered C and Verilog (bytes), the emulator's
 DAC codes, states and overflow counts (numba kernel), the closed-loop batch simulation (numba
 ``prange`` over jobs: its summary statistics and traces), and the CLI's output files.
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src"
 if str(SRC) not in sys.path:
     sys.path.insert(0, str(SRC))
@@ -143,7 +143,7 @@ def test_repeated_builds_give_identical_ir_and_code():
         assert irmod.to_json(a) == irmod.to_json(b)
         assert c_lang.render_c(a) == c_lang.render_c(b)
         # and after a JSON round trip
-        assert c_lang.render_c(irmod.from_json(irmod.to_json(a))) == c_lang.render_c(a)
+        assert c_lang.render_c(ir_load.from_json(irmod.to_json(a))) == c_lang.render_c(a)
 
 
 @pytest.mark.tools

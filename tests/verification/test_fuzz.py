@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, assume, given, note, settings, strategies as st
 
+from resetfx.fixedpoint import ir_load
 from resetfx.emulation import emulate
 from resetfx.verification import fuzz, vectors
 from resetfx.model import blocks as model
@@ -338,7 +339,7 @@ def test_one_lsb_fault_in_c_is_caught_stored_and_replayable(monkeypatch, tmp_pat
     assert rep["status"] == "mismatch" and "c" in rep["failures"]
     assert "MISMATCH" in rep["failures"]["c"]
     assert len(rep["input"]) == 5000
-    ir = irmod.from_dict(rep["ir"])
+    ir = ir_load.from_dict(rep["ir"])
     assert ir.digest() == rep["ir_digest"]
     assert fuzz.FuzzDesign.from_dict(rep["design"]) == fuzz.random_design(np.random.default_rng([5, rep["index"]]),
                                                                            name=f"fz{rep['index']}")

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from resetfx.fixedpoint import ir_load
 from resetfx.flow import compare
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import ir as irmod, quantise
@@ -30,7 +31,7 @@ def dc_for(seq, shaping=False):
 @pytest.mark.parametrize("policy", ["default", "compact", "wide"])
 def test_json_round_trip_is_lossless(seq, shaping, policy):
     ir = build_ir(dc_for(seq, shaping), POLICIES[policy])
-    back = irmod.from_json(irmod.to_json(ir))
+    back = ir_load.from_json(irmod.to_json(ir))
     assert back == ir
     assert irmod.to_json(back) == irmod.to_json(ir)
     assert back.digest() == ir.digest()
@@ -39,9 +40,9 @@ def test_json_round_trip_is_lossless(seq, shaping, policy):
 def test_golden_text_form_of_default_design():
     text = irmod.to_text(build_ir(dc_for(1), POLICIES["default"]))
     golden = GOLDEN / "ir_seq1_default.txt"
-    if not golden.exists():  # first run writes it; committed thereafter
-        golden.write_text(text)
-    assert text == golden.read_text(), "IR text form changed; if intended, delete tests/golden/ir_seq1_default.txt"
+    # committed; a missing file is a failure, not a fresh golden (a test that writes its own truth cannot fail)
+    assert golden.is_file(), f"{golden} is missing"
+    assert text == golden.read_text(), "IR text form changed; if intended, regenerate tests/fixedpoint/golden/ir_seq1_default.txt"
 
 
 MODES = [(r, o) for r in Rounding for o in Overflow]

@@ -23,6 +23,7 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
+from resetfx.fixedpoint import ir_load
 from resetfx.model import discretise, blocks as model
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import quantise
@@ -119,9 +120,9 @@ def test_render_is_deterministic():
     a, b = c_lang.render_c(ir), c_lang.render_c(ir)
     assert a == b
     # the same IR after a JSON round trip renders to the same bytes
-    assert c_lang.render_c(irmod.from_json(irmod.to_json(ir))) == a
+    assert c_lang.render_c(ir_load.from_json(irmod.to_json(ir))) == a
     # ... and so does a fresh interpreter with another hash seed (no set/dict-order dependence)
-    code = ("import sys, hashlib; from resetfx.fixedpoint import ir; from resetfx.codegen import c_lang; "
+    code = ("import sys, hashlib; from resetfx.fixedpoint import ir_load as ir; from resetfx.codegen import c_lang; "
             "f = c_lang.render_c(ir.from_json(sys.stdin.read())); "
             "print(hashlib.sha256(repr(sorted(f.items())).encode()).hexdigest())")
     env = dict(os.environ, PYTHONHASHSEED="12345", PYTHONPATH=os.pathsep.join(sys.path))

@@ -5,9 +5,10 @@ they are compared separately: present, and consistent with the Verilog they desc
 import json
 from pathlib import Path
 
+from resetfx.fixedpoint import ir_load
 from resetfx.flow.generate import paper_set_files
 
-ROOT = Path(__file__).resolve().parents[1] / "generated"
+ROOT = Path(__file__).resolve().parents[2] / "generated"
 
 
 def test_generated_folder_is_up_to_date():
@@ -36,5 +37,5 @@ def test_generated_folder_is_up_to_date():
 def test_rendering_is_deterministic():
     from resetfx.fixedpoint import ir as irmod
     from resetfx.flow.generate import render_all
-    ir = irmod.from_json((ROOT / "picglp_seq1_shaping" / "ir.json").read_text())
-    assert render_all(ir, "picglp_seq1_shaping") == render_all(irmod.from_json(irmod.to_json(ir)), "picglp_seq1_shaping")
+    ir = ir_load.from_json((ROOT / "picglp_seq1_shaping" / "ir.json").read_text())
+    assert render_all(ir, "picglp_seq1_shaping") == render_all(ir_load.from_json(irmod.to_json(ir)), "picglp_seq1_shaping")

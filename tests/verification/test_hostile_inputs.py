@@ -30,6 +30,7 @@ import numpy as np
 import pytest
 
 import resetfx
+from resetfx.fixedpoint import ir_load
 from resetfx.app import cli
 from resetfx.verification import fuzz, fuzz_load
 from resetfx.fixedpoint import ir as irmod
@@ -39,7 +40,7 @@ from resetfx.core.errors import SpecError
 
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
-SRC = str(Path(resetfx.__file__).resolve().parents[1])
+SRC = str(Path(resetfx.__file__).resolve().parents[2])
 
 N_SAMPLES = 500
 
@@ -288,12 +289,12 @@ def test_ir_from_dict_never_raises_python_errors(base):
             bad = copy.deepcopy(ir)
             del bad[key][i][k]
             with pytest.raises(SpecError, match=re.escape(f"ir.{key}[{i}].{k}")):
-                irmod.from_dict(bad)
+                ir_load.from_dict(bad)
             for wrong in (None, [], {}, 1.5, "x" * 300):
                 bad = copy.deepcopy(ir)
                 bad[key][i][k] = wrong
                 try:
-                    irmod.from_dict(bad)
+                    ir_load.from_dict(bad)
                 except SpecError as exc:
                     assert f"ir.{key}[{i}]" in str(exc)
                     n += 1

@@ -6,7 +6,7 @@ from pathlib import Path
 from resetfx.model import blocks as model
 from resetfx.experiments.orderings import distinct_orderings, rank_orderings
 
-SRC = str(Path(__file__).resolve().parents[1] / "src")
+SRC = str(Path(__file__).resolve().parents[2] / "src")
 
 
 def test_four_distinct_orderings_are_the_papers_table_t1():

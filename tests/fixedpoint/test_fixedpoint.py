@@ -8,7 +8,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from resetfx.core.errors import FormatError
-from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding, accumulator_bits, coefficient_format, fit, product_format, quantise_fxpmath, quantise_value, requantise, shift_round, sum_format
+from resetfx.fixedpoint.arithmetic import (Overflow, QFormat, Rounding, accumulator_bits, coefficient_format,
+                                           fit, product_format, quantise_fxpmath, quantise_value, requantise,
+                                           shift_round, sum_format)
 
 
 def ref_round(x: Fraction, mode: Rounding) -> int:

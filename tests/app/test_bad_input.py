@@ -19,7 +19,7 @@ import pytest
 from resetfx.app import cli
 from resetfx.core.errors import FormatError, SpecError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src"
 
 CUSTOM = '[controller]\ntype = "custom"\n'

@@ -10,7 +10,7 @@
 * a linear PI + lead design: measured pseudo-sensitivity against 1/|1 + L(e^{jwT})| of the exact
   discrete loop (controller x sampled plant with the sub-sample DAC update) within 1 %;
 * batched and parallel runs against single runs: bit-identical (both kernels: generic and
-  specialised per IR, see also tests/test_fast_kernel.py);
+  specialised per IR, see also tests/emulation/test_fast_kernel.py);
 * configuration validation raises SpecError naming the field.
 """
 from __future__ import annotations

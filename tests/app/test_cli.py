@@ -9,7 +9,7 @@ import pytest
 from resetfx.app import cli
 from resetfx.flow.spec import default_spec, load_spec
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def run(*args):
