@@ -28,10 +28,10 @@ SRC = ROOT / "src"
 
 _EMIT = r"""
 import hashlib, json, sys
-from resetfx.generate import paper_set_files
-from resetfx.pipeline import design_from_spec
-from resetfx.spec import parse_spec
-from resetfx.generate import PAPER_SET
+from resetfx.flow.generate import paper_set_files
+from resetfx.flow.pipeline import design_from_spec
+from resetfx.flow.spec import parse_spec
+from resetfx.flow.generate import PAPER_SET
 out = {"files": {}, "digests": {}}
 for folder, files in paper_set_files().items():
     for name, text in files.items():
