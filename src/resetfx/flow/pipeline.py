@@ -18,6 +18,21 @@ from resetfx.flow.spec import Spec, counts_controller
 
 @dataclass(frozen=True)
 class Design:
+    """A spec carried through the pipeline to its quantised IR.
+
+    Attributes
+    ----------
+    spec : Spec
+        The validated spec.
+    dc : DiscreteController
+        The discrete (float64) controller in counts -> DAC codes.
+    policy : WordLengthPolicy
+        The word-length policy used (the cheapest meeting the error budget when ``policy = "auto"``).
+    ir : ControllerIR
+        The quantised IR, the single source of truth for every back-end.
+    sweep : tuple of SweepRow
+        The word-length search's rows (empty unless the policy was chosen automatically).
+    """
     spec: Spec
     dc: DiscreteController
     policy: WordLengthPolicy
@@ -26,10 +41,28 @@ class Design:
 
 
 def discrete_controller(spec: Spec) -> DiscreteController:
+    """The spec's controller scaled to counts -> DAC codes and discretised at the loop rate."""
     return discretise(counts_controller(spec), spec.loop.rate_hz, spec.method, spec.prewarp_hz)
 
 
 def design_from_spec(spec: Spec) -> Design:
+    """Run the pipeline: spec -> discrete controller -> word-length policy -> quantised IR.
+
+    Parameters
+    ----------
+    spec : Spec
+        A validated spec (:func:`resetfx.flow.spec.load_spec`).
+
+    Returns
+    -------
+    Design
+        The discrete controller, the policy and the IR.
+
+    Raises
+    ------
+    SpecError
+        No word length meets the error budget, or the design is not realisable (names the field).
+    """
     dc = discrete_controller(spec)
     sweep: tuple = ()
     if spec.fixed_point.auto:

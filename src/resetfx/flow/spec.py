@@ -89,6 +89,37 @@ class ExperimentConfig:
 
 @dataclass(frozen=True)
 class Spec:
+    """A validated design spec: everything the pipeline needs, as frozen data (made by :func:`parse_spec`).
+
+    Attributes
+    ----------
+    name : str
+        C prefix and Verilog module name (an identifier of every target).
+    controller : Controller
+        The continuous-time controller, in the plant's units (the parts in their sequence).
+    design : PiCgLpDesign or None
+        The paper's PI+CgLp parameters, or None for a ``custom`` controller.
+    sequence : tuple of str
+        The order of the parts (e.g. ``("lead", "reset", "lag")``).
+    shaping : bool
+        Whether the shaping filter C_s decides the reset instants.
+    plant : PlantConfig
+        The plant P(s) and its input/output units.
+    method : str
+        Discretisation method: ``"tustin"``, ``"zoh"`` or ``"matched"``.
+    prewarp_hz : float or None
+        Tustin prewarping frequency in Hz, or None.
+    loop : LoopConfig
+        Clock, loop rate, encoder and DAC of the FPGA loop.
+    fixed_point : FixedPointConfig
+        Word-length policy, error budget in DAC counts, rounding and overflow.
+    experiments : ExperimentConfig
+        Which closed-loop experiments ``resetfx build`` runs, and verification sample counts.
+    kp_auto : bool
+        Whether ``Kp`` was tuned for the DF crossover at ``wc_hz``.
+    source : str
+        Where the spec came from (a file name or the embedded default).
+    """
     name: str
     controller: model.Controller
     design: model.PiCgLpDesign | None
@@ -145,10 +176,34 @@ BLOCK_KINDS = {
 
 
 def default_spec() -> Spec:
+    """The embedded default: the paper's PI+CgLp in sequence 1 on the paper's stage.
+
+    Returns
+    -------
+    Spec
+        The same spec as an empty TOML file gives.
+    """
     return parse_spec({}, source="<embedded default: the paper's PI+CgLp, sequence 1>")
 
 
 def load_spec(path: str | Path | None) -> Spec:
+    """Read and validate a TOML spec file (at most 1 MiB).
+
+    Parameters
+    ----------
+    path : str, Path or None
+        The file, or None for the embedded default (:func:`default_spec`).
+
+    Returns
+    -------
+    Spec
+        The validated spec.
+
+    Raises
+    ------
+    SpecError
+        One line naming the field and the allowed values (exit status 2 in the CLI).
+    """
     if path is None:
         return default_spec()
     data, source = read_toml(path)
@@ -156,6 +211,25 @@ def load_spec(path: str | Path | None) -> Spec:
 
 
 def parse_spec(data: dict, source: str = "<dict>") -> Spec:
+    """Validate a spec given as a dict (the parsed TOML); unknown keys are errors.
+
+    Parameters
+    ----------
+    data : dict
+        The spec's tables and keys, as ``tomllib`` returns them (every key optional).
+    source : str
+        Where ``data`` came from, kept in :attr:`Spec.source` for reports.
+
+    Returns
+    -------
+    Spec
+        The validated spec.
+
+    Raises
+    ------
+    SpecError
+        One line naming the dotted field and the allowed values.
+    """
     _unknown_keys(data, TOP_KEYS, "")
     ct0 = data.get("controller", {}) if isinstance(data.get("controller", {}), dict) else {}
     default_name = "resetfx_ctrl"
