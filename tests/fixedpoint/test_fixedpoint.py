@@ -1,5 +1,6 @@
 """Fixed-point arithmetic against independent references: exhaustive on tiny formats (rational
-arithmetic), property-based against fxpmath for word lengths 8..48."""
+arithmetic), property-based against fxpmath for word lengths 8..48 (fxpmath is a test-only
+dependency: the ``test`` extra), and the accumulator sizing with its 64-bit rule."""
 from fractions import Fraction
 import math
 
@@ -8,9 +9,28 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from resetfx.core.errors import FormatError
-from resetfx.fixedpoint.arithmetic import (Overflow, QFormat, Rounding, accumulator_bits, coefficient_format,
-                                           fit, product_format, quantise_fxpmath, quantise_value, requantise,
-                                           shift_round, sum_format)
+from resetfx.fixedpoint.arithmetic import (Overflow, QFormat, Rounding, accumulator_bits, accumulator_bound,
+                                           coefficient_format, fit, quantise_value, requantise, shift_round)
+
+_FXP_ROUNDING = {Rounding.FLOOR: "floor", Rounding.TRUNC: "trunc", Rounding.HALF_UP: "nearest_posinf",
+                 Rounding.HALF_EVEN: "around"}
+
+
+def quantise_fxpmath(values, fmt: QFormat, rounding: Rounding = Rounding.HALF_UP,
+                     overflow: Overflow = Overflow.SATURATE) -> list[int]:
+    """The quantisation of :func:`quantise_value` done by fxpmath, the independent reference.
+
+    fxpmath requantises through float64: exact while |value * 2**frac| < 2**53.  The rounding map:
+    floor -> 'floor', trunc -> 'trunc', half_up -> 'nearest_posinf', half_even -> 'around'.
+    """
+    from fxpmath import Fxp
+
+    arr = np.atleast_1d(np.asarray(values, dtype=float))
+    x = Fxp(None, signed=fmt.signed, n_word=fmt.word_bits, n_frac=fmt.frac_bits,
+            rounding=_FXP_ROUNDING[rounding], overflow="saturate" if overflow is Overflow.SATURATE else "wrap")
+    x.set_val(arr)
+    raw = np.atleast_1d(x.val)
+    return [int(v) for v in raw]
 
 
 def ref_round(x: Fraction, mode: Rounding) -> int:
@@ -62,7 +82,7 @@ def test_fit_exhaustive(ovf, word, signed):
 def test_requantise_tiny_formats_all_values(mode, ovf):
     # product of two 4-bit formats requantised into every 4..6-bit format
     a, b = QFormat(4, 2), QFormat(4, 3)
-    p = product_format(a, b)
+    p = QFormat(a.word_bits + b.word_bits, a.frac_bits + b.frac_bits)   # the exact product's format
     for x in range(a.min_int, a.max_int + 1):
         for y in range(b.min_int, b.max_int + 1):
             acc = x * y
@@ -99,11 +119,16 @@ def test_format_notation_and_ranges():
     assert hash(QFormat(8, 3)) == hash(QFormat(8, 3))
 
 
-def test_format_algebra_and_64_bit_rule():
-    assert product_format(QFormat(24, 20), QFormat(32, 10)) == QFormat(56, 30)
-    assert sum_format([QFormat(16, 8), QFormat(20, 4)], 4) == QFormat(26, 8)  # int bits 16 + log2(4)
-    with pytest.raises(FormatError, match="64"):
-        product_format(QFormat(40, 0), QFormat(40, 0))
+def test_accumulator_sizing_and_64_bit_rule():
+    # the exact worst case over every register content: |c| * max|x| * 2**align, summed
+    assert accumulator_bound([(-3, QFormat(8, 0), 2), (5, QFormat(16, 4), 0)]) == 3 * 128 * 4 + 5 * 32768
+    assert accumulator_bound([]) == 0
+    # an unsigned source reaches 2**W - 1, not 2**(W-1)
+    assert QFormat(8, 0, signed=False).max_abs == 255 and QFormat(8, 0).max_abs == 128
+    assert accumulator_bound([(1, QFormat(8, 0, signed=False), 0)]) == 255
+    # a 24-bit coefficient times a 48-bit state fits when the coefficient is small
+    assert accumulator_bits(accumulator_bound([(3, QFormat(48, 40), 0)]), "node x") == 50
+    assert accumulator_bits(0, "node x") == 2 and accumulator_bits(1 << 62, "node x") == 64
     with pytest.raises(FormatError, match="64-bit"):
         accumulator_bits(1 << 63, "node x")
     with pytest.raises(FormatError):

@@ -36,7 +36,9 @@ How the generated code stays free of undefined and implementation-defined behavi
   ``[0, 2**W - 1]`` with ``W <= 63``, where the conversion is exact.
 
 The arithmetic itself is the one of :mod:`resetfx.fixedpoint.arithmetic`; nothing here decides a rounding or
-an overflow, it only spells what the IR says.
+an overflow, it only spells what the IR says.  What the schedule reads, writes and carries, each
+node's accumulator bound and the latency come from :func:`resetfx.fixedpoint.facts.facts`, shared
+with the other back-ends.
 """
 from __future__ import annotations
 
@@ -45,6 +47,7 @@ import re
 from resetfx.fixedpoint import arithmetic as fixedpoint
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding
+from resetfx.fixedpoint.facts import IRFacts, NodeFacts, facts
 from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
 from resetfx.core.identifiers import C_KEYWORDS
 from resetfx.core.templates import render
@@ -165,11 +168,6 @@ def _field_names(ir: ControllerIR) -> dict[str, str]:
 # Render context
 # ---------------------------------------------------------------------------------------------
 
-def _wrapped(ir: ControllerIR) -> frozenset:
-    """Registers some node writes with ``Overflow.WRAP``."""
-    return frozenset(op.dst for st in ir.steps for op in st.ops if isinstance(op, Node) and op.overflow is Overflow.WRAP)
-
-
 def _fit_context(fmt: QFormat, overflow: Overflow) -> dict:
     """How ``fit`` is spelled for a destination format."""
     if fmt.signed and fmt.word_bits == 64:
@@ -183,14 +181,12 @@ def _fit_context(fmt: QFormat, overflow: Overflow) -> dict:
             "mask": uint64_literal((1 << fmt.word_bits) - 1)}
 
 
-def _node_context(ir: ControllerIR, nd: Node, fields: dict[str, str]) -> dict:
+def _node_context(ir: ControllerIR, nd: Node, nf: NodeFacts, fields: dict[str, str]) -> dict:
     dst = ir.reg(nd.dst)
     where = f"node {nd.dst}" + (f" (if {nd.when})" if nd.when else "")
-    # Re-prove the int64 safety the emulator relies on, including the node's own left shift, which
-    # ir.validate does not cover: in C an overflow here would be undefined behaviour.
-    bound = sum(abs(t.coef) * (1 << (ir.reg(t.src).fmt.word_bits - 1)) << t.align for t in nd.terms)
-    if nd.shift < 0:
-        bound <<= -nd.shift
+    # In C an overflow here would be undefined behaviour, so the int64 safety ir.validate proves
+    # (the bound including the node's own left shift) is checked again where it is relied on.
+    bound = nf.shifted_bound
     if bound > (1 << fixedpoint.ACC_MAGNITUDE_LIMIT_BITS):
         raise FormatError(f"{where}: |acc| can reach 2^{bound.bit_length()}, over the 2^"
                           f"{fixedpoint.ACC_MAGNITUDE_LIMIT_BITS} that keeps the C arithmetic free of overflow")
@@ -263,27 +259,6 @@ def _reset_context(ir: ControllerIR, op: ResetTest, fields: dict[str, str]) -> d
     }
 
 
-def _carried_registers(ir: ControllerIR) -> set[str]:
-    """Registers whose value at the start of a sample can influence the sample: the persisting
-    ones, plus any register read (or held by a gated node) before it is written in the schedule."""
-    carried = {r.name for r in ir.state_registers}
-    written = {ir.raw_input}
-    for step in ir.steps:
-        reads, writes = set(), set()
-        for op in step.ops:
-            if isinstance(op, Node):
-                reads.update(t.src for t in op.terms)
-                if op.when:
-                    reads.update((op.when, op.dst))
-                writes.add(op.dst)
-            else:
-                reads.update((op.trigger, op.prev_sign, op.flag))
-                writes.update((op.flag, op.prev_sign))
-        carried.update(reads - written)
-        written |= writes
-    return carried
-
-
 def default_prefix(ir: ControllerIR) -> str:
     return ir.name
 
@@ -320,10 +295,9 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
     if out.fmt.min_int < -(1 << 31) or out.fmt.max_int > (1 << 31) - 1:
         raise FormatError(f"output register {out.name} ({out.fmt}) does not fit the int32_t result of _step")
 
-    persisting = {r.name for r in ir.state_registers}
-    carried = _carried_registers(ir)
+    fx: IRFacts = facts(ir)
+    persisting = set(fx.persisting)
     registers = []
-    wrapped = _wrapped(ir)
     for r in ir.registers:
         ctype, cbits = c_type_for(r.fmt, f"register {r.name}")
         if not (r.fmt.min_int <= r.init <= r.fmt.max_int):
@@ -337,18 +311,19 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
             "can_saturate": bool(r.can_saturate),
             # what the code does when the format is exceeded: the header must not say "saturates"
             # for a register its node wraps (an override with wrap = true)
-            "limit_note": "wraps (two's complement)" if r.name in wrapped else "saturates (anti-windup)",
+            "limit_note": "wraps (two's complement)" if r.name in fx.wrapping else "saturates (anti-windup)",
             "init": typed_literal(r.init, ctype),
             "persists": r.name in persisting,
-            "carried": r.name in carried,
+            # what _reset restores: a value that can matter at the start of a sample
+            "carried": r.name in fx.carried,
         })
 
     steps, nodes_used = [], []
     for si, step in enumerate(ir.steps):
         ops = []
-        for op in step.ops:
+        for oi, op in enumerate(step.ops):
             if isinstance(op, Node):
-                ops.append(_node_context(ir, op, fields))
+                ops.append(_node_context(ir, op, fx.node(si, oi), fields))
                 nodes_used.append(ops[-1])
             elif isinstance(op, ResetTest):
                 ops.append(_reset_context(ir, op, fields))
@@ -389,7 +364,7 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
         "fs_hz": f"{ir.fs_hz:g}",
         "method": comment_text(ir.method),
         "meta": [{"key": comment_text(k), "value": comment_text(v)} for k, v in ir.meta],
-        "latency": ir.latency_cycles,
+        "latency": fx.latency_cycles,
         "n_registers": len(registers),
         "registers": registers,
         "state_registers": state_regs,

@@ -6,15 +6,17 @@ the widths of every intermediate net (accumulator, rounded value), which roundin
 node needs, and which bits of which nets are intentionally unused.  The arithmetic itself is the
 one defined in :mod:`resetfx.fixedpoint.arithmetic`; this module only decides how wide the nets are so that
 Verilog's modular arithmetic gives exactly those integers.  Python never assembles Verilog text
-here beyond single literals and identifiers; the template holds the shape.
+here beyond single literals and identifiers; the template holds the shape.  Which registers each
+step reads and writes, each node's accumulator bound and formula, and the latency come from
+:func:`resetfx.fixedpoint.facts.facts`, shared with the other back-ends.
 
 Width rules (why the Verilog is exact)
 --------------------------------------
 * every term ``c * x << a`` and the accumulator of a node are computed at the accumulator width
-  ``A`` (``Node.acc_bits``; re-checked here from the register formats).  Verilog extends every
-  operand of a context-determined expression to ``A`` bits (sign extension, since all operands
-  are signed), and the true value of every partial sum is below ``2**(A-1)`` in magnitude, so
-  arithmetic modulo ``2**A`` is exact;
+  ``A`` (``Node.acc_bits``; re-checked here against the bound of :mod:`resetfx.fixedpoint.facts`).
+  Verilog extends every operand of a context-determined expression to ``A`` bits (sign extension,
+  since all operands are signed), and the true value of every partial sum is below ``2**(A-1)``
+  in magnitude, so arithmetic modulo ``2**A`` is exact;
 * ``shift_round`` for ``s > 0`` is ``q = acc >>> s`` (arithmetic shift of a signed net, still
   ``A`` bits, so ``acc`` is widened to at least ``s + 2`` bits) plus the rounding increment,
   formed from bits of ``acc`` exactly as the :mod:`resetfx.fixedpoint.arithmetic` table says; ``q + 1``
@@ -34,7 +36,8 @@ import re
 
 from resetfx.core.version import VERSION as __version__
 from resetfx.core.errors import FormatError, SpecError
-from resetfx.fixedpoint.arithmetic import Overflow, Rounding, bits_for_int_range
+from resetfx.fixedpoint.arithmetic import Overflow, Rounding
+from resetfx.fixedpoint.facts import IRFacts, NodeFacts, facts
 from resetfx.fixedpoint.ir import ControllerIR, Node, Register, ResetTest
 from resetfx.core.identifiers import VERILOG_INTERNAL_NET, VERILOG_KEYWORDS, VERILOG_PORT_NAMES
 from resetfx.core.templates import render
@@ -106,17 +109,11 @@ def literal(value: int, width: int, signed: bool) -> str:
     return signed_literal(value, width) if signed else unsigned_literal(value, width)
 
 
-def _max_abs(reg: Register) -> int:
-    """Largest |value| a register's format can hold (what the accumulator must be sized for)."""
-    f = reg.fmt
-    return max(abs(f.min_int), abs(f.max_int))
-
-
 # ---------------------------------------------------------------------------------------------
 # Context
 # ---------------------------------------------------------------------------------------------
 
-def _reg_context(ir: ControllerIR, r: Register, writers: dict[str, list[int]], readers: set[str]) -> dict:
+def _reg_context(r: Register, fx: IRFacts, readers: frozenset[str]) -> dict:
     f = r.fmt
     return {
         "name": r.name, "role": comment_text(r.role), "block": comment_text(r.block), "width": f.word_bits, "msb": f.word_bits - 1,
@@ -124,30 +121,22 @@ def _reg_context(ir: ControllerIR, r: Register, writers: dict[str, list[int]], r
         "min_int": f.min_int, "max_int": f.max_int, "bound": f"{r.bound:.6g}" if r.bound else "",
         "can_saturate": r.can_saturate, "init": r.init,
         # the header marks a register that can exceed its format by what its node does then
-        "limit_mark": " WRAP" if any(isinstance(op, Node) and op.dst == r.name and op.overflow is Overflow.WRAP
-                                     for st in ir.steps for op in st.ops) else " SAT", "init_lit": literal(r.init, f.word_bits, f.signed),
-        "written_in": writers.get(r.name, []), "read": r.name in readers,
-        "persistent": r in ir.state_registers,
+        "limit_mark": " WRAP" if r.name in fx.wrapping else " SAT", "init_lit": literal(r.init, f.word_bits, f.signed),
+        "written_in": list(fx.writers(r.name)), "read": r.name in readers,
+        "persistent": r.name in fx.persisting,
     }
 
 
-def _formula(node: Node) -> str:
-    """The node as in :func:`resetfx.fixedpoint.ir.to_text` (a comment in the generated code)."""
-    terms = " + ".join(f"{t.coef}*{t.src}" + (f"<<{t.align}" if t.align else "") for t in node.terms) or "0"
-    gate = f"if {node.when}: " if node.when else ""
-    return (f"{gate}{node.dst} = {node.rounding.value}/{node.overflow.value}(({terms}) >> {node.shift})"
-            f"   [acc {node.acc_bits}b]")
-
-
-def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tuple[dict, list[dict]]:
+def _node_context(ir: ControllerIR, node: Node, nf: NodeFacts, src_net) -> tuple[dict, list[dict]]:
     """Render data of one node and the list of its intentionally unused bit ranges."""
-    nid = f"n{si}_{oi}"
+    si = nf.step
+    nid = f"n{si}_{nf.op}"
     dst = ir.reg(node.dst)
     W, dsigned = dst.fmt.word_bits, dst.fmt.signed
     s = node.shift
-    # The accumulator must hold every partial sum for any register contents (the IR proves the
-    # same bound; recomputed here so that a wrong acc_bits cannot silently break the Verilog).
-    need = bits_for_int_range(max(1, sum((abs(t.coef) * _max_abs(ir.reg(t.src))) << t.align for t in node.terms)))
+    # The accumulator must hold every partial sum for any register contents: checked against the
+    # bound itself, so that a wrong acc_bits in an IR cannot silently break the Verilog.
+    need = nf.acc_bits
     if node.acc_bits < need:
         raise FormatError(f"IR node {node.dst} (step {si}): acc_bits {node.acc_bits} < {need} bits its terms need")
     A = node.acc_bits
@@ -163,7 +152,7 @@ def _node_context(ir: ControllerIR, node: Node, si: int, oi: int, src_net) -> tu
                       "coef": t.coef, "lit": signed_literal(t.coef, A), "align": t.align})
     ctx = {"id": nid, "kind": "node", "dst": node.dst, "dst_width": W, "dst_msb": W - 1, "dst_signed": dsigned,
            "dst_min": dst.fmt.min_int, "dst_max": dst.fmt.max_int, "label": comment_text(node.label),
-           "formula": comment_text(_formula(node)), "when": node.when, "acc_width": A, "acc_msb": A - 1,
+           "formula": comment_text(f"{nf.formula}   [acc {node.acc_bits}b]"), "when": node.when, "acc_width": A, "acc_msb": A - 1,
            "acc_zero": signed_literal(0, A), "terms": terms, "shift": s, "rounding": node.rounding.value,
            "overflow": node.overflow.value, "acc": f"{nid}_acc"}
     # -- shift_round ---------------------------------------------------------------------------
@@ -242,7 +231,8 @@ def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
     module = check_identifier(ir.name if module is None else module, "module" if module is not None else "ir.name")
     if module in VERILOG_PORT_NAMES or VERILOG_INTERNAL_NET.match(module):
         raise SpecError("module", f"{module!r} clashes with a net of the generated module", "another identifier")
-    L = ir.latency_cycles
+    fx = facts(ir)
+    L = fx.latency_cycles
     if L < 1:
         raise FormatError("IR has no steps: a controller needs at least one clock cycle")
     for r in ir.registers:
@@ -255,24 +245,10 @@ def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
         raise FormatError(f"raw input {raw.name} must be a signed {INPUT_PORT_BITS}-bit integer (the error_counts port)")
     out = ir.reg(ir.output)
 
-    writers: dict[str, list[int]] = {}
-    readers: set[str] = set()
-    raw_late = False     # raw input read after step 0: latch it at the strobe
-    for si, step in enumerate(ir.steps):
-        for op in step.ops:
-            if isinstance(op, Node):
-                writers.setdefault(op.dst, []).append(si)
-                reads = [t.src for t in op.terms] + ([op.when] if op.when else [])
-            else:
-                writers.setdefault(op.flag, []).append(si)
-                writers.setdefault(op.prev_sign, []).append(si)
-                reads = [op.trigger, op.prev_sign, op.flag] if op.zeno_guard else [op.trigger, op.prev_sign]
-            readers.update(reads)
-            if ir.raw_input in reads and si > 0:
-                raw_late = True
-    if ir.raw_input in writers:
+    if fx.writers(ir.raw_input):
         raise FormatError(f"IR writes its raw input register {ir.raw_input}; it is the error_counts port")
-    readers.add(ir.output)   # drives the dac_code port
+    # a gated node's held destination is no read here: the register is simply not written
+    readers = fx.read | {ir.output}   # the output drives the dac_code port
 
     steps, unused = [], []
     for si, step in enumerate(ir.steps):
@@ -282,14 +258,14 @@ def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
         ops = []
         for oi, op in enumerate(step.ops):
             if isinstance(op, Node):
-                c, u = _node_context(ir, op, si, oi, src_net)
+                c, u = _node_context(ir, op, fx.node(si, oi), src_net)
                 ops.append(c)
                 unused += u
             else:
                 ops.append(_reset_context(ir, op, si, oi))
         steps.append({"index": si, "label": comment_text(step.label), "ops": ops})
 
-    regs = [_reg_context(ir, r, writers, readers) for r in ir.registers if r.name != ir.raw_input]
+    regs = [_reg_context(r, fx, readers) for r in ir.registers if r.name != ir.raw_input]
     for r in regs:
         if not r["read"]:
             unused.append({"net": r["name"], "msb": r["msb"], "lsb": 0})
@@ -299,7 +275,7 @@ def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
         "resetfx_version": __version__, "fs_hz": f"{ir.fs_hz:g}", "method": comment_text(ir.method), "meta": meta,
         "latency": L, "stage_msb": L - 1,
         "input_width": INPUT_PORT_BITS, "input_msb": INPUT_PORT_BITS - 1,
-        "raw": {"name": raw.name, "q": raw.fmt.q(), "labview": raw.fmt.labview(), "latched": raw_late,
+        "raw": {"name": raw.name, "q": raw.fmt.q(), "labview": raw.fmt.labview(), "latched": fx.raw_read_late,
                 "zero": signed_literal(0, INPUT_PORT_BITS)},
         "out": {"name": out.name, "width": out.fmt.word_bits, "msb": out.fmt.word_bits - 1,
                 "signed": out.fmt.signed, "q": out.fmt.q(), "labview": out.fmt.labview()},

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from resetfx.fixedpoint import arithmetic as fixedpoint
+from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
 
 try:  # numba is the compiled kernel; without it the reference interpreter is used (slow).
@@ -92,7 +93,7 @@ def flatten(ir: ControllerIR) -> FlatIR:
             rows.append(row)
         step_start.append(len(rows))
     state_idx = [ir.reg_index(r.name) for r in ir.state_registers]
-    flag_idx = [ir.reg_index(b.flag) for b in ir.blocks if b.is_reset]
+    flag_idx = [ir.reg_index(n) for n in facts(ir).reset_flags]
     return FlatIR(np.array(rows, dtype=np.int64).reshape(-1, N_COLS), np.array(coef, dtype=np.int64),
                   np.array(src, dtype=np.int64), np.array(align, dtype=np.int64),
                   np.array(step_start, dtype=np.int64), len(ir.registers), ir.reg_index(ir.raw_input),
@@ -444,7 +445,7 @@ def reference_run(ir: ControllerIR, e_raw, record_states: bool = False) -> Contr
     """Plain-Python interpreter of the IR, straight from its dataclasses (the slow, obvious path)."""
     e = _check_input(ir, e_raw)
     regs = {r.name: r.init for r in ir.registers}
-    flags_names = [b.flag for b in ir.blocks if b.is_reset]
+    flags_names = list(facts(ir).reset_flags)
     state_names = [r.name for r in ir.state_registers]
     out, flags, states = [], [], []
     ovf: dict[str, int] = {}

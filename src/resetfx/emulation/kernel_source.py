@@ -2,9 +2,10 @@
 
 Owns everything specific to the generated Python kernel module (``templates/python/kernel.py.j2``):
 local variable names of the registers (``r<index>``), temporaries (``t<step>_<index>``), literal
-spelling (Python ints are exact, so a literal is ``repr(int)``), comment escaping, and the flat op
-index each node's overflow counter uses (the same index as :func:`resetfx.emulation.emulate.flatten`, so the
-generic and the specialised kernels report overflow events identically).  The *shape* of the code
+spelling (Python ints are exact, so a literal is ``repr(int)``) and comment escaping.  The flat op
+index each node's overflow counter uses (the schedule order of :func:`resetfx.emulation.emulate.flatten`,
+so the generic and the specialised kernels report overflow events identically), the registers the
+schedule writes and the reset flags come from :func:`resetfx.fixedpoint.facts.facts`.  The *shape* of the code
 (one straight-line block per step: temporaries, then the commit) lives in the template; this
 module never assembles Python statements, it only spells single tokens.
 
@@ -35,6 +36,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from resetfx.core.errors import FormatError
+from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
 from resetfx.core.templates import render
 
@@ -88,11 +90,12 @@ def kernel_context(ir: ControllerIR) -> dict:
     var = {r.name: f"r{i}" for i, r in enumerate(ir.registers)}
     registers = [{"index": i, "var": var[r.name], "name": comment_text(r.name), "role": comment_text(r.role),
                   "fmt": f"{r.fmt.q()} {r.fmt.labview()}"} for i, r in enumerate(ir.registers)]
+    fx = facts(ir)
     steps = []
-    op_index = 0
     for si, step in enumerate(ir.steps):
         ops = []
-        for op in step.ops:
+        for oi, op in enumerate(step.ops):
+            op_index = fx.steps[si].first_op + oi
             if isinstance(op, Node):
                 d = ir.reg(op.dst)
                 if not -62 <= op.shift <= 62:
@@ -118,21 +121,17 @@ def kernel_context(ir: ControllerIR) -> dict:
                 })
             else:  # pragma: no cover - the IR has two op kinds
                 raise FormatError(f"step {si}: unknown op {type(op).__name__}")
-            op_index += 1
         steps.append({"index": si, "label": comment_text(step.label), "ops": ops})
-    written = sorted({ir.reg_index(op.dst) for s in ir.steps for op in s.ops if isinstance(op, Node)}
-                     | {ir.reg_index(n) for s in ir.steps for op in s.ops if isinstance(op, ResetTest)
-                        for n in (op.flag, op.prev_sign)})
     return {
         "ir_name": docstring_text(ir.name),   # inside the docstring
         "digest": ir.digest(),
         "abi": KERNEL_ABI,
         "n_regs": len(ir.registers),
-        "n_ops": op_index,
+        "n_ops": fx.n_ops,
         "registers": registers,
-        "written": [registers[i] for i in written],
-        "flags": [registers[ir.reg_index(b.flag)] for b in ir.blocks if b.is_reset],
-        "states": [registers[ir.reg_index(r.name)] for r in ir.state_registers],
+        "written": [registers[ir.reg_index(n)] for n in fx.written],
+        "flags": [registers[ir.reg_index(n)] for n in fx.reset_flags],
+        "states": [registers[ir.reg_index(n)] for n in fx.persisting],
         "deps": dependency_fingerprint(),
         "steps": steps,
         "raw_input": ir.reg_index(ir.raw_input),

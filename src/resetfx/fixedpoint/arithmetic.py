@@ -1,4 +1,4 @@
-"""Fixed-point formats, format algebra and THE integer arithmetic of resetfx (defined once, here).
+"""Fixed-point formats, accumulator sizing and THE integer arithmetic of resetfx (defined once, here).
 
 Every consumer (the Python emulator, its numba kernel, the C template, the Verilog template) does
 exactly the arithmetic written in this docstring; nothing else in the package defines arithmetic.
@@ -144,6 +144,12 @@ class QFormat:
         return (1 << (self.word_bits - 1)) - 1 if self.signed else (1 << self.word_bits) - 1
 
     @property
+    def max_abs(self) -> int:
+        """Largest ``|code|`` of the format: ``2**(W-1)`` signed (the most negative code), ``2**W - 1``
+        unsigned; what an accumulator reading a register of this format must be sized for."""
+        return max(-self.min_int, self.max_int)
+
+    @property
     def lsb(self) -> float:
         return math.ldexp(1.0, -self.frac_bits)
 
@@ -176,10 +182,6 @@ class QFormat:
 
     def to_float(self, q: int) -> float:
         return math.ldexp(float(q), -self.frac_bits)
-
-
-def int_format(word_bits: int, signed: bool = True) -> QFormat:
-    return QFormat(word_bits, 0, signed)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -254,28 +256,6 @@ def quantise_value(value: float, fmt: QFormat, rounding: Rounding = Rounding.HAL
     return fit(int(q), fmt.min_int, fmt.max_int, overflow.code)
 
 
-_FXP_ROUNDING = {Rounding.FLOOR: "floor", Rounding.TRUNC: "trunc", Rounding.HALF_UP: "nearest_posinf",
-                 Rounding.HALF_EVEN: "around"}
-
-
-def quantise_fxpmath(values, fmt: QFormat, rounding: Rounding = Rounding.HALF_UP,
-                     overflow: Overflow = Overflow.SATURATE) -> list[int]:
-    """The same quantisation done by fxpmath (the declared reference for coefficient quantisation).
-
-    fxpmath requantises through float64: exact while |value * 2**frac| < 2**53.  The rounding map:
-    floor -> 'floor', trunc -> 'trunc', half_up -> 'nearest_posinf', half_even -> 'around'.
-    """
-    from fxpmath import Fxp
-    import numpy as np
-
-    arr = np.atleast_1d(np.asarray(values, dtype=float))
-    x = Fxp(None, signed=fmt.signed, n_word=fmt.word_bits, n_frac=fmt.frac_bits,
-            rounding=_FXP_ROUNDING[rounding], overflow="saturate" if overflow is Overflow.SATURATE else "wrap")
-    x.set_val(arr)
-    raw = np.atleast_1d(x.val)
-    return [int(v) for v in raw]
-
-
 def int_bits_for(magnitude: float, signed: bool = True) -> int:
     """Integer bits (incl. sign) so that |v| <= magnitude never overflows: v in [-2**(I-1), 2**(I-1))."""
     if magnitude <= 0:
@@ -306,40 +286,48 @@ def coefficient_format(value: float, word_bits: int) -> QFormat:
 
 
 # ---------------------------------------------------------------------------------------------
-# Format algebra (bit growth), after en_cl_fix's for_add/for_mult, with the 64-bit rule.
+# Accumulator sizing, with the 64-bit rule: THE definition (the IR builder, IR validation and
+# resetfx.fixedpoint.facts, from which every back-end reads it).
+#
+# The bound is the exact worst case over every register content, sum_k |c_k| max|x_k| 2**a_k, not
+# the word-length algebra of en_cl_fix's for_add/for_mult (product word Wa + Wb, sum + ceil(log2 n)
+# bits): with the real coefficient magnitudes it is tighter, and a 24-bit coefficient times a 48-bit
+# state stays legal when the coefficient is small.
 # ---------------------------------------------------------------------------------------------
 
-def product_format(a: QFormat, b: QFormat) -> QFormat:
-    """Full-precision product: word = Wa + Wb (signed*signed needs Wa+Wb-1 except for min*min, which
-    needs the extra bit), frac = Fa + Fb."""
-    w = a.word_bits + b.word_bits
-    if w > MAX_ACC_BITS:
-        raise FormatError(f"product of {a} and {b} needs {w} bits > {MAX_ACC_BITS}")
-    return QFormat(w, a.frac_bits + b.frac_bits, a.signed or b.signed)
+def accumulator_bound(terms) -> int:
+    """Largest ``|acc|`` of ``acc = sum_k c_k x_k 2**a_k`` over every ``x_k`` its format can hold.
 
+    Parameters
+    ----------
+    terms : iterable of (int, QFormat, int)
+        ``(c_k, format of x_k, a_k)`` per term: the integer coefficient, the source register's
+        format and the align shift (``a_k >= 0``).
 
-def sum_format(formats, n_terms: int | None = None) -> QFormat:
-    """Full-precision sum of n values: frac = max frac; integer bits = max int bits + ceil(log2 n)."""
-    formats = list(formats)
-    n = n_terms if n_terms is not None else len(formats)
-    frac = max(f.frac_bits for f in formats)
-    ib = max(f.int_bits for f in formats) + (math.ceil(math.log2(n)) if n > 1 else 0)
-    w = ib + frac
-    if w > MAX_ACC_BITS:
-        raise FormatError(f"sum of {n} terms needs {w} bits > {MAX_ACC_BITS}")
-    return QFormat(w, frac, True)
-
-
-def shift_format(a: QFormat, left: int) -> QFormat:
-    """Exact left shift by ``left`` bits (value unchanged, frac grows): word + left."""
-    w = a.word_bits + left
-    if w > MAX_ACC_BITS:
-        raise FormatError(f"shifting {a} left by {left} needs {w} bits > {MAX_ACC_BITS}")
-    return QFormat(w, a.frac_bits + left, a.signed)
+    Returns
+    -------
+    int
+        ``sum_k |c_k| * fmt_k.max_abs * 2**a_k`` (0 for no terms); every partial sum, and the
+        accumulator itself, lie in ``[-bound, bound]``.
+    """
+    return sum((abs(c) * fmt.max_abs) << a for c, fmt, a in terms)
 
 
 def accumulator_bits(max_abs_acc: int, where: str) -> int:
-    """Bits of the accumulator that holds ``|acc| <= max_abs_acc``; enforces the 64-bit rule."""
+    """Bits of the signed accumulator that holds ``|acc| <= max_abs_acc``; enforces the 64-bit rule.
+
+    Parameters
+    ----------
+    max_abs_acc : int
+        The bound, e.g. from :func:`accumulator_bound` (0 gives the minimum of 2 bits).
+    where : str
+        What the accumulator belongs to, for the error message.
+
+    Raises
+    ------
+    FormatError
+        ``max_abs_acc > 2**ACC_MAGNITUDE_LIMIT_BITS``: more than the emulator, C and Verilog share.
+    """
     bits = bits_for_int_range(max_abs_acc)
     if max_abs_acc > (1 << ACC_MAGNITUDE_LIMIT_BITS):
         raise FormatError(f"{where}: accumulator needs {bits} bits (|acc| up to 2^{max_abs_acc.bit_length()}), "

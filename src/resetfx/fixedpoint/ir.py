@@ -27,6 +27,11 @@ tick ``latency_cycles``.
 The IR serialises to JSON and back losslessly (:func:`to_json`, :func:`resetfx.fixedpoint.ir_load.from_json`) and has a
 canonical text form for reviews and golden tests (:func:`to_text`); its hash identifies generated
 code in manifests.
+
+What one op reads and writes, and its one-line formula, are properties of the op (``reads``,
+``writes``, ``holds``, :attr:`Node.formula`).  What follows from the whole IR and every back-end needs
+(per-step reads and writes, the carried registers, accumulator bounds, the schedule length) is
+computed once per IR by :func:`resetfx.fixedpoint.facts.facts`.
 """
 from __future__ import annotations
 
@@ -36,7 +41,7 @@ from dataclasses import dataclass, field
 from typing import Union
 
 from resetfx.core.errors import FormatError, SpecError
-from resetfx.fixedpoint.arithmetic import ACC_MAGNITUDE_LIMIT_BITS, Overflow, QFormat, Rounding
+from resetfx.fixedpoint.arithmetic import ACC_MAGNITUDE_LIMIT_BITS, Overflow, QFormat, Rounding, accumulator_bound
 
 IR_VERSION = 1
 
@@ -76,6 +81,31 @@ class Node:
     label: str = ""
     kind: str = "node"
 
+    # What one op touches follows from the op alone, so it is defined here, once; the per-step and
+    # per-IR sets every back-end uses are assembled from these by resetfx.fixedpoint.facts.
+    @property
+    def reads(self) -> tuple[str, ...]:
+        """Registers whose values the node computes from: its term sources and its gate flag."""
+        return tuple(dict.fromkeys([t.src for t in self.terms] + ([self.when] if self.when else [])))
+
+    @property
+    def writes(self) -> tuple[str, ...]:
+        return (self.dst,)
+
+    @property
+    def holds(self) -> tuple[str, ...]:
+        """The destination of a gated node, which keeps its old value while the gate is 0 (in C and
+        the emulator that old value is read; in Verilog the register is simply not written)."""
+        return (self.dst,) if self.when else ()
+
+    @property
+    def formula(self) -> str:
+        """The node on one line, ``[if f: ]dst = rounding/overflow((c0*a + c1*b<<align) >> shift)``:
+        the schedule line of :func:`to_text` and the comment above each node in generated code."""
+        terms = " + ".join(f"{t.coef}*{t.src}" + (f"<<{t.align}" if t.align else "") for t in self.terms) or "0"
+        gate = f"if {self.when}: " if self.when else ""
+        return f"{gate}{self.dst} = {self.rounding.value}/{self.overflow.value}(({terms}) >> {self.shift})"
+
 
 @dataclass(frozen=True)
 class ResetTest:
@@ -86,6 +116,20 @@ class ResetTest:
     zeno_guard: bool = True
     label: str = ""
     kind: str = "reset_test"
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        """The trigger and the previous sign; the flag (the previous sample's reset) only for the
+        Zeno guard, the one use of it."""
+        return (self.trigger, self.prev_sign) + ((self.flag,) if self.zeno_guard else ())
+
+    @property
+    def writes(self) -> tuple[str, ...]:
+        return (self.flag, self.prev_sign)
+
+    @property
+    def holds(self) -> tuple[str, ...]:
+        return ()
 
 
 Op = Union[Node, ResetTest]
@@ -153,6 +197,12 @@ class ControllerIR:
         return tuple(op for s in self.steps for op in s.ops if isinstance(op, Node))
 
     @property
+    def wrapping_registers(self) -> frozenset[str]:
+        """Registers some node writes with ``Overflow.WRAP``: past their format they wrap, they do
+        not saturate (what the text form and the generated headers say of them)."""
+        return frozenset(n.dst for n in self.nodes if n.overflow is Overflow.WRAP)
+
+    @property
     def reset_law(self) -> tuple[bool, bool]:
         """``(zero_test, zeno_guard)`` of the IR's reset tests: what a float reference of this IR
         (``discretise.FloatController``, ``loop.FloatLoopController``) must use.  An IR without
@@ -189,21 +239,21 @@ def validate(ir: ControllerIR) -> None:
                     raise FormatError(f"IR step {si}: unknown flag {op.when!r}")
                 if op.acc_bits > 64:
                     raise FormatError(f"IR node {op.dst}: accumulator of {op.acc_bits} bits exceeds 64")
-                bound = sum(abs(t.coef) * (1 << (ir.reg(t.src).fmt.word_bits - 1)) << t.align for t in op.terms)
-                if bound > (1 << ACC_MAGNITUDE_LIMIT_BITS):
-                    raise FormatError(f"IR node {op.dst}: |acc| can reach 2^{bound.bit_length()}, over 2^{ACC_MAGNITUDE_LIMIT_BITS}")
+                # before the bound: a negative align would make the bound's shift raise ValueError
                 if not -62 <= op.shift <= 62 or any(not 0 <= t.align <= 62 for t in op.terms):
                     raise FormatError(f"IR node {op.dst}: shift {op.shift} / align outside -62..62")
+                bound = accumulator_bound((t.coef, ir.reg(t.src).fmt, t.align) for t in op.terms)
+                if bound > (1 << ACC_MAGNITUDE_LIMIT_BITS):
+                    raise FormatError(f"IR node {op.dst}: |acc| can reach 2^{bound.bit_length()}, over 2^{ACC_MAGNITUDE_LIMIT_BITS}")
                 if op.shift < 0 and (bound << -op.shift) > (1 << ACC_MAGNITUDE_LIMIT_BITS):
                     raise FormatError(f"IR node {op.dst}: left shift by {-op.shift} overflows the 64-bit accumulator")
                 if ir.reg(op.dst).fmt.word_bits > 63:
                     raise FormatError(f"IR register {op.dst}: {ir.reg(op.dst).fmt.word_bits} bits; at most 63 are supported")
-                step_writes.append(op.dst)
             else:
                 for n in (op.flag, op.trigger, op.prev_sign):
                     if n not in names:
                         raise FormatError(f"IR step {si}: reset test uses unknown register {n!r}")
-                step_writes += [op.flag, op.prev_sign]
+            step_writes += op.writes
         if len(set(step_writes)) != len(step_writes):
             raise FormatError(f"IR step {si}: a register is written twice in one step")
     if ir.raw_input not in names or ir.output not in names:
@@ -253,6 +303,21 @@ def to_json(ir: ControllerIR) -> str:
 # ---------------------------------------------------------------------------------------------
 
 def to_text(ir: ControllerIR) -> str:
+    """The canonical text form: header, registers (Q and LabVIEW formats, bounds; ``SAT`` or
+    ``WRAP`` on a register that can exceed its format, after what its node then does) and the
+    schedule, one :attr:`Node.formula` per line.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The quantised controller.
+
+    Returns
+    -------
+    str
+        The text, newline-terminated; a pure function of the IR (golden tests compare it).
+    """
+    wrapping = ir.wrapping_registers
     lines = [f"controller {ir.name}  (IR v{ir.version}, fs = {ir.fs_hz:g} Hz, {ir.method}, "
              f"latency {ir.latency_cycles} cycles)"]
     for k, v in ir.meta:
@@ -260,17 +325,14 @@ def to_text(ir: ControllerIR) -> str:
     lines.append("registers:")
     for r in ir.registers:
         extra = f" bound={r.bound:.6g}" if r.bound else ""
-        extra += " SAT" if r.can_saturate else ""
+        extra += (" WRAP" if r.name in wrapping else " SAT") if r.can_saturate else ""
         lines.append(f"  {r.name:<14} {r.role:<9} {r.fmt.q():<10} {r.fmt.labview():<12}{extra}")
     lines.append("schedule:")
     for si, s in enumerate(ir.steps):
         lines.append(f"  cycle {si}: {s.label}")
         for op in s.ops:
             if isinstance(op, Node):
-                terms = " + ".join(f"{t.coef}*{t.src}" + (f"<<{t.align}" if t.align else "") for t in op.terms) or "0"
-                gate = f"if {op.when}: " if op.when else ""
-                lines.append(f"    {gate}{op.dst} = {op.rounding.value}/{op.overflow.value}(({terms}) >> {op.shift})"
-                             f"   [acc {op.acc_bits}b frac {op.acc_frac}]")
+                lines.append(f"    {op.formula}   [acc {op.acc_bits}b frac {op.acc_frac}]")
             else:
                 lines.append(f"    {op.flag}, {op.prev_sign} = reset_test({op.trigger}, {op.prev_sign}, {op.flag};"
                              f" zero={int(op.zero_test)} zeno={int(op.zeno_guard)})")

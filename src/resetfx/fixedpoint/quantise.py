@@ -38,8 +38,8 @@ from resetfx.model import exact
 from resetfx.model.discretise import DiscreteController, DiscreteSS
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.arithmetic import (ACC_MAGNITUDE_LIMIT_BITS, MAX_WORD_BITS, Overflow, QFormat,
-                                           Rounding, bits_for_int_range, coefficient_format, int_bits_for,
-                                           quantise_value)
+                                           Rounding, accumulator_bits, accumulator_bound, coefficient_format,
+                                           int_bits_for, quantise_value)
 from resetfx.fixedpoint.ir import BlockInfo, ControllerIR, Node, Register, ResetTest, Step, Term
 
 
@@ -222,11 +222,10 @@ def _make_node(dst: str, real_terms, regs: dict[str, Register], policy: WordLeng
             cf = QFormat(cf.word_bits, cf.frac_bits - 1)
         prefs.append((c, s, cf))
     if not prefs:
-        return Node(dst, (), dst_fmt.frac_bits, 2, 0, rounding, overflow, when, label)
+        return Node(dst, (), dst_fmt.frac_bits, accumulator_bits(0, f"node {dst}"), 0, rounding, overflow, when, label)
     F = max(cf.frac_bits + regs[s].fmt.frac_bits for c, s, cf in prefs)
     while True:
         terms = []
-        bound = 0
         for c, s, cf in prefs:
             sf = regs[s].fmt
             cfrac = min(cf.frac_bits, F - sf.frac_bits)
@@ -234,7 +233,7 @@ def _make_node(dst: str, real_terms, regs: dict[str, Register], policy: WordLeng
             ci = quantise_value(c, cfmt, Rounding.HALF_UP, Overflow.SATURATE)
             align = F - cfrac - sf.frac_bits
             terms.append(Term(ci, cfmt, s, align, c))
-            bound += (abs(ci) * (1 << (sf.word_bits - 1))) << align
+        bound = accumulator_bound((t.coef, regs[t.src].fmt, t.align) for t in terms)
         if bound <= (1 << ACC_MAGNITUDE_LIMIT_BITS):
             break
         F -= 1
@@ -247,7 +246,8 @@ def _make_node(dst: str, real_terms, regs: dict[str, Register], policy: WordLeng
         if bound > (1 << ACC_MAGNITUDE_LIMIT_BITS):
             raise FormatError(f"node {dst}: left shift by {-shift} bits would exceed the 64-bit accumulator; "
                               f"use a coarser format for {dst}")
-    return Node(dst, terms, F, bits_for_int_range(max(bound, 1)), shift, rounding, overflow, when, label)
+    # acc_bits covers the left-shifted value too (the IR format has always sized it so)
+    return Node(dst, terms, F, accumulator_bits(bound, f"node {dst}"), shift, rounding, overflow, when, label)
 
 
 def build_ir(dc: DiscreteController, policy: WordLengthPolicy = WordLengthPolicy(),
@@ -392,11 +392,11 @@ def prove_bounds(ir: ControllerIR, max_passes: int = 10_000) -> dict[str, float]
     B[ir.raw_input] = float(2 ** 31)
     for r in ir.registers:
         if r.role == "input":
-            B[r.name] = float(max(-r.fmt.min_int, r.fmt.max_int))
+            B[r.name] = float(r.fmt.max_abs)
         if r.role in ("sign", "flag"):
             B[r.name] = 1.0
         if r.can_saturate:
-            B[r.name] = float(max(-r.fmt.min_int, r.fmt.max_int))
+            B[r.name] = float(r.fmt.max_abs)
     nodes = [op for s in ir.steps for op in s.ops if isinstance(op, Node)]
     for _ in range(max_passes):
         changed = False
@@ -408,7 +408,7 @@ def prove_bounds(ir: ControllerIR, max_passes: int = 10_000) -> dict[str, float]
             r_self = math.fsum(abs(t.coef) * 2.0 ** t.align for t in nd.terms if t.src == nd.dst) * scale
             rest = math.fsum(abs(t.coef) * B[t.src] * 2.0 ** t.align for t in nd.terms if t.src != nd.dst) * scale
             eps = 1.0 if nd.shift > 0 else 0.0
-            cap = float(max(-dst.fmt.min_int, dst.fmt.max_int))
+            cap = float(dst.fmt.max_abs)
             if r_self >= 1.0:
                 v = math.inf
             else:
