@@ -23,8 +23,7 @@ import numpy as np
 import pytest
 
 from resetfx.core import budget
-from resetfx.flow import compare
-from resetfx.verification import fuzz
+from resetfx.verification import fuzz_check, fuzz_design, inputs, reproducer
 from resetfx.emulation import loop
 from resetfx.core.errors import SpecError
 
@@ -96,9 +95,9 @@ def test_over_budget_input_is_refused_in_one_line(tmp_path, case):
 def test_replayed_reproducer_with_huge_n_samples_is_refused(tmp_path):
     # a complete reproducer as resetfx fuzz writes it, without an IR: a replay rebuilds the design
     # and would draw n_samples inputs; 10**13 must be refused before anything is allocated
-    d = fuzz.random_design(np.random.default_rng([0, 0]), name="fz0")
-    res = fuzz.FuzzResult(d, "mismatch", n_samples=500, failures={"c": "MISMATCH at sample 3"})
-    doc = json.loads(json.dumps(fuzz.reproducer(res, seed=5, index=0)))
+    d = fuzz_design.random_design(np.random.default_rng([0, 0]), name="fz0")
+    res = fuzz_check.FuzzResult(d, "mismatch", n_samples=500, failures={"c": "MISMATCH at sample 3"})
+    doc = json.loads(json.dumps(reproducer.reproducer(res, seed=5, index=0)))
     doc.update(ir=None, input=None, n_samples=10 ** 13)
     rep = tmp_path / "fail.json"
     rep.write_text(json.dumps(doc))
@@ -163,7 +162,7 @@ def test_budget_signals_unchanged_at_the_default_rate():
     # the committed generated/ firmware depends on these signals: the old rule was one second of
     # a 5 Hz sine at fs, random of half that length, then fixed steps
     fs = 20_000.0
-    got = compare.budget_signals(fs)
+    got = inputs.budget_signals(fs)
     rng = np.random.default_rng(0)
     n = int(fs)
     t = np.arange(n) / fs
@@ -180,7 +179,7 @@ def test_budget_signals_capped_above_the_budget():
     assert n == budget.MAX_BUDGET_SIGNAL_SAMPLES
     # still the stated number of periods: the sine is raised, not cut
     assert n * f_sine / fs == pytest.approx(budget.BUDGET_SIGNAL_PERIODS)
-    sig = compare.budget_signals(fs)
+    sig = inputs.budget_signals(fs)
     assert len(sig["sine_5hz_noisy"]) == n and len(sig["random_small"]) == n // 2
     # what is left after the raised sine is the unit noise alone: the sine kept its shape
     s = sig["sine_5hz_noisy"] - np.round(50 * np.sin(2 * np.pi * f_sine * np.arange(n) / fs))
@@ -225,6 +224,6 @@ def test_verification_memory_estimate_refuses_large_designs():
 
 def test_fuzz_inputs_are_bounded():
     with pytest.raises(SpecError) as ei:
-        fuzz.make_input("mixed", budget.MAX_FUZZ_SAMPLES + 1, 14, 0)
+        inputs.make_input("mixed", budget.MAX_FUZZ_SAMPLES + 1, 14, 0)
     assert ei.value.field == "fuzz.samples"
-    assert fuzz.make_input("mixed", 1000, 14, 0).shape == (1000,)
+    assert inputs.make_input("mixed", 1000, 14, 0).shape == (1000,)

@@ -27,7 +27,7 @@ from resetfx.fixedpoint import ir_load
 from resetfx.model import discretise, blocks as model
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import quantise
-from resetfx.verification import vectors
+from resetfx.verification import inputs
 from resetfx.fixedpoint import ir as irmod
 from resetfx.codegen import c_lang
 from resetfx.core.errors import FormatError, SpecError, ToolError, VerificationError
@@ -68,7 +68,7 @@ def get_ir(seq: int, shaping: bool, policy: str, gamma: float = 0.0) -> irmod.Co
 
 def long_vectors(ir: irmod.ControllerIR, seed: int = 0) -> np.ndarray:
     """Edge cases + 10^6 random (half small, half full range) + small random: resets and saturation."""
-    return np.concatenate([vectors.standard_set(ir, N_RANDOM, seed), vectors.random_small(ir, N_SMALL, seed + 11)])
+    return np.concatenate([inputs.standard_set(ir, N_RANDOM, seed), inputs.random_small(ir, N_SMALL, seed + 11)])
 
 
 def assert_exact(res: CVerifyResult, min_samples: int = N_RANDOM):
@@ -285,8 +285,8 @@ def test_reset_function_restores_initial_state(tmp_path):
                                   (1, False, "compact", 0.0)], ids=lambda c: f"seq{c[0]}-{c[2]}-g{c[3]}")
 def test_sanitizer_clean(case, tmp_path):
     ir = get_ir(case[0], case[1], case[2], gamma=case[3])
-    e = np.concatenate([vectors.edge_cases(ir), vectors.random_small(ir, 40_000, 5),
-                        vectors.random_full_range(ir, 40_000, 6)])
+    e = np.concatenate([inputs.edge_cases(ir), inputs.random_small(ir, 40_000, 5),
+                        inputs.random_full_range(ir, 40_000, 6)])
     res = verify_c(ir, e, tmp_path, sanitize=True)
     assert res.sanitize
     assert_exact(res, min_samples=80_000)

@@ -28,7 +28,7 @@ import pytest
 from resetfx.model import discretise, blocks as model
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import quantise
-from resetfx.verification import vectors, hdl_target as verify_hdl
+from resetfx.verification import inputs, hdl_target as verify_hdl
 from resetfx.codegen import verilog_lang
 from resetfx.core.errors import FormatError, SpecError, ToolError
 from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding, bits_for_int_range
@@ -57,8 +57,8 @@ def build(seq=1, shaping=False, policy=quantise.POLICIES["default"], design=DESI
 
 def stimulus(ir: ControllerIR, seed: int) -> np.ndarray:
     """standard_set (edge cases, small and full-range random) plus tiny errors (exact zeros)."""
-    return np.concatenate([vectors.standard_set(ir, N_RANDOM, seed=seed),
-                           vectors.random_small(ir, 10_000, seed=seed + 100, amplitude=3)])
+    return np.concatenate([inputs.standard_set(ir, N_RANDOM, seed=seed),
+                           inputs.random_small(ir, 10_000, seed=seed + 100, amplitude=3)])
 
 
 def _acc(terms, regs, extra=1) -> int:

@@ -27,7 +27,7 @@ import pytest
 
 from resetfx.model import discretise, blocks as model
 from resetfx.emulation import emulate, loop
-from resetfx.verification import fuzz
+from resetfx.verification import fuzz_design
 from resetfx.fixedpoint import quantise
 from resetfx.emulation import kernel_source as python_lang
 from resetfx.experiments.paper import PaperSetup
@@ -106,7 +106,7 @@ def test_paper_designs_match_the_generic_interpreter(setup, sequence):
 def test_random_fuzz_designs_match(seed):
     """Random designs of the fuzzer (any block order, rounding, overflow, word lengths; a narrowed
     register that wraps or saturates) on their own input families."""
-    design = fuzz.random_design(seed, name=f"fk{seed}", force_narrow="any" if seed % 2 else None)
+    design = fuzz_design.random_design(seed, name=f"fk{seed}", force_narrow="any" if seed % 2 else None)
     try:
         ir = design.build_ir()
     except Exception as exc:  # noqa: BLE001 - the flow may refuse a random design; that is not this test

@@ -11,7 +11,7 @@ from resetfx.flow import compare
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import ir as irmod, quantise
 from resetfx.model import blocks as model
-from resetfx.verification import vectors
+from resetfx.verification import inputs as input_families
 from resetfx.model.discretise import DiscreteController, FloatController, discretise
 from resetfx.core.errors import FormatError
 from resetfx.fixedpoint.arithmetic import Overflow, Rounding
@@ -53,7 +53,7 @@ MODES = [(r, o) for r in Rounding for o in Overflow]
 def test_compiled_kernel_equals_reference_interpreter(rounding, overflow, seq, shaping):
     pol = WordLengthPolicy(signal_bits=20, state_bits=22, coef_bits=14, rounding=rounding, overflow=overflow)
     ir = build_ir(dc_for(seq, shaping), pol)
-    e = np.concatenate([vectors.edge_cases(ir)[:6000], vectors.random_small(ir, 2000, seed=3)])
+    e = np.concatenate([input_families.edge_cases(ir)[:6000], input_families.random_small(ir, 2000, seed=3)])
     a = emulate.run_controller(ir, e, record_states=True)
     b = emulate.reference_run(ir, e, record_states=True)
     np.testing.assert_array_equal(a.dac, b.dac)
@@ -65,7 +65,7 @@ def test_compiled_kernel_equals_reference_interpreter(rounding, overflow, seq, s
 
 def test_chunked_run_equals_whole_run():
     ir = build_ir(dc_for(1, True), POLICIES["default"])
-    e = vectors.random_small(ir, 5000, seed=1)
+    e = input_families.random_small(ir, 5000, seed=1)
     whole = emulate.run_controller(ir, e, record_states=True)
     regs = emulate.initial_registers(ir)
     parts = [emulate.run_controller(ir, c, record_states=True, regs=regs) for c in np.array_split(e, 7)]
@@ -104,7 +104,7 @@ def test_no_overflow_on_adversarial_and_random_inputs(seq):
     ir = build_ir(dc, POLICIES["default"])
     B = prove_bounds(ir)
     emax = ir.reg("e").fmt.max_int
-    inputs = [vectors.random_full_range(ir, 200_000, seed=seq), vectors.random_small(ir, 100_000, seed=seq)]
+    inputs = [input_families.random_full_range(ir, 200_000, seed=seq), input_families.random_small(ir, 100_000, seed=seq)]
     for reg in _signal_regs(ir):
         if ir.reg(reg).can_saturate or reg.endswith("_s") or "_sx" in reg:
             continue

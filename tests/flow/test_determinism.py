@@ -37,7 +37,7 @@ def _h(data) -> str:
 
 def _irs():
     from resetfx.model import discretise, blocks as model
-    from resetfx.verification import fuzz
+    from resetfx.verification import fuzz_design
     from resetfx.fixedpoint import quantise
     out = {}
     design = model.PiCgLpDesign(kp=43.48, gamma=-0.3)
@@ -47,7 +47,7 @@ def _irs():
     n = 0
     i = 0
     while n < 6:
-        d = fuzz.random_design(np.random.default_rng([2024, i]), name=f"fz{i}", narrow_prob=0.0)
+        d = fuzz_design.random_design(np.random.default_rng([2024, i]), name=f"fz{i}", narrow_prob=0.0)
         i += 1
         try:
             out[d.name] = d.build_ir()
@@ -60,13 +60,13 @@ def _irs():
 def fingerprint() -> dict:
     """Hashes of everything the determinism tests compare (run in a subprocess per configuration)."""
     from resetfx.emulation import emulate, loop
-    from resetfx.verification import fuzz, vectors
+    from resetfx.verification import fuzz_design, inputs
     from resetfx.fixedpoint import ir as irmod
     from resetfx.codegen import c_lang
     fp: dict = {}
-    fp["designs"] = _h(json.dumps([fuzz.random_design(np.random.default_rng([99, i]), name=f"fz{i}").to_dict()
+    fp["designs"] = _h(json.dumps([fuzz_design.random_design(np.random.default_rng([99, i]), name=f"fz{i}").to_dict()
                                    for i in range(50)], sort_keys=True))
-    fp["inputs"] = {k: _h(fuzz.make_input(k, 30_000, 14, 5)) for k in fuzz.INPUT_KINDS}
+    fp["inputs"] = {k: _h(inputs.make_input(k, 30_000, 14, 5)) for k in inputs.INPUT_KINDS}
     try:
         from resetfx.codegen import verilog_lang
     except ImportError:
@@ -77,7 +77,7 @@ def fingerprint() -> dict:
         entry["c"] = {k: _h(v) for k, v in sorted(c_lang.render_c(ir).items())}
         if verilog_lang is not None:
             entry["verilog"] = {k: _h(v) for k, v in sorted(verilog_lang.render_verilog(ir).items())}
-        e = vectors.standard_set(ir, 60_000, seed=3)
+        e = inputs.standard_set(ir, 60_000, seed=3)
         tr = emulate.run_controller(ir, e, record_states=True)
         entry["emulator"] = [_h(tr.dac), _h(tr.states), _h(tr.resets), json.dumps(tr.overflow_events, sort_keys=True)]
         fp[name] = entry
@@ -129,12 +129,12 @@ def test_in_process_run_matches_the_subprocesses(fingerprints):
 
 
 def test_repeated_builds_give_identical_ir_and_code():
-    from resetfx.verification import fuzz
+    from resetfx.verification import fuzz_design
     from resetfx.fixedpoint import ir as irmod
     from resetfx.codegen import c_lang
     for i in range(5):
-        d1 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
-        d2 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
+        d1 = fuzz_design.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
+        d2 = fuzz_design.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
         try:
             a = d1.build_ir()
         except Exception:
@@ -149,13 +149,15 @@ def test_repeated_builds_give_identical_ir_and_code():
 @pytest.mark.tools
 @pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
 def test_fuzz_run_is_a_function_of_its_seed(tmp_path):
-    from resetfx.verification import fuzz
-    a = fuzz.run_fuzz(None, 3, tmp_path / "a", max_designs=4, n_samples=2_000)
-    b = fuzz.run_fuzz(None, 3, tmp_path / "b", max_designs=4, n_samples=2_000)
+    from resetfx.app.fuzz_cli import FolderSink
+    from resetfx.verification import fuzz, fuzz_design
+    a = fuzz.run_fuzz(None, 3, FolderSink(tmp_path / "a"), max_designs=4, n_samples=2_000)
+    b = fuzz.run_fuzz(None, 3, FolderSink(tmp_path / "b"), max_designs=4, n_samples=2_000)
     strip = lambda s: {k: v for k, v in s.to_dict().items() if k not in ("seconds", "designs_per_s")}
     assert strip(a) == strip(b)
-    c = fuzz.run_fuzz(None, 4, tmp_path / "c", max_designs=4, n_samples=2_000)
-    assert fuzz.random_design(np.random.default_rng([3, 0])) != fuzz.random_design(np.random.default_rng([4, 0]))
+    c = fuzz.run_fuzz(None, 4, FolderSink(tmp_path / "c"), max_designs=4, n_samples=2_000)
+    assert (fuzz_design.random_design(np.random.default_rng([3, 0]))
+            != fuzz_design.random_design(np.random.default_rng([4, 0])))
     assert c.designs == 4
 
 

@@ -1,4 +1,4 @@
-"""Three-way equivalence under random designs (resetfx.verification.fuzz): emulator = C = Verilog, bit for bit.
+"""Three-way equivalence under random designs (resetfx.verification.fuzz*): emulator = C = Verilog, bit for bit.
 
 * Hypothesis draws random valid designs (1-4 linear blocks, 1-2 FORE/Clegg reset elements with
   partial reset and optional shaping filter, corners 0.1-5 kHz at 20 kHz, random word lengths,
@@ -26,7 +26,9 @@ from hypothesis import HealthCheck, Phase, assume, given, note, settings, strate
 
 from resetfx.fixedpoint import ir_load
 from resetfx.emulation import emulate
-from resetfx.verification import fuzz, vectors
+from resetfx.app import fuzz_cli
+from resetfx.verification import fuzz_check, fuzz_design, fuzz_load, reproducer
+from resetfx.verification import inputs as input_families
 from resetfx.model import blocks as model
 from resetfx.fixedpoint import ir as irmod
 from resetfx.model.discretise import DiscreteController, FloatController
@@ -62,10 +64,10 @@ def _overflows(trace_events: dict, reg: str) -> int:
 def test_generator_is_deterministic_valid_and_round_trips():
     kinds_seen, resets_seen, gammas = set(), set(), []
     for i in range(300):
-        a = fuzz.random_design(np.random.default_rng([7, i]), name=f"fz{i}")
-        b = fuzz.random_design(np.random.default_rng([7, i]), name=f"fz{i}")
+        a = fuzz_design.random_design(np.random.default_rng([7, i]), name=f"fz{i}")
+        b = fuzz_design.random_design(np.random.default_rng([7, i]), name=f"fz{i}")
         assert a == b
-        assert fuzz.FuzzDesign.from_dict(json.loads(json.dumps(a.to_dict(), sort_keys=True))) == a
+        assert fuzz_design.FuzzDesign.from_dict(json.loads(json.dumps(a.to_dict(), sort_keys=True))) == a
         lin = [blk for blk in a.blocks if not blk.is_reset]
         rst = [blk for blk in a.blocks if blk.is_reset]
         assert 1 <= len(lin) <= 4 and 1 <= len(rst) <= 2
@@ -75,14 +77,14 @@ def test_generator_is_deterministic_valid_and_round_trips():
         for blk in a.blocks + tuple(r.shaping for r in rst if r.shaping is not None):
             for k, v in blk.params:
                 if k.endswith("_hz"):
-                    assert fuzz.F_LO_HZ <= v <= fuzz.F_HI_HZ < a.fs_hz / 2, (blk, k, v)
+                    assert fuzz_design.F_LO_HZ <= v <= fuzz_design.F_HI_HZ < a.fs_hz / 2, (blk, k, v)
             kinds_seen.add(blk.kind)
         for r in rst:
             resets_seen.add((r.kind, r.shaping is not None))
             gammas.append(r.p("gamma"))
         a.controller()  # every block factory accepts the parameters
-    assert kinds_seen >= set(fuzz.LINEAR_KINDS) | set(fuzz.RESET_KINDS)
-    assert resets_seen == {(k, s) for k in fuzz.RESET_KINDS for s in (False, True)}
+    assert kinds_seen >= set(fuzz_design.LINEAR_KINDS) | set(fuzz_design.RESET_KINDS)
+    assert resets_seen == {(k, s) for k in fuzz_design.RESET_KINDS for s in (False, True)}
     assert min(gammas) == -1.0 and max(gammas) == 1.0 and 0.0 in gammas
     assert any(-1 < g < 0 for g in gammas) and any(0 < g < 1 for g in gammas)
 
@@ -90,21 +92,21 @@ def test_generator_is_deterministic_valid_and_round_trips():
 def test_input_families_hit_the_edges():
     ib = 14
     hi, lo = (1 << (ib - 1)) - 1, -(1 << (ib - 1))
-    for kind in fuzz.INPUT_KINDS:
-        e = fuzz.make_input(kind, 20_000, ib, seed=3)
+    for kind in input_families.INPUT_KINDS:
+        e = input_families.make_input(kind, 20_000, ib, seed=3)
         assert e.shape == (20_000,) and e.dtype == np.int64
-        assert np.array_equal(e, fuzz.make_input(kind, 20_000, ib, seed=3))
+        assert np.array_equal(e, input_families.make_input(kind, 20_000, ib, seed=3))
         assert e.min() >= -(2**31) and e.max() <= 2**31 - 1
-    z = fuzz.make_input("zeros", 20_000, ib, 1)
+    z = input_families.make_input("zeros", 20_000, ib, 1)
     assert np.mean(z == 0) > 0.9
-    s = fuzz.make_input("steps", 20_000, ib, 1)
+    s = input_families.make_input("steps", 20_000, ib, 1)
     assert s.max() == hi and s.min() == lo
-    f = fuzz.make_input("flip", 20_000, ib, 1)
+    f = input_families.make_input("flip", 20_000, ib, 1)
     assert np.all(np.sign(f[1:]) == -np.sign(f[:-1]))
-    b = fuzz.make_input("beyond", 20_000, ib, 1)
+    b = input_families.make_input("beyond", 20_000, ib, 1)
     assert b.max() == 2**31 - 1 and b.min() == -(2**31)
     with pytest.raises(SpecError, match="fuzz.input_kind"):
-        fuzz.make_input("sawtooth", 10, ib, 0)
+        input_families.make_input("sawtooth", 10, ib, 0)
 
 
 @pytest.mark.parametrize("method", ["tustin", "zoh", "matched"])
@@ -137,23 +139,23 @@ def test_second_order_block_with_real_poles_discretises_and_quantises(method):
 @needs_gcc
 @pytest.mark.tools
 @settings(max_examples=50, **COMMON)
-@given(design=fuzz.design_strategy(name="fzh", narrow_prob=0.25))
+@given(design=fuzz_design.design_strategy(name="fzh", narrow_prob=0.25))
 def test_random_designs_c_is_bit_exact(design, tmp_path_factory):
     note(design.describe())
-    r = fuzz.check_design(design, N, ("c",), workdir=tmp_path_factory.mktemp("fz"))
+    r = fuzz_check.check_design(design, N, ("c",), workdir=tmp_path_factory.mktemp("fz"))
     assume(r.status != "rejected")
     assert r.status == "equal", r.describe()
     assert r.samples_compared["c"] == N
-    assert r.samples_compared["reference"] == fuzz.REFERENCE_PREFIX
+    assert r.samples_compared["reference"] == fuzz_check.REFERENCE_PREFIX
 
 
 @needs_gcc
 @pytest.mark.tools
 @settings(max_examples=15, **COMMON)
-@given(design=fuzz.design_strategy(name="fzn", force_narrow="any", input_kind="mixed"))
+@given(design=fuzz_design.design_strategy(name="fzn", force_narrow="any", input_kind="mixed"))
 def test_too_narrow_formats_overflow_and_c_agrees_sample_for_sample(design, tmp_path_factory):
     note(design.describe())
-    r = fuzz.check_design(design, N, ("c",), workdir=tmp_path_factory.mktemp("fzn"))
+    r = fuzz_check.check_design(design, N, ("c",), workdir=tmp_path_factory.mktemp("fzn"))
     assume(r.status != "rejected" and r.narrow_format is not None)
     reg = design.narrow[0]
     note(f"{reg} forced to {r.narrow_format}; overflow events {r.overflow_events}")
@@ -172,11 +174,12 @@ def test_narrow_signal_wraps_or_saturates_identically_in_c(overflow, tmp_path):
     """The gain output forced 6 integer bits short of its peak: with ``wrap`` it changes sign
     although the input does not, with ``saturate`` it sits at the format limits; the low-pass and
     FORE states it feeds (compared on every sample) and the DAC code agree with C."""
-    base = fuzz.random_design(np.random.default_rng([11, 0]), name="fzw", narrow_prob=0.0, input_kind="steps")
-    d = replace(base, blocks=(fuzz.BlockSpec("gain", "g", (("k", 3.0),)), fuzz.BlockSpec("lowpass", "lp", (("wf_hz", 300.0),)),
-                              fuzz.BlockSpec("fore", "rs", (("wr_hz", 800.0), ("gamma", -0.5)))),
+    base = fuzz_design.random_design(np.random.default_rng([11, 0]), name="fzw", narrow_prob=0.0, input_kind="steps")
+    d = replace(base, blocks=(fuzz_design.BlockSpec("gain", "g", (("k", 3.0),)),
+                              fuzz_design.BlockSpec("lowpass", "lp", (("wf_hz", 300.0),)),
+                              fuzz_design.BlockSpec("fore", "rs", (("wr_hz", 800.0), ("gamma", -0.5)))),
                 overflow=overflow, narrow=("g_y", 12, 6), method="tustin", input_bits=14)
-    r = fuzz.check_design(d, N, ("c",), workdir=tmp_path)
+    r = fuzz_check.check_design(d, N, ("c",), workdir=tmp_path)
     assert r.status == "equal", r.describe()
     assert r.narrow_format is not None and r.ir.reg("g_y").fmt == r.narrow_format
     tr = emulate.run_controller(r.ir, r.vector, probes=("g_y", "e"))
@@ -208,7 +211,7 @@ def test_random_designs_verilog_and_c_are_bit_exact(data, tmp_path_factory):
     while len(designs) < N_VERILOG_DESIGNS and tries < 80:
         tries += 1
         kw = dict(force_narrow="any") if len(designs) < 4 else dict(narrow_prob=0.25)
-        d = data.draw(fuzz.design_strategy(name=f"fzv{len(designs)}", **kw))
+        d = data.draw(fuzz_design.design_strategy(name=f"fzv{len(designs)}", **kw))
         try:
             d.build_ir()
         except (SpecError, FormatError):
@@ -217,7 +220,7 @@ def test_random_designs_verilog_and_c_are_bit_exact(data, tmp_path_factory):
     assert len(designs) == N_VERILOG_DESIGNS, f"only {len(designs)} accepted designs in {tries} draws"
     for d in designs:
         note(d.describe())
-    results = fuzz.check_designs(designs, N, ("c", "verilog"), workdir=tmp_path_factory.mktemp("fzv"))
+    results = fuzz_check.check_designs(designs, N, ("c", "verilog"), workdir=tmp_path_factory.mktemp("fzv"))
     for r in results:
         assert r.status == "equal", r.describe()
         assert r.samples_compared["verilog"] == N and r.samples_compared["c"] == N
@@ -258,7 +261,7 @@ def test_most_negative_input_is_inside_the_proven_range():
 
 
 @settings(max_examples=30, **COMMON)
-@given(design=fuzz.design_strategy(name="fzr", narrow_prob=0.0))
+@given(design=fuzz_design.design_strategy(name="fzr", narrow_prob=0.0))
 def test_range_analysis_formats_never_overflow_on_adversarial_inputs(design):
     note(design.describe())
     try:
@@ -268,9 +271,10 @@ def test_range_analysis_formats_never_overflow_on_adversarial_inputs(design):
         assume(False)
     B = prove_bounds(ir)
     emax = ir.reg("e").fmt.max_int
-    inputs = [vectors.random_full_range(ir, 20_000, seed=1), vectors.edge_cases(ir, seed=2),
-              fuzz.make_input("steps", 20_000, design.input_bits, 3), fuzz.make_input("flip", 4_000, design.input_bits, 4),
-              fuzz.make_input("beyond", 5_000, design.input_bits, 5)]
+    inputs = [input_families.random_full_range(ir, 20_000, seed=1), input_families.edge_cases(ir, seed=2),
+              input_families.make_input("steps", 20_000, design.input_bits, 3),
+              input_families.make_input("flip", 4_000, design.input_bits, 4),
+              input_families.make_input("beyond", 5_000, design.input_bits, 5)]
     for i in range(len(dc.blocks)):   # sign of the reversed impulse response: maximises |y_i|
         h = _linear_impulse(dc, i, 3000)
         if np.all(np.isfinite(h)) and np.any(h):
@@ -318,7 +322,7 @@ def _lsb_fault(monkeypatch):
 
 def _cli(argv):
     p = argparse.ArgumentParser(prog="resetfx fuzz")
-    fuzz.setup_cli(p)
+    fuzz_cli.setup_cli(p)
     args = p.parse_args(argv)
     return args.func(args)
 
@@ -335,20 +339,20 @@ def test_one_lsb_fault_in_c_is_caught_stored_and_replayable(monkeypatch, tmp_pat
     assert summary["reproducers"]
     rep_path = out / summary["reproducers"][0]
     rep = json.loads(rep_path.read_text())
-    assert rep["format"] == fuzz.REPRODUCER_FORMAT and rep["seed"] == 5
+    assert rep["format"] == fuzz_load.REPRODUCER_FORMAT and rep["seed"] == 5
     assert rep["status"] == "mismatch" and "c" in rep["failures"]
     assert "MISMATCH" in rep["failures"]["c"]
     assert len(rep["input"]) == 5000
     ir = ir_load.from_dict(rep["ir"])
     assert ir.digest() == rep["ir_digest"]
-    assert fuzz.FuzzDesign.from_dict(rep["design"]) == fuzz.random_design(np.random.default_rng([5, rep["index"]]),
-                                                                           name=f"fz{rep['index']}")
+    assert fuzz_design.FuzzDesign.from_dict(rep["design"]) == fuzz_design.random_design(
+        np.random.default_rng([5, rep["index"]]), name=f"fz{rep['index']}")
     err = capsys.readouterr().err
     assert "failing design" in err and "--replay" in err
     # with the fault still in place the replay fails; without it the stored design is bit-exact
-    assert fuzz.replay(rep_path).status == "mismatch"
+    assert reproducer.replay(rep_path).status == "mismatch"
     monkeypatch.undo()
-    res = fuzz.replay(rep_path)
+    res = reproducer.replay(rep_path)
     assert res.status == "equal", res.describe()
     assert _cli(["--replay", str(rep_path)]) == 0
 

@@ -32,7 +32,7 @@ import pytest
 import resetfx
 from resetfx.fixedpoint import ir_load
 from resetfx.app import cli
-from resetfx.verification import fuzz, fuzz_load
+from resetfx.verification import fuzz_check, fuzz_design, fuzz_load, reproducer
 from resetfx.fixedpoint import ir as irmod
 from resetfx.codegen import c_lang, verilog_lang
 from resetfx.emulation import kernel_source as python_lang
@@ -45,10 +45,10 @@ SRC = str(Path(resetfx.__file__).resolve().parents[2])
 N_SAMPLES = 500
 
 
-def _design() -> fuzz.FuzzDesign:
-    return fuzz.FuzzDesign("fzh", (fuzz.BlockSpec("lead", "b0_lead", (("wd_hz", 300.0), ("wt_hz", 3000.0))),
-                                   fuzz.BlockSpec("fore", "b1_fore", (("wr_hz", 500.0), ("gamma", 0.5)))),
-                           input_kind="mixed", input_seed=3)
+def _design() -> fuzz_design.FuzzDesign:
+    return fuzz_design.FuzzDesign("fzh", (fuzz_design.BlockSpec("lead", "b0_lead", (("wd_hz", 300.0), ("wt_hz", 3000.0))),
+                                          fuzz_design.BlockSpec("fore", "b1_fore", (("wr_hz", 500.0), ("gamma", 0.5)))),
+                                  input_kind="mixed", input_seed=3)
 
 
 @pytest.fixture(scope="module")
@@ -57,9 +57,9 @@ def base() -> dict:
     d = _design()
     ir = d.build_ir()
     vec = d.inputs(N_SAMPLES)
-    res = fuzz.FuzzResult(d, "mismatch", n_samples=N_SAMPLES, ir=ir, vector=vec,
+    res = fuzz_check.FuzzResult(d, "mismatch", n_samples=N_SAMPLES, ir=ir, vector=vec,
                           failures={"c": "MISMATCH at sample 3"})
-    return json.loads(json.dumps(fuzz.reproducer(res, seed=5, index=0)))
+    return json.loads(json.dumps(reproducer.reproducer(res, seed=5, index=0)))
 
 
 def _paths(tmp_path: Path):
@@ -260,7 +260,7 @@ def test_fifo_as_reproducer_is_refused_without_reading_it(tmp_path):
 def test_valid_reproducer_loads_unchanged(base, tmp_path):
     # the control for every refusal above: the unmutated file is accepted, IR and input intact
     path = _write(tmp_path, base)
-    d = fuzz.load_reproducer(path)
+    d = fuzz_load.load_reproducer(path)
     ir = _design().build_ir()
     assert d["ir"] == ir and d["ir"].digest() == base["ir_digest"]
     assert np.array_equal(d["input"], _design().inputs(N_SAMPLES))

@@ -318,5 +318,5 @@ def cmd_fvf(args) -> int:
 
 @register("fuzz", "random designs: emulator vs C (vs Verilog) bit for bit; failing designs saved as JSON reproducers")
 def _setup_fuzz(p):
-    from resetfx.verification.fuzz import setup_cli
+    from resetfx.app.fuzz_cli import setup_cli
     setup_cli(p)

@@ -24,32 +24,9 @@ from resetfx.emulation.emulate import run_controller
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.ir import ControllerIR, Node
 from resetfx.fixedpoint.quantise import WordLengthPolicy, build_ir
+from resetfx.verification.inputs import budget_signals
 
 DEFAULT_DAC_LSB_V = 20.0 / 65536
-
-
-# ---------------------------------------------------------------------------------------------
-# Test signals
-# ---------------------------------------------------------------------------------------------
-
-def budget_signals(fs_hz: float = 20_000.0, seed: int = 0, amplitude_counts: int = 50) -> dict[str, np.ndarray]:
-    """The default signals of the error budget (integer error counts, sized like the paper's tracking
-    errors of a few micrometres so the controller stays inside the DAC range and its anti-windup
-    clamp, where float and fixed point legitimately differ): a noisy 5 Hz sine, a small random
-    signal (many resets), and steps.
-
-    Sized by :func:`resetfx.core.budget.budget_signal_plan`: five periods of the sine (one second of
-    5 Hz up to 40 kHz; above, a faster sine in the capped number of samples), never one second of
-    an arbitrary sample rate."""
-    from resetfx.core.budget import budget_signal_plan
-    f_sine, n = budget_signal_plan(fs_hz)
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) / fs_hz
-    sine = np.round(amplitude_counts * np.sin(2 * np.pi * f_sine * t) + rng.normal(0, 1.0, n)).astype(np.int64)
-    small = rng.integers(-20, 21, size=n // 2).astype(np.int64)
-    steps = np.concatenate([np.zeros(500), np.full(2000, amplitude_counts // 5), np.full(2000, -amplitude_counts // 10),
-                            np.zeros(1500)]).astype(np.int64)
-    return {"sine_5hz_noisy": sine, "random_small": small, "steps": steps}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -181,7 +158,7 @@ def float_runs(dc: DiscreteController, signals: dict[str, np.ndarray], reset_law
 
 def compare(dc: DiscreteController, ir: ControllerIR, signals: dict[str, np.ndarray] | None = None,
             dac_lsb_v: float = DEFAULT_DAC_LSB_V, floats: dict | None = None) -> ComparisonReport:
-    """Fixed (``ir``) vs float (``dc``) on ``signals`` (default :func:`budget_signals`).  ``floats``
+    """Fixed (``ir``) vs float (``dc``) on ``signals`` (default :func:`resetfx.verification.inputs.budget_signals`).  ``floats``
     (from :func:`float_runs`) must have been run with ``ir.reset_law``."""
     signals = signals if signals is not None else budget_signals(dc.fs_hz)
     floats = floats if floats is not None else float_runs(dc, signals, ir.reset_law)

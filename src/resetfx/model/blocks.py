@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Iterable, Sequence, Union
+from typing import Callable, Iterable, Mapping, Sequence, Union
 
 import numpy as np
 from scipy import signal
@@ -260,6 +260,31 @@ def custom_tf(num: Sequence[float], den: Sequence[float], name: str = "custom", 
     return LinearBlock(name, role, ss, ())
 
 
+def second_order_lowpass(wn_hz: float, zeta: float, k: float = 1.0, name: str = "tf2") -> LinearBlock:
+    """Second-order low-pass ``k wn^2 / (s^2 + 2 zeta wn s + wn^2)`` (real distinct poles for zeta > 1).
+
+    Parameters
+    ----------
+    wn_hz : float
+        Natural frequency in Hz (positive).
+    zeta : float
+        Damping ratio.
+    k : float
+        DC gain.
+    name : str
+        Block name.
+
+    Returns
+    -------
+    LinearBlock
+        The :func:`custom_tf` of that transfer function (role ``custom``, no parameters), so a
+        design built from it quantises exactly as a hand-written ``tf`` block of the same
+        coefficients does.
+    """
+    wn = hz_to_rad_s(_check_positive(f"{name}.wn_hz", wn_hz))
+    return custom_tf([k * wn * wn], [1.0, 2 * zeta * wn, wn * wn], name=name)
+
+
 def fore(wr_hz: float, gamma: float = 0.0, shaping: LinearBlock | None = None, name: str = "reset") -> ResetElement:
     """First-order reset element FORE = 1/(s/wr + 1) with A_rho = gamma."""
     wr = hz_to_rad_s(_check_positive(f"{name}.wr_hz", wr_hz))
@@ -303,6 +328,64 @@ def reset_element(A, B, C, D, gamma: float, shaping: LinearBlock | None = None, 
         raise SpecError(f"{name}", "the state-space matrices span too wide a range: their poles or transfer "
                         "function overflow", "finite numbers of moderate range")
     return ResetElement(name, "reset", ss, g, shaping, (("gamma", g),))
+
+
+#: The block kinds that named numbers describe, each with its one factory and the factory's numeric
+#: parameters in order (a fuzz design's blocks are built through this table; a spec's block tables
+#: call the same factories).  Reset kinds also take a ``shaping`` filter.
+BLOCK_FACTORIES: dict[str, tuple[Callable[..., Block], tuple[str, ...]]] = {
+    "lead": (lead, ("wd_hz", "wt_hz")),
+    "lag": (lag, ("wi_hz",)),
+    "pi": (pi, ("kp", "wi_hz")),
+    "lowpass": (lowpass, ("wf_hz",)),
+    "gain": (gain, ("k",)),
+    "shaping": (shaping_filter, ("wc_hz", "wf_hz", "a")),
+    "tf2": (second_order_lowpass, ("wn_hz", "zeta", "k")),
+    "fore": (fore, ("wr_hz", "gamma")),
+    "clegg": (clegg, ("gamma", "ki")),
+}
+#: Kinds of :data:`BLOCK_FACTORIES` that make a reset element.
+RESET_FACTORY_KINDS = ("fore", "clegg")
+
+
+def block_from_params(kind: str, name: str, params: Mapping[str, float],
+                      shaping: LinearBlock | None = None) -> Block:
+    """The block of ``kind`` made by its factory in :data:`BLOCK_FACTORIES`.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`BLOCK_FACTORIES`.
+    name : str
+        Block name (also the prefix of the fields the factory's errors name).
+    params : Mapping[str, float]
+        Exactly the kind's parameters.
+    shaping : LinearBlock or None
+        Shaping filter of a reset element; refused for a linear kind.
+
+    Returns
+    -------
+    Block
+        What the factory returns.
+
+    Raises
+    ------
+    SpecError
+        Unknown kind, missing or extra parameters, a shaping filter on a linear kind, or a value the
+        factory refuses.
+    """
+    if kind not in BLOCK_FACTORIES:
+        raise SpecError(f"{name}.kind", f"unknown block kind {kind!r}", ", ".join(BLOCK_FACTORIES))
+    factory, keys = BLOCK_FACTORIES[kind]
+    if set(params) != set(keys):
+        raise SpecError(f"{name}.params", f"a {kind} block takes {', '.join(keys)}, got {', '.join(params) or 'none'}",
+                        ", ".join(keys))
+    kw = {k: params[k] for k in keys}
+    if shaping is not None:
+        if kind not in RESET_FACTORY_KINDS:
+            raise SpecError(f"{name}.shaping", f"a {kind} block has no shaping filter", "shaping on fore, clegg only")
+        kw["shaping"] = shaping
+    return factory(**kw, name=name)
 
 
 # ---------------------------------------------------------------------------------------------

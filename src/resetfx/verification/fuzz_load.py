@@ -1,15 +1,19 @@
-"""Loading a fuzz reproducer (``resetfx fuzz --replay FILE``) as untrusted data.
+"""The fuzz reproducer format, and loading a reproducer (``resetfx fuzz --replay FILE``) as untrusted data.
 
-A reproducer is a JSON file anyone can hand over ("this design breaks your C"), so replaying it
-must never run anything the file says.  :func:`load_reproducer` reads and checks the *whole* file
-before :func:`resetfx.verification.fuzz.replay` creates a folder, writes a source file or starts a compiler:
+Owns the format (:data:`REPRODUCER_FORMAT`, :data:`REPRODUCER_VERSION`, its keys; written by
+:func:`resetfx.verification.reproducer.reproducer`) and its validator.  A reproducer is a JSON file
+anyone can hand over ("this design breaks your C"), so replaying it must never run anything the
+file says.  :func:`load_reproducer` reads and checks the *whole* file before
+:func:`resetfx.verification.reproducer.replay` creates a folder, writes a source file or starts a
+compiler:
 
 * the path must be a regular file of at most :data:`MAX_FILE_BYTES` (a folder, a FIFO or a device
   is refused, not read), UTF-8 JSON (absurd nesting is refused, not a RecursionError);
-* the top level has exactly the keys :func:`resetfx.verification.fuzz.reproducer` writes, with their types;
+* the top level has exactly the keys :func:`resetfx.verification.reproducer.reproducer` writes, with their types;
 * the IR goes through :func:`resetfx.fixedpoint.ir_load.ir_from_dict` (names, safe text, ranges, sizes);
 * the design goes through :func:`design_from_dict`: identifiers, known block kinds with exactly
-  their parameters (finite numbers), word lengths and input widths in range;
+  their parameters (finite numbers), word lengths and input widths in range, and becomes a
+  :class:`~resetfx.verification.fuzz_design.FuzzDesign`;
 * the input vector holds at most :data:`MAX_SAMPLES` integers, each within int32 (the raw encoder
   counts every target takes); ``n_samples`` (the length a design-only replay generates) is bounded
   by the same limit before anything is allocated.
@@ -29,6 +33,16 @@ import numpy as np
 from resetfx.core import budget as _budget
 from resetfx.core import jsoncheck as jc
 from resetfx.core.errors import SpecError
+from resetfx.core.spec_values import show
+from resetfx.fixedpoint.arithmetic import Overflow, Rounding
+from resetfx.fixedpoint.ir_load import ir_from_dict
+from resetfx.model.discretise import METHODS
+from resetfx.verification.fuzz_check import TARGETS
+from resetfx.verification.fuzz_design import BLOCK_PARAMS, LINEAR_KINDS, RESET_KINDS, BlockSpec, FuzzDesign
+from resetfx.verification.inputs import INPUT_KINDS
+
+REPRODUCER_FORMAT = "resetfx-fuzz-reproducer"
+REPRODUCER_VERSION = 1
 
 #: Largest reproducer file read (a 20 000-sample reproducer is about 0.3 MB).
 MAX_FILE_BYTES = 64 << 20
@@ -40,10 +54,6 @@ MAX_DESIGN_BLOCKS = 16
 _WHAT = "a reproducer JSON written by resetfx fuzz"
 _TOP_KEYS = ("format", "version", "seed", "index", "status", "reason", "targets", "failures", "design",
              "design_text", "ir_digest", "ir", "n_samples", "input")
-#: Parameters of each block kind of a fuzz design (what :meth:`resetfx.verification.fuzz.BlockSpec.build` reads).
-BLOCK_PARAMS = {"lead": ("wd_hz", "wt_hz"), "lag": ("wi_hz",), "pi": ("kp", "wi_hz"), "lowpass": ("wf_hz",),
-                "gain": ("k",), "shaping": ("wc_hz", "wf_hz", "a"), "tf2": ("wn_hz", "zeta", "k"),
-                "fore": ("wr_hz", "gamma"), "clegg": ("gamma", "ki")}
 _DESIGN_KEYS = ("name", "blocks", "fs_hz", "method", "signal_bits", "state_bits", "coef_bits", "rounding", "overflow",
                 "input_bits", "dac_bits", "integrator_headroom", "zeno_guard", "narrow", "input_kind", "input_seed")
 
@@ -76,8 +86,7 @@ def read_json_file(path, field: str = "fuzz.replay", what: str = _WHAT):
         raise SpecError(field, f"{p.name} is not JSON: {exc}", what) from None
 
 
-def _block(x, path: str, linear_only: bool = False):
-    from resetfx.verification.fuzz import LINEAR_KINDS, RESET_KINDS, BlockSpec
+def _block(x, path: str, linear_only: bool = False) -> BlockSpec:
     d = jc.obj(x, path, ("kind", "name", "params"), ("shaping",))
     kind = jc.choice(d["kind"], f"{path}.kind", LINEAR_KINDS if linear_only else LINEAR_KINDS + RESET_KINDS)
     name = jc.identifier(d["name"], f"{path}.name")
@@ -98,11 +107,8 @@ def _block(x, path: str, linear_only: bool = False):
     return BlockSpec(kind, name, tuple(params), shaping)
 
 
-def design_from_dict(x, path: str = "design"):
-    """A :class:`resetfx.verification.fuzz.FuzzDesign` from reproducer JSON, every field checked."""
-    from resetfx.model.discretise import METHODS
-    from resetfx.fixedpoint.arithmetic import Overflow, Rounding
-    from resetfx.verification.fuzz import INPUT_KINDS, FuzzDesign
+def design_from_dict(x, path: str = "design") -> FuzzDesign:
+    """A :class:`~resetfx.verification.fuzz_design.FuzzDesign` from reproducer JSON, every field checked."""
     d = jc.obj(x, path, _DESIGN_KEYS)
     blocks = tuple(_block(b, f"{path}.blocks[{i}]")
                    for i, b in enumerate(jc.array(d["blocks"], f"{path}.blocks", MAX_DESIGN_BLOCKS, 1)))
@@ -156,15 +162,13 @@ def input_vector(x, path: str = "input") -> np.ndarray:
 def load_reproducer(path) -> dict:
     """The reproducer at ``path`` with every part checked; ``ir`` (a ControllerIR or None),
     ``design`` (a FuzzDesign or None), ``input`` (int64 array or None) already converted."""
-    from resetfx.verification.fuzz import REPRODUCER_FORMAT, REPRODUCER_VERSION, TARGETS
-    from resetfx.fixedpoint.ir_load import ir_from_dict
     d = read_json_file(path)
     if not isinstance(d, dict) or d.get("format") != REPRODUCER_FORMAT:
         raise SpecError("fuzz.replay", f"{Path(path).name} is not a resetfx fuzz reproducer",
                         f"format {REPRODUCER_FORMAT!r}")
     jc.obj(d, "reproducer", _TOP_KEYS, ("ir_error",))
     if isinstance(d["version"], bool) or d["version"] != REPRODUCER_VERSION:
-        raise SpecError("version", f"reproducer version {jc._show(d['version'])} not supported", str(REPRODUCER_VERSION))
+        raise SpecError("version", f"reproducer version {show(d['version'], 60)} not supported", str(REPRODUCER_VERSION))
     out = dict(d)
     out["seed"] = jc.optional_integer(d["seed"], "seed", 0)
     out["index"] = jc.optional_integer(d["index"], "index", 0)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from resetfx.verification import vectors as vec
+from resetfx.verification import inputs as vec
 from resetfx.fixedpoint.ir import ControllerIR
 
 

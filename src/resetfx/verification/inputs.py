@@ -1,0 +1,268 @@
+"""Input families: every integer error-count sequence the flow drives a controller with.
+
+Owns all of them, so that each family is written once:
+
+* the fuzz families (:data:`INPUT_KINDS`, :func:`make_input`): long runs of zeros, full-scale
+  steps, a sign flip every sample, small random (many resets), full-range random, raw int32
+  values beyond the input format, or a mix of segments of all of these;
+* the ``resetfx verify`` families of an IR (:func:`random_full_range`, :func:`random_small`,
+  :func:`edge_cases`, :func:`standard_set`): long random inputs over the full input range, edge
+  cases (zeros, format limits, full-scale steps, a sign flip every sample to exercise the Zeno
+  guard, inputs that saturate the DAC); closed-loop traces come from :mod:`resetfx.emulation.loop`;
+* the word-length search's test signals (:func:`budget_signals`), sized by
+  :func:`resetfx.core.budget.budget_signal_plan`.
+
+Every family is a deterministic function of its arguments and seed, and returns int64 values
+within int32 (the raw encoder counts every target takes).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from resetfx.core import budget
+from resetfx.core.errors import SpecError
+from resetfx.fixedpoint.ir import ControllerIR
+
+#: The fuzz input families (see :func:`make_input`); ``mixed`` concatenates segments of the others.
+INPUT_KINDS = ("mixed", "zeros", "steps", "flip", "small", "random", "beyond")
+_SEGMENT_KINDS = INPUT_KINDS[1:]
+
+
+# ---------------------------------------------------------------------------------------------
+# Fuzz families (a function of the design's input width and seed)
+# ---------------------------------------------------------------------------------------------
+
+def _segment(kind: str, n: int, lo: int, hi: int, rng: np.random.Generator) -> np.ndarray:
+    if kind == "zeros":     # long runs of zeros with short bursts in between
+        out = np.zeros(n, dtype=np.int64)
+        k = 0
+        while k < n:
+            k += int(rng.integers(200, 3000))
+            b = int(rng.integers(1, 40))
+            out[k:k + b] = rng.integers(lo, hi + 1, size=len(out[k:k + b]))
+            k += b
+        return out
+    if kind == "steps":     # full-scale steps, held long enough to saturate integrators and the DAC
+        parts, k = [], 0
+        while k < n:
+            d = int(rng.integers(20, 3000))
+            parts.append(np.full(d, int(rng.choice([hi, lo, 0, hi, lo, hi // 2])), dtype=np.int64))
+            k += d
+        return np.concatenate(parts)[:n]
+    if kind == "flip":      # a sign flip every sample (the Zeno guard), small and full-scale
+        a = int(rng.choice([1, 2, max(1, hi // 1000), hi]))
+        out = np.full(n, a, dtype=np.int64)
+        out[1::2] = -a if -a >= lo else lo
+        return out
+    if kind == "small":
+        amp = int(rng.integers(1, max(2, min(hi, 200))))
+        return rng.integers(-amp, amp + 1, size=n, dtype=np.int64)
+    if kind == "random":
+        return rng.integers(lo, hi + 1, size=n, dtype=np.int64)
+    if kind == "beyond":    # raw int32 values outside the input format: the input node saturates them
+        vals = np.array([2**31 - 1, -(2**31), hi + 1, lo - 1, 0, hi, lo], dtype=np.int64)
+        out = rng.integers(lo, hi + 1, size=n, dtype=np.int64)
+        mask = rng.random(n) < 0.3
+        out[mask] = rng.choice(vals, size=int(mask.sum()))
+        return out
+    raise SpecError("fuzz.input_kind", f"unknown input family {kind!r}", ", ".join(INPUT_KINDS))
+
+
+def make_input(kind: str, n_samples: int, input_bits: int, seed: int) -> np.ndarray:
+    """Raw error counts of one fuzz input family.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`INPUT_KINDS`.
+    n_samples : int
+        Length, 1 .. :data:`resetfx.core.budget.MAX_FUZZ_SAMPLES` (checked before anything is
+        allocated: this is the one allocation sized by ``--samples`` or a reproducer's
+        ``n_samples``).
+    input_bits : int
+        Width of the controller's input format; the families reach its limits (``beyond``: and
+        int32 values past them).
+    seed : int
+        Seed of the family's generator.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n_samples`` int64 values within int32; the same for the same arguments.
+
+    Raises
+    ------
+    SpecError
+        ``fuzz.samples`` out of its budget, or ``fuzz.input_kind`` unknown.
+    """
+    n_samples = budget.check_count("fuzz.samples", n_samples, budget.MAX_FUZZ_SAMPLES)
+    rng = np.random.default_rng(int(seed))
+    hi = (1 << (int(input_bits) - 1)) - 1
+    lo = -hi - 1
+    if kind != "mixed":
+        return _segment(kind, n_samples, lo, hi, rng)
+    parts, k = [], 0
+    while k < n_samples:
+        seg = _SEGMENT_KINDS[int(rng.integers(0, len(_SEGMENT_KINDS)))]
+        d = int(rng.integers(500, 5000))
+        parts.append(_segment(seg, d, lo, hi, rng))
+        k += d
+    return np.concatenate(parts)[:n_samples]
+
+
+# ---------------------------------------------------------------------------------------------
+# Verification families (a function of an IR's input format and seed)
+# ---------------------------------------------------------------------------------------------
+
+def input_limits(ir: ControllerIR) -> tuple[int, int]:
+    """Range of the conditioned error input (the raw int32 input saturates into it).
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller; its ``input`` register gives the format.
+
+    Returns
+    -------
+    tuple of int
+        ``(min_int, max_int)`` of the input format.
+    """
+    f = next(r for r in ir.registers if r.role == "input").fmt
+    return f.min_int, f.max_int
+
+
+def random_full_range(ir: ControllerIR, n: int, seed: int = 0) -> np.ndarray:
+    """Uniform random errors over the whole input format (saturation).
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller (its input format bounds the values).
+    n : int
+        Length.
+    seed : int
+        Generator seed.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n`` int64 values in :func:`input_limits`.
+    """
+    lo, hi = input_limits(ir)
+    rng = np.random.default_rng(seed)
+    return rng.integers(lo, hi + 1, size=n, dtype=np.int64)
+
+
+def random_small(ir: ControllerIR, n: int, seed: int = 0, amplitude: int = 64) -> np.ndarray:
+    """Small errors, as in tracking: many zero crossings, hence many resets, little saturation.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller (unused by the values; kept so every verification family has one signature).
+    n : int
+        Length.
+    seed : int
+        Generator seed.
+    amplitude : int
+        Largest magnitude.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n`` int64 values in ``-amplitude .. amplitude``.
+    """
+    rng = np.random.default_rng(seed)
+    return rng.integers(-amplitude, amplitude + 1, size=n, dtype=np.int64)
+
+
+def edge_cases(ir: ControllerIR, seed: int = 0) -> np.ndarray:
+    """Zeros, limits, steps, alternating signs, beyond-range raw inputs (saturate into the input format).
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller (its input format gives the limits).
+    seed : int
+        Seed of the small random part.
+
+    Returns
+    -------
+    numpy.ndarray
+        A fixed-length int64 sequence (about 16 000 samples).
+    """
+    lo, hi = input_limits(ir)
+    rng = np.random.default_rng(seed)
+    parts = [
+        np.zeros(500, dtype=np.int64),                       # long run of zeros
+        np.full(2000, hi, dtype=np.int64),                   # full-scale step: saturates the DAC
+        np.full(2000, lo, dtype=np.int64),
+        np.zeros(300, dtype=np.int64),
+        np.tile(np.array([1, -1], dtype=np.int64), 500),     # sign flip every sample (Zeno guard)
+        np.tile(np.array([hi, lo], dtype=np.int64), 300),    # full-scale sign flips
+        np.tile(np.array([1, 0, -1, 0], dtype=np.int64), 200),  # exact zeros between crossings
+        np.array([2**31 - 1, -(2**31), hi + 1, lo - 1, 0] * 50, dtype=np.int64),  # raw input beyond the format
+        rng.integers(-3, 4, size=2000, dtype=np.int64),
+        (np.round(hi * np.sin(2 * np.pi * np.arange(4000) / 400.0))).astype(np.int64),
+    ]
+    return np.concatenate(parts)
+
+
+def standard_set(ir: ControllerIR, n_random: int, seed: int = 0) -> np.ndarray:
+    """Edge cases, then small random (resets), then full-range random (saturation).
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller.
+    n_random : int
+        Samples of the two random parts together (half each).
+    seed : int
+        Base seed (the parts use ``seed``, ``seed + 1``, ``seed + 2``).
+
+    Returns
+    -------
+    numpy.ndarray
+        The concatenated int64 sequence.
+    """
+    half = n_random // 2
+    return np.concatenate([edge_cases(ir, seed), random_small(ir, half, seed + 1),
+                           random_full_range(ir, n_random - half, seed + 2)])
+
+
+# ---------------------------------------------------------------------------------------------
+# The word-length search's test signals (a function of the sample rate)
+# ---------------------------------------------------------------------------------------------
+
+def budget_signals(fs_hz: float = 20_000.0, seed: int = 0, amplitude_counts: int = 50) -> dict[str, np.ndarray]:
+    """The default signals of the error budget: a noisy 5 Hz sine, a small random signal (many
+    resets), and steps.
+
+    They are sized like the paper's tracking errors of a few micrometres, so the controller stays
+    inside the DAC range and its anti-windup clamp, where float and fixed point legitimately
+    differ.  Their length comes from :func:`resetfx.core.budget.budget_signal_plan`: five periods
+    of the sine (one second of 5 Hz up to 40 kHz; above, a faster sine in the capped number of
+    samples), never one second of an arbitrary sample rate.
+
+    Parameters
+    ----------
+    fs_hz : float
+        Sample rate.
+    seed : int
+        Seed of the noise and the random signal.
+    amplitude_counts : int
+        Amplitude of the sine (and scale of the steps), in error counts.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``sine_5hz_noisy``, ``random_small`` and ``steps``, int64 error counts.
+    """
+    f_sine, n = budget.budget_signal_plan(fs_hz)
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / fs_hz
+    sine = np.round(amplitude_counts * np.sin(2 * np.pi * f_sine * t) + rng.normal(0, 1.0, n)).astype(np.int64)
+    small = rng.integers(-20, 21, size=n // 2).astype(np.int64)
+    steps = np.concatenate([np.zeros(500), np.full(2000, amplitude_counts // 5), np.full(2000, -amplitude_counts // 10),
+                            np.zeros(1500)]).astype(np.int64)
+    return {"sine_5hz_noisy": sine, "random_small": small, "steps": steps}
