@@ -139,6 +139,7 @@ class BlockSpec:
         return self.kind != "gain"
 
     def p(self, key: str) -> float:
+        """The parameter ``key``."""
         return dict(self.params)[key]
 
     def build(self) -> model.Block:
@@ -151,6 +152,7 @@ class BlockSpec:
         return model.block_from_params(self.kind, self.name, dict(self.params), shp if self.is_reset else None)
 
     def to_dict(self) -> dict:
+        """JSON-able form; numbers as ``float.hex`` text, so the round trip is exact."""
         d = {"kind": self.kind, "name": self.name, "params": [[k, float(v).hex()] for k, v in self.params]}
         if self.shaping is not None:
             d["shaping"] = self.shaping.to_dict()
@@ -192,13 +194,16 @@ class FuzzDesign:
 
     # -- the pipeline ------------------------------------------------------------------------
     def controller(self) -> model.Controller:
+        """The continuous-time controller: the blocks in order."""
         return model.Controller(self.name, tuple(b.build() for b in self.blocks))
 
     def discrete(self):
+        """The controller discretised at ``fs_hz`` with ``method``."""
         from resetfx.model.discretise import discretise
         return discretise(self.controller(), self.fs_hz, self.method)
 
     def policy(self, overrides: tuple = ()):
+        """The word-length policy of this design, with ``overrides`` (register, format) allowed to wrap."""
         from resetfx.fixedpoint.quantise import WordLengthPolicy
         return WordLengthPolicy(signal_bits=self.signal_bits, state_bits=self.state_bits, coef_bits=self.coef_bits,
                                 rounding=Rounding(self.rounding), overflow=Overflow(self.overflow),
@@ -241,9 +246,11 @@ class FuzzDesign:
         return build_ir(dc, self.policy(((self.narrow[0], fmt),))), fmt
 
     def build_ir(self) -> ControllerIR:
+        """The IR of :meth:`build` alone."""
         return self.build()[0]
 
     def inputs(self, n_samples: int) -> np.ndarray:
+        """The first ``n_samples`` of this design's input family (:func:`resetfx.verification.inputs.make_input`)."""
         return make_input(self.input_kind, n_samples, self.input_bits, self.input_seed)
 
     @property
@@ -258,6 +265,7 @@ class FuzzDesign:
 
     # -- JSON ----------------------------------------------------------------------------------
     def to_dict(self) -> dict:
+        """JSON-able form; floats as ``float.hex`` text, so the round trip is exact."""
         d = {k: v for k, v in asdict(self).items() if k not in ("blocks",)}
         d["blocks"] = [b.to_dict() for b in self.blocks]
         d["fs_hz"] = float(self.fs_hz).hex()
@@ -277,6 +285,7 @@ class FuzzDesign:
         return FuzzDesign(**kw)
 
     def describe(self) -> str:
+        """One line: the blocks with their parameters, the policy and the input."""
         parts = []
         for b in self.blocks:
             ps = ", ".join(f"{k}={v:.4g}" for k, v in b.params)
