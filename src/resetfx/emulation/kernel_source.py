@@ -69,7 +69,7 @@ def int_literal(value: int) -> str:
 #: content is part of the generated source, so editing them gives new kernels, never stale ones
 #: loaded from numba's cache (which does not track callees).
 _DEPENDENCIES = ("fixedpoint/arithmetic.py", "emulation/emulate.py", "emulation/loop.py", "model/plant.py",
-                 "model/discretise.py")
+                 "model/reset_law.py")
 
 
 @lru_cache(maxsize=1)

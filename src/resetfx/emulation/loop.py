@@ -69,7 +69,7 @@ import numpy as np
 
 from resetfx.core import budget
 from resetfx.emulation import emulate
-from resetfx.model import discretise
+from resetfx.model import reset_law
 from resetfx.model.discretise import DiscreteController
 from resetfx.emulation.emulate import controller_sample_nb, flatten, initial_registers
 from resetfx.core.errors import SpecError
@@ -433,7 +433,7 @@ class FloatLoopController:
     ``dac_rounding``: ``"half_up"`` rounds the output to an integer code like the IR's DAC node,
     ``"none"`` keeps it real (only saturated).  ``input_bits`` saturates the error like the IR's
     input node.  ``latency_ticks`` None = what the IR builder would give this controller.
-    ``zero_test``/``zeno_guard``: the reset law (``discretise.reset_fires``); set them to the IR's
+    ``zero_test``/``zeno_guard``: the reset law (``reset_law.reset_fires``); set them to the IR's
     (``compare.reset_law``) when this controller is the float reference of an IR.
     """
 
@@ -515,10 +515,10 @@ def _flatten_float(dc: DiscreteController, zero_test: bool = True, zeno_guard: b
 # Kernels
 # ---------------------------------------------------------------------------------------------
 
-# The float reset law, compiled from its single definition in resetfx.model.discretise (module globals,
+# The float reset law, compiled from its single definition in resetfx.model.reset_law (module globals,
 # not closures, for numba's on-disk cache; see resetfx.emulation.emulate).
-_trigger_sign_nb = njit(cache=True, inline="always")(discretise.trigger_sign)
-_reset_fires_nb = njit(cache=True, inline="always")(discretise.reset_fires)
+_trigger_sign_nb = njit(cache=True, inline="always")(reset_law.trigger_sign)
+_reset_fires_nb = njit(cache=True, inline="always")(reset_law.reset_fires)
 
 
 @njit(cache=True)

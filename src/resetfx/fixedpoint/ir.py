@@ -18,7 +18,7 @@ Two op kinds exist:
   (t < 0 and p > 0)) and not (zeno_guard and flag)``; then ``flag = fire``, ``prev_sign = sign(t)``
   where ``t`` is the trigger register, ``p`` the previous sign register and ``flag`` (before the
   write) the previous sample's reset.  The float64 reference decides by the same law
-  (``discretise.reset_fires`` with :attr:`ControllerIR.reset_law`).
+  (``reset_law.reset_fires`` with :attr:`ControllerIR.reset_law`).
 
 Registers keep their values between samples (states, previous sign, reset flag).  The latency of
 the datapath is ``len(steps)`` clock cycles: tick 0 latches the input, the DAC code is ready at

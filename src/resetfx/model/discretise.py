@@ -5,15 +5,9 @@ the choice of a fixed-point-friendly realisation (real modal form when the poles
 distinct), and :class:`FloatController`, the float64 discrete-time controller that runs any sequence
 and is the reference for everything fixed-point.
 
-Discrete reset law (paper eq. ``general reset controller`` sampled): at sample k the reset element
-resets, x <- gamma x, *before* computing its output, when its trigger signal (its input, or the
-shaping filter's output) is exactly zero or has the opposite sign of the trigger at k-1, unless it
-reset at k-1 (the paper's Zeno guard: no two consecutive resets).  A_rho = gamma I commutes with
+:class:`FloatController` resets by the discrete reset law of :mod:`resetfx.model.reset_law` (the one
+float64 definition, also compiled into the emulator's float kernel).  A_rho = gamma I commutes with
 any change of state coordinates, so the realisation chosen here does not change the reset law.
-The zero test and the Zeno guard are switches of the IR's reset test (``ir.ResetTest``; the guard
-comes from ``WordLengthPolicy.zeno_guard``): :func:`reset_fires` is the one definition of the
-decision in float64, called by :class:`FloatController` and compiled by :mod:`resetfx.emulation.loop` for its
-float kernel, so a float reference built for an IR resets by the same law as the integers.
 """
 from __future__ import annotations
 
@@ -23,9 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from resetfx.model import exact
 from resetfx.core.errors import SpecError
-from resetfx.model.blocks import Controller, LinearBlock, ResetElement, StateSpace
+from resetfx.model import exact
+from resetfx.model.controller import Controller
+from resetfx.model.reset_law import reset_fires, trigger_sign
+from resetfx.model.statespace import StateSpace, siso_arrays, siso_tuples, transfer_at
 
 METHODS = ("tustin", "zoh", "matched")
 _METHOD_ALIASES = {"tustin": "tustin", "bilinear": "tustin", "trapezoid": "tustin", "zoh": "zoh",
@@ -53,27 +49,19 @@ class DiscreteSS:
         return len(self.Bd)
 
     def matrices(self):
-        n = self.order
-        return (np.array(self.Ad, dtype=float).reshape(n, n), np.array(self.Bd, dtype=float).reshape(n, 1),
-                np.array(self.Cd, dtype=float).reshape(1, n), np.array([[self.Dd]], dtype=float))
+        """Ad (n, n), Bd (n, 1), Cd (1, n), Dd (1, 1) as float64 arrays."""
+        return siso_arrays(self.Ad, self.Bd, self.Cd, self.Dd)
 
     @staticmethod
     def from_matrices(A, B, C, D, dt) -> "DiscreteSS":
-        A = np.atleast_2d(np.asarray(A, dtype=float))
-        n = A.shape[0] if A.size else 0
-        return DiscreteSS(tuple(tuple(float(v) for v in row) for row in A.reshape(n, n)),
-                          tuple(float(v) for v in np.asarray(B, dtype=float).reshape(n)),
-                          tuple(float(v) for v in np.asarray(C, dtype=float).reshape(n)),
-                          float(np.asarray(D, dtype=float).reshape(-1)[0]), float(dt))
+        return DiscreteSS(*siso_tuples(A, B, C, D), float(dt))
 
     def freq_response(self, omega_rad_s) -> np.ndarray:
+        """G(e^{j omega dt}) for an array of angular frequencies in rad/s."""
         w = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
         if self.order == 0:
             return np.full(w.shape, self.Dd, dtype=complex)
-        A, B, C, D = self.matrices()
-        z = np.exp(1j * w * self.dt)
-        eye = np.eye(self.order)
-        return np.array([(C @ np.linalg.solve(zi * eye - A, B))[0, 0] + D[0, 0] for zi in z])
+        return transfer_at(self.matrices(), np.exp(1j * w * self.dt))
 
     def poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.matrices()[0]) if self.order else np.array([], dtype=complex)
@@ -195,35 +183,14 @@ def _fastest_corner_hz(controller: Controller) -> float:
     return fastest
 
 
-def trigger_sign(trig: float) -> int:
-    """sign(trig) as -1, 0 or 1 (NaN counts as 0, like a comparison-based sign in the kernels)."""
-    return 1 if trig > 0.0 else (-1 if trig < 0.0 else 0)
-
-
-def reset_fires(sign: int, prev_sign: int, fired_last: bool, zero_test: bool, zeno_guard: bool) -> bool:
-    """The reset decision of one reset element at one sample (the float64 side of the IR's reset law,
-    ``docs/arithmetic.md`` "The reset law" and ``emulate.reference_run``).
-
-    ``sign``/``prev_sign``: sign of the trigger now and at the previous sample (0 before the first);
-    ``fired_last``: the element reset at the previous sample.  Fires on a strict sign change, or on
-    an exactly zero trigger when ``zero_test``; never right after a reset when ``zeno_guard``.
-
-    Plain Python on ints and bools so that :class:`FloatController` calls it directly and
-    :mod:`resetfx.emulation.loop` compiles the very same function with numba (as ``fixedpoint.shift_round``
-    is shared by the emulators).
-    """
-    if zeno_guard and fired_last:
-        return False
-    return (zero_test and sign == 0) or sign * prev_sign < 0
-
-
 class FloatController:
     """float64 discrete controller: the reference for the fixed-point IR.
 
     ``step(e)`` consumes one input sample and returns the controller output; ``run(e_array)`` a whole
-    signal.  Also records reset instants per reset element (``reset_log``).  ``zero_test`` and
-    ``zeno_guard`` select the reset law (:func:`reset_fires`); a reference for an IR must use the
-    IR's (:func:`resetfx.flow.compare.reset_law`), the defaults are those of the default policy.
+    signal, with the reset events of every block.  ``zero_test`` and
+    ``zeno_guard`` select the reset law (:func:`resetfx.model.reset_law.reset_fires`); a reference
+    for an IR must use the IR's (:func:`resetfx.flow.compare.reset_law`), the defaults are those of
+    the default policy.
     """
 
     def __init__(self, dc: DiscreteController, zero_test: bool = True, zeno_guard: bool = True):

@@ -42,7 +42,8 @@ import numpy as np
 from scipy import linalg
 
 from resetfx.core.errors import SpecError, check_positive as _check_pos
-from resetfx.model.blocks import PAPER_PLANT_DEN, StateSpace
+from resetfx.model.paper import PAPER_PLANT_DEN
+from resetfx.model.statespace import StateSpace
 
 INPUT_UNITS = ("V", "dac_code")
 OUTPUT_UNITS = ("m", "mm", "um", "counts")

@@ -1,0 +1,95 @@
+"""The paper's design: PI+CgLp with its TABLE "Parameters of controller", and the identified plant.
+
+This module owns *the numbers the paper states*: :class:`PiCgLpDesign` (frequencies in Hz, Kp, the
+reset value gamma, the CgLp factor alpha and the shaping-filter knobs), which builds the paper's
+parts (:mod:`resetfx.model.blocks`) into any of the four sequences of TABLE ``T1``
+(:mod:`resetfx.model.controller`); and the positioning stage P(s) identified in section
+CLOSED-LOOP PERFORMANCE, whose units :class:`resetfx.model.plant.PlantSpec` makes explicit.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from resetfx.model.blocks import Block, fore, lead, pi, shaping_filter
+from resetfx.model.controller import Controller, build_controller, parse_sequence, sequence_number
+from resetfx.model.statespace import StateSpace
+
+#: Proportional gain of TABLE "Parameters of controller" (controller units, see :class:`PiCgLpDesign`).
+PAPER_KP = 3980.0
+
+
+@dataclass(frozen=True)
+class PiCgLpDesign:
+    """PI+CgLp of the paper: Kp(1 + wi/s) * (1 + s/wd)/(1 + s/wt) * 1/(s/wr + 1)^gamma.
+
+    Frequencies in Hz.  ``kp`` is in the controller's own units (volts of actuator per metre of
+    error unless the plant scaling says otherwise; see :mod:`resetfx.model.plant`).  ``alpha`` =
+    wd/wr is the CgLp correction factor, ``wf_hz`` and ``a`` the shaping filter's knobs: wf = 2 wc,
+    a from eq. ``aaa`` (:mod:`resetfx.analysis.tuning`).
+    """
+
+    wc_hz: float = 100.0
+    wd_hz: float = 25.0
+    wt_hz: float = 600.0
+    wr_hz: float = 15.43
+    wi_hz: float = 10.0
+    gamma: float = 0.0
+    kp: float = PAPER_KP
+    alpha: float = 1.62
+    wf_hz: float = 200.0
+    a: float = 1.62
+
+    def parts(self, shaping: bool = False) -> dict[str, Block]:
+        """The three parts by name: ``lead``, ``lag`` (the PI) and ``reset`` (the FORE).
+
+        Parameters
+        ----------
+        shaping : bool
+            Give the FORE the shaping filter C_s (eq. ``shapefilter``) as its reset trigger.
+
+        Returns
+        -------
+        dict of str to Block
+        """
+        shp = shaping_filter(self.wc_hz, self.wf_hz, self.a) if shaping else None
+        return {
+            "lead": lead(self.wd_hz, self.wt_hz),
+            "lag": pi(self.kp, self.wi_hz),
+            "reset": fore(self.wr_hz, self.gamma, shp),
+        }
+
+    def controller(self, sequence=1, shaping: bool = False) -> Controller:
+        """The parts in one ordering.
+
+        Parameters
+        ----------
+        sequence : int, str or sequence of str
+            A TABLE ``T1`` number or name, or a list of part names (:func:`parse_sequence`).
+        shaping : bool
+            See :meth:`parts`.
+
+        Returns
+        -------
+        Controller
+            Named ``picglp_seq<n>`` (``_shaping`` appended with the shaping filter).
+        """
+        order = parse_sequence(sequence)
+        n = sequence_number(order)
+        label = f"seq{n}" if n else "_".join(order)
+        return build_controller(self.parts(shaping), order, name=f"picglp_{label}{'_shaping' if shaping else ''}")
+
+
+#: Denominator of the identified stage P(s) = 1/den(s), highest power of s first.
+PAPER_PLANT_DEN = (1.077e-4, 0.0049, 4.2218)
+
+
+def paper_plant_ss() -> StateSpace:
+    """P(s) = 1/(1.077e-4 s^2 + 0.0049 s + 4.2218), in the paper's (unstated) units.
+
+    Returns
+    -------
+    StateSpace
+        The plant as a bare state space; :class:`resetfx.model.plant.PlantSpec` is the same
+        plant with its units.
+    """
+    return StateSpace.from_tf([1.0], list(PAPER_PLANT_DEN), "plant")
