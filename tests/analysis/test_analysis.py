@@ -1,4 +1,4 @@
-"""Tests of resetfx.analysis.hosidf against independent truths.
+"""Tests of resetfx.analysis (hosidf, margins, tuning) against independent truths.
 
 * HOSIDF formulas (paper eqs. ``DF``, ``HOSIDF`` and the shaping-filter H_n) against an exact
   time-domain simulation of the reset element followed by an FFT of one steady-state period;
@@ -15,8 +15,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from resetfx.analysis import hosidf as an
-from resetfx.model import blocks as m
+from resetfx.analysis import hosidf, margins, reference, tuning
+from resetfx.model import blocks
+from resetfx.model.controller import SEQUENCES, Controller, build_controller
+from resetfx.model.paper import PAPER_KP, PAPER_PLANT_DEN, PiCgLpDesign, paper_plant_ss
 from resetfx.core.errors import SpecError
 
 WR_HZ = 15.43
@@ -26,7 +28,7 @@ GOLDEN = (1 + math.sqrt(5)) / 2
 
 
 def paper_shaping():
-    return m.shaping_filter(100.0, 200.0, GOLDEN)
+    return blocks.shaping_filter(100.0, 200.0, GOLDEN)
 
 
 def assert_harmonic_close(h_sim: complex, h_ref: complex, h1_ref: complex, label: str,
@@ -49,54 +51,54 @@ def assert_harmonic_close(h_sim: complex, h_ref: complex, h1_ref: complex, label
 @pytest.mark.parametrize("with_shaping", [False, True], ids=["plain", "shaping"])
 @pytest.mark.parametrize("gamma", [0.0, 0.5, -0.5])
 def test_fore_hosidf_matches_time_domain(gamma, with_shaping):
-    reset = m.fore(WR_HZ, gamma, paper_shaping() if with_shaping else None)
+    reset = blocks.fore(WR_HZ, gamma, paper_shaping() if with_shaping else None)
     for k in FREQ_FACTORS:
         w = k * WR
-        h_sim = an.simulate_reset_sine(reset, w).harmonics(5)
-        h1 = an.hosidf(reset, w, 1)
+        h_sim = reference.simulate_reset_sine(reset, w).harmonics(5)
+        h1 = hosidf.hosidf(reset, w, 1)
         for n in (1, 3, 5):
-            assert_harmonic_close(h_sim[n], an.hosidf(reset, w, n), h1, f"gamma={gamma} w={k}wr n={n}")
+            assert_harmonic_close(h_sim[n], hosidf.hosidf(reset, w, n), h1, f"gamma={gamma} w={k}wr n={n}")
         for n in (2, 4):                                   # even harmonics vanish
             assert abs(h_sim[n]) <= 1e-6 * abs(h1)
-            assert an.hosidf(reset, w, n) == 0
+            assert hosidf.hosidf(reset, w, n) == 0
 
 
 def test_hosidf_amplitude_independent_and_second_order_element():
     """Homogeneity (amplitude 3) and a 2-state element with D != 0 and a shaping filter."""
-    reset = m.reset_element([[-WR, 0.0], [WR, -2 * WR]], [WR, 0.0], [0.3, 1.0], 0.1, -0.5, paper_shaping())
+    reset = blocks.reset_element([[-WR, 0.0], [WR, -2 * WR]], [WR, 0.0], [0.3, 1.0], 0.1, -0.5, paper_shaping())
     for k in (0.3, 1.0, 10.0):
         w = k * WR
-        h_sim = an.simulate_reset_sine(reset, w, amplitude=3.0).harmonics(5)
-        h1 = an.hosidf(reset, w, 1)
+        h_sim = reference.simulate_reset_sine(reset, w, amplitude=3.0).harmonics(5)
+        h1 = hosidf.hosidf(reset, w, 1)
         for n in (1, 3, 5):
-            assert_harmonic_close(h_sim[n], an.hosidf(reset, w, n), h1, f"2-state w={k}wr n={n}")
+            assert_harmonic_close(h_sim[n], hosidf.hosidf(reset, w, n), h1, f"2-state w={k}wr n={n}")
 
 
 def test_paper_phase_of_shaping_harmonics_is_off_by_n_minus_1_phi():
     """The paper's e^{j phi} (instead of e^{j n phi}) gives the right |H_3| but not arg H_3."""
-    reset = m.fore(WR_HZ, 0.0, paper_shaping())
+    reset = blocks.fore(WR_HZ, 0.0, paper_shaping())
     w = 3 * WR
-    phi = an.shaping_phase_rad(reset, w)
+    phi = hosidf.shaping_phase_rad(reset, w)
     assert abs(math.degrees(phi)) > 5.0
-    h3_sim = an.simulate_reset_sine(reset, w).harmonics(3)[3]
-    h3_paper = an.hosidf(reset, w, 3, paper_phase=True)
+    h3_sim = reference.simulate_reset_sine(reset, w).harmonics(3)[3]
+    h3_paper = hosidf.hosidf(reset, w, 3, paper_phase=True)
     assert abs(abs(h3_paper) / abs(h3_sim) - 1) < 1e-3
     assert abs(np.angle(h3_sim / h3_paper) - 2 * phi) < math.radians(0.1)
 
 
 def test_controller_hosidf_phase_with_linear_part_before_reset():
     """Lead-Reset: the reset element sees |C_L1| sin(wt + arg C_L1); compare with the simulation."""
-    lead = m.lead(25.0, 600.0)
-    reset = m.fore(WR_HZ, 0.0)
-    ctrl = m.Controller("lead_reset", (lead, reset))
+    lead = blocks.lead(25.0, 600.0)
+    reset = blocks.fore(WR_HZ, 0.0)
+    ctrl = Controller("lead_reset", (lead, reset))
     for k in (0.5, 3.0, 20.0):
         w = k * WR
         c_l1 = lead.ss.eval_s(1j * w)
-        h_sim = an.simulate_reset_sine(reset, w, amplitude=abs(c_l1), phase_rad=float(np.angle(c_l1))).harmonics(5)
-        ref1 = an.controller_hosidf(ctrl, w, 1)
+        h_sim = reference.simulate_reset_sine(reset, w, amplitude=abs(c_l1), phase_rad=float(np.angle(c_l1))).harmonics(5)
+        ref1 = hosidf.controller_hosidf(ctrl, w, 1)
         for n in (1, 3, 5):
-            exact = an.controller_hosidf(ctrl, w, n)
-            paper = an.controller_hosidf(ctrl, w, n, paper_phase=True)
+            exact = hosidf.controller_hosidf(ctrl, w, n)
+            paper = hosidf.controller_hosidf(ctrl, w, n, paper_phase=True)
             assert_harmonic_close(h_sim[n] * abs(c_l1), exact, ref1, f"lead-reset w={k}wr n={n}")
             assert abs(abs(paper) / abs(exact) - 1) < 1e-12
 
@@ -107,28 +109,28 @@ def test_controller_hosidf_phase_with_linear_part_before_reset():
 
 @pytest.mark.parametrize("omega_rad_s", [0.3, 1.0, 10.0, 1000.0])
 def test_clegg_df_known_value(omega_rad_s):
-    df = an.describing_function(m.clegg(0.0), omega_rad_s)
+    df = hosidf.describing_function(blocks.clegg(0.0), omega_rad_s)
     assert abs(abs(df) * omega_rad_s - 1.62) < 0.002          # 1.62 / omega
     assert abs(math.degrees(np.angle(df)) - (-38.1)) < 0.1    # -38.1 degrees
 
 
 def test_clegg_time_domain():
-    reset = m.clegg(0.0)
+    reset = blocks.clegg(0.0)
     for w in (1.0, 50.0):
-        h = an.simulate_reset_sine(reset, w).harmonics(3)
+        h = reference.simulate_reset_sine(reset, w).harmonics(3)
         assert abs(abs(h[1]) * w - 1.62) < 0.002
         assert abs(math.degrees(np.angle(h[1])) + 38.1) < 0.1
-        assert_harmonic_close(h[3], an.hosidf(reset, w, 3), h[1], f"clegg w={w} n=3")
+        assert_harmonic_close(h[3], hosidf.hosidf(reset, w, 3), h[1], f"clegg w={w} n=3")
 
 
 def test_theta_rho_scalar_formula():
     """Theta_rho for a FORE written out by hand (a = -wr, scalar)."""
     for gamma in (0.0, 0.4, -0.7):
-        reset = m.fore(WR_HZ, gamma)
+        reset = blocks.fore(WR_HZ, gamma)
         for w in (0.2 * WR, WR, 7 * WR):
             e = math.exp(-math.pi * WR / w)
             expected = 2 / math.pi * (1 + e) / (1 + gamma * e) * (1 - gamma) / ((WR / w) ** 2 + 1)
-            assert an.theta_rho(reset, w)[0, 0] == pytest.approx(expected, rel=1e-12)
+            assert hosidf.theta_rho(reset, w)[0, 0] == pytest.approx(expected, rel=1e-12)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -139,8 +141,8 @@ def test_simple_example_sequence_one_smallest_two_largest():
     wd, wi = 2 * math.pi * 25.0, 2 * math.pi * 10.0
     freq_hz = np.logspace(-1, 3, 81)
     w = 2 * math.pi * freq_hz
-    reset = m.fore(WR_HZ, 0.0)
-    h3 = an.hosidf(reset, w, 3)
+    reset = blocks.fore(WR_HZ, 0.0)
+    h3 = hosidf.hosidf(reset, w, 3)
 
     # hand-written: pure (improper) lead 1 + s/wd and lag 1 + wi/s, TABLE T1 column 3 without G
     lead = lambda s: 1 + s / wd
@@ -150,11 +152,11 @@ def test_simple_example_sequence_one_smallest_two_largest():
             3: h3 * lead(s3) * lag(s3), 4: lead(s1) * lag(s1) * h3}
 
     # the same through the Controller model, lead tamed at 1 MHz
-    parts = {"lead": m.lead(25.0, 1e6), "lag": m.lag(10.0), "reset": reset}
+    parts = {"lead": blocks.lead(25.0, 1e6), "lag": blocks.lag(10.0), "reset": reset}
     model_l3 = {}
-    for number, order in m.SEQUENCES.items():
-        ctrl = m.build_controller(parts, order)
-        model_l3[number] = np.abs(an.controller_hosidf(ctrl, w, 3))
+    for number, order in SEQUENCES.items():
+        ctrl = build_controller(parts, order)
+        model_l3[number] = np.abs(hosidf.controller_hosidf(ctrl, w, 3))
         np.testing.assert_allclose(model_l3[number], np.abs(hand[number]), rtol=1e-4)
 
     mags = np.vstack([model_l3[k] for k in (1, 2, 3, 4)])
@@ -166,15 +168,15 @@ def test_simple_example_sequence_one_smallest_two_largest():
 
 
 def test_sequence_l3_design_with_plant():
-    design = m.PiCgLpDesign()
-    plant = m.paper_plant_ss()
+    design = PiCgLpDesign()
+    plant = paper_plant_ss()
     w = 2 * math.pi * np.logspace(-1, 3, 41)
-    l3 = an.sequence_l3(design, plant, w)
+    l3 = hosidf.sequence_l3(design, plant, w)
     assert set(l3) == {1, 2, 3, 4}
     assert np.all(l3[1] <= np.minimum.reduce([l3[2], l3[3], l3[4]]))
     assert np.all(l3[2] >= np.maximum.reduce([l3[1], l3[3], l3[4]]))
     # DF (n = 1) is sequence independent
-    l1 = [an.open_loop_hosidf(design.controller(k), plant, w, 1) for k in (1, 2, 3, 4)]
+    l1 = [hosidf.open_loop_hosidf(design.controller(k), plant, w, 1) for k in (1, 2, 3, 4)]
     for other in l1[1:]:
         np.testing.assert_allclose(other, l1[0], rtol=1e-10)
 
@@ -183,7 +185,7 @@ def test_sequence_l3_design_with_plant():
 # Design targets and tuning helpers
 # ---------------------------------------------------------------------------------------------
 
-def _hand_l1(design: m.PiCgLpDesign, kp: float, w: float) -> complex:
+def _hand_l1(design: PiCgLpDesign, kp: float, w: float) -> complex:
     """DF open loop of the PI+CgLp (gamma = 0) and plant, written out without the model."""
     s = 1j * w
     wr, wd, wt, wi = (2 * math.pi * f for f in (design.wr_hz, design.wd_hz, design.wt_hz, design.wi_hz))
@@ -192,14 +194,14 @@ def _hand_l1(design: m.PiCgLpDesign, kp: float, w: float) -> complex:
     fore_df = wr / (s + wr) * (1 + 1j * theta)
     pi_part = kp * (1 + wi / s)
     lead = (1 + s / wd) / (1 + s / wt)
-    plant = 1 / np.polyval(m.PAPER_PLANT_DEN, s)
+    plant = 1 / np.polyval(PAPER_PLANT_DEN, s)
     return pi_part * lead * fore_df * plant
 
 
 def test_default_design_crossover_and_phase_margin():
-    design = m.PiCgLpDesign()
-    plant = m.paper_plant_ss()
-    kp = an.kp_for_crossover(design, plant)
+    design = PiCgLpDesign()
+    plant = paper_plant_ss()
+    kp = tuning.kp_for_crossover(design, plant)
     wc = 2 * math.pi * design.wc_hz
     l1_hand = _hand_l1(design, kp, wc)
     # Kp is snapped to 7 significant digits (resetfx.model.exact.DESIGN_DIGITS): |L_1| = 1 within 5e-8
@@ -207,54 +209,54 @@ def test_default_design_crossover_and_phase_margin():
     assert kp == float(f"{kp:.7g}")
     assert kp == pytest.approx(43.48, rel=1e-3)
     ctrl = replace(design, kp=kp).controller(1)
-    fc = an.crossover_hz(ctrl, plant)
-    pm = an.phase_margin_deg(ctrl, plant)
+    fc = margins.crossover_hz(ctrl, plant)
+    pm = margins.phase_margin_deg(ctrl, plant)
     assert fc == pytest.approx(100.0, rel=1e-6)
     assert pm == pytest.approx(180 + math.degrees(np.angle(l1_hand)), abs=1e-6)
     assert pm == pytest.approx(30.0, abs=1.0)               # paper: 30 degrees
     assert pm == pytest.approx(29.3, abs=0.05)
-    s = an.df_sensitivity(ctrl, plant, wc)
+    s = margins.df_sensitivity(ctrl, plant, wc)
     assert s == pytest.approx(1 / (1 + l1_hand), rel=1e-9)
 
 
 def test_paper_kp_with_fore_as_one_over_s_plus_wr():
     """Paper Kp = 3980 ~ Kp * wr: FORE written 1/(s + wr) instead of 1/(s/wr + 1)."""
-    design = m.PiCgLpDesign()
-    plant = m.paper_plant_ss()
-    kp = an.kp_for_crossover(design, plant)
+    design = PiCgLpDesign()
+    plant = paper_plant_ss()
+    kp = tuning.kp_for_crossover(design, plant)
     assert kp * WR == pytest.approx(3980, rel=0.07)
-    ctrl = replace(design, kp=m.PAPER_KP / WR).controller(1)
-    assert an.crossover_hz(ctrl, plant) == pytest.approx(100, rel=0.05)
-    assert an.phase_margin_deg(ctrl, plant) == pytest.approx(30, abs=1.0)
+    ctrl = replace(design, kp=PAPER_KP / WR).controller(1)
+    assert margins.crossover_hz(ctrl, plant) == pytest.approx(100, rel=0.05)
+    assert margins.phase_margin_deg(ctrl, plant) == pytest.approx(30, abs=1.0)
 
 
 def test_shaping_a_for_eq_aaa():
-    a = an.shaping_a_for(100, 200)
+    a = tuning.shaping_a_for(100, 200)
     assert a == pytest.approx(1.62, abs=0.005)
     # snapped to 7 significant digits (resetfx.model.exact.DESIGN_DIGITS), like every auto-tuned parameter
     assert a == pytest.approx(GOLDEN, rel=5e-8) and a == float(f"{GOLDEN:.7g}")
     for wc, wf in ((100, 150), (50, 400), (10, 10)):
-        a = an.shaping_a_for(wc, wf)
+        a = tuning.shaping_a_for(wc, wf)
         # a carries 7 significant digits (error <= 5e-7): the phase equation holds to ~1e-6 rad
         assert math.atan(a) - math.atan(1 / a) == pytest.approx(math.atan(wc / wf), abs=1e-6)
         # the shaping filter then has zero phase at wc (LPF lag compensated)
-        cs = m.shaping_filter(wc, wf, a).ss.eval_s(2j * math.pi * wc)
+        cs = blocks.shaping_filter(wc, wf, a).ss.eval_s(2j * math.pi * wc)
         assert abs(np.angle(cs)) < 1e-6
 
 
 def test_cglp_alpha_is_high_frequency_df_corner():
-    assert an.cglp_alpha(0.0) == pytest.approx(1.62, abs=0.002)
+    assert tuning.cglp_alpha(0.0) == pytest.approx(1.62, abs=0.002)
     for gamma in (0.0, 0.3, -0.4):
         w = 1e4 * WR
-        df = an.describing_function(m.fore(WR_HZ, gamma), w)
-        assert abs(df) * w / WR == pytest.approx(an.cglp_alpha(gamma), rel=1e-3)
+        df = hosidf.describing_function(blocks.fore(WR_HZ, gamma), w)
+        assert abs(df) * w / WR == pytest.approx(tuning.cglp_alpha(gamma), rel=1e-3)
 
 
 def test_analysis_table_keys_and_values():
-    design = m.PiCgLpDesign()
-    plant = m.paper_plant_ss()
-    kp = an.kp_for_crossover(design, plant)
-    table = an.analysis_table(replace(design, kp=kp).controller(1), plant)
+    design = PiCgLpDesign()
+    plant = paper_plant_ss()
+    kp = tuning.kp_for_crossover(design, plant)
+    table = margins.analysis_table(replace(design, kp=kp).controller(1), plant)
     assert table["kp"] == pytest.approx(kp)
     assert table["crossover_hz"] == pytest.approx(100.0, rel=1e-6)
     assert table["phase_margin_deg"] == pytest.approx(29.3, abs=0.05)
@@ -267,24 +269,24 @@ def test_analysis_table_keys_and_values():
 # ---------------------------------------------------------------------------------------------
 
 def test_bad_arguments_raise_spec_error():
-    reset = m.fore(WR_HZ, 0.0)
+    reset = blocks.fore(WR_HZ, 0.0)
     with pytest.raises(SpecError):
-        an.hosidf(reset, -1.0, 1)
+        hosidf.hosidf(reset, -1.0, 1)
     with pytest.raises(SpecError):
-        an.hosidf(reset, 1.0, 0)
+        hosidf.hosidf(reset, 1.0, 0)
     with pytest.raises(SpecError):
-        an.hosidf(reset, [1.0, float("nan")], 1)
+        hosidf.hosidf(reset, [1.0, float("nan")], 1)
     with pytest.raises(SpecError):
-        an.theta_rho(m.clegg(-1.0), 1.0)                 # I + A_rho e^{pi A/w} = 0
+        hosidf.theta_rho(blocks.clegg(-1.0), 1.0)                 # I + A_rho e^{pi A/w} = 0
     with pytest.raises(SpecError):
-        an.simulate_reset_sine(reset, WR, steps_per_period=101)
+        reference.simulate_reset_sine(reset, WR, steps_per_period=101)
     with pytest.raises(SpecError):
-        an.simulate_reset_sine(reset, WR, amplitude=0.0)
+        reference.simulate_reset_sine(reset, WR, amplitude=0.0)
     with pytest.raises(SpecError):
-        an.harmonics_fft(np.zeros(8), 4)
+        reference.harmonics_fft(np.zeros(8), 4)
     with pytest.raises(SpecError):
-        an.shaping_a_for(0.0, 200.0)
+        tuning.shaping_a_for(0.0, 200.0)
     with pytest.raises(SpecError):
-        an.cglp_alpha(-1.0)
+        tuning.cglp_alpha(-1.0)
     with pytest.raises(SpecError):
-        an.crossover_hz(replace(m.PiCgLpDesign(), kp=1e-9).controller(1), m.paper_plant_ss())
+        margins.crossover_hz(replace(PiCgLpDesign(), kp=1e-9).controller(1), paper_plant_ss())

@@ -253,10 +253,11 @@ def test_pipeline_error_is_clear_exit_2_and_leaves_no_half_written_output(text, 
 def test_formats_needing_more_than_64_bit_products_are_refused_with_the_register_named():
     """Not reachable from a spec (it has no per-register formats): the library refuses an override
     whose node would need a left shift past the 64-bit accumulator, naming the register."""
-    from resetfx.model import discretise, blocks as model
+    from resetfx.model import discretise
+    from resetfx.model.paper import PiCgLpDesign
     from resetfx.fixedpoint import quantise
     from resetfx.fixedpoint.arithmetic import QFormat
-    dc = discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20_000)
+    dc = discretise.discretise(PiCgLpDesign(kp=43.48).controller(1), 20_000)
     with pytest.raises(FormatError, match=r"lead_y.*64-bit"):
         quantise.build_ir(dc, quantise.WordLengthPolicy(overrides=(("lead_y", QFormat(48, 90)),)))
     with pytest.raises(FormatError, match=r"word_bits must be an integer in 1\.\.64"):

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from resetfx.analysis import hosidf as analysis
+from resetfx.analysis.hosidf import open_loop_hosidf
+from resetfx.analysis.margins import crossover_hz
 from resetfx.app import cli
 from resetfx.flow.spec import parse_spec
 
@@ -234,9 +235,9 @@ def test_auto_kp_puts_the_df_crossover_at_wc_for_every_accepted_sequence(parts, 
     ``["lead", "lag"]`` crossed at 355 Hz instead of 100 Hz."""
     spec = parse_spec({"controller": {"sequence": parts, "shaping": shaping, "kp": "auto"}})
     wc = spec.design.wc_hz
-    l1 = analysis.open_loop_hosidf(spec.controller, spec.plant.ss(), 2 * math.pi * wc, 1)
+    l1 = open_loop_hosidf(spec.controller, spec.plant.ss(), 2 * math.pi * wc, 1)
     assert abs(abs(l1) - 1.0) < 1e-6, f"|L_1(j wc)| = {abs(l1)} for {parts}"
-    assert analysis.crossover_hz(spec.controller, spec.plant.ss()) == pytest.approx(wc, rel=1e-6)
+    assert crossover_hz(spec.controller, spec.plant.ss()) == pytest.approx(wc, rel=1e-6)
 
 
 @pytest.mark.parametrize("seq", [1, 2, 3, 4])
@@ -251,7 +252,7 @@ def test_auto_kp_follows_the_sign_of_the_plant():
     an explicit positive Kp is refused as positive feedback."""
     spec = parse_spec({"plant": {"num": [-1.0]}})
     assert spec.design.kp < 0
-    l1 = analysis.open_loop_hosidf(spec.controller, spec.plant.ss(), 2 * math.pi * spec.design.wc_hz, 1)
+    l1 = open_loop_hosidf(spec.controller, spec.plant.ss(), 2 * math.pi * spec.design.wc_hz, 1)
     assert abs(abs(l1) - 1) < 1e-6
     from resetfx.core.errors import SpecError
     with pytest.raises(SpecError, match=r"^controller\.kp: 40 has the opposite sign"):
@@ -309,11 +310,12 @@ def test_wrap_override_that_holds_its_bound_needs_no_opt_in(tmp_path, capsys):
 _ASAN_CHILD = """
 import resource
 import numpy as np
-from resetfx.model import discretise, blocks as model
+from resetfx.model import discretise
+from resetfx.model.paper import PiCgLpDesign
 from resetfx.fixedpoint import quantise
 from resetfx.core.errors import EnvironmentProblem, VerificationError
 from resetfx.verification.c_target import verify_c
-ir = quantise.build_ir(discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20_000))
+ir = quantise.build_ir(discretise.discretise(PiCgLpDesign(kp=43.48).controller(1), 20_000))
 # ASan reserves ~15 TB of shadow address space at start-up: an 8 GB limit makes it fail to start
 resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
 try:

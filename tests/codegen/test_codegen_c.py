@@ -24,7 +24,8 @@ import numpy as np
 import pytest
 
 from resetfx.fixedpoint import ir_load
-from resetfx.model import discretise, blocks as model
+from resetfx.model import discretise
+from resetfx.model.paper import PiCgLpDesign
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import quantise
 from resetfx.verification import vectors
@@ -40,7 +41,7 @@ needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
 FS = 20_000
 N_RANDOM = 1_000_000          # standard_set random part; edge cases and random_small come on top
 N_SMALL = 200_000
-DESIGN = model.PiCgLpDesign(kp=43.48)
+DESIGN = PiCgLpDesign(kp=43.48)
 
 POLICIES = {
     "default": quantise.POLICIES["default"],

@@ -25,7 +25,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from resetfx.model import discretise, blocks as model
+from resetfx.model import discretise
+from resetfx.model.paper import PiCgLpDesign
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import quantise
 from resetfx.verification import vectors, hdl_target as verify_hdl
@@ -35,7 +36,7 @@ from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding, bits_for_
 from resetfx.fixedpoint.ir import ControllerIR, Node, Register, ResetTest, Step, Term
 
 N_RANDOM = 100_000
-DESIGN = model.PiCgLpDesign(kp=43.48)
+DESIGN = PiCgLpDesign(kp=43.48)
 
 #: all four rounding modes and both overflow modes
 POLICIES = {

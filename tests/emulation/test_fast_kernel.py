@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from resetfx.model import discretise, blocks as model
+from resetfx.model import discretise
+from resetfx.model.blocks import gain
+from resetfx.model.controller import build_controller
 from resetfx.emulation import emulate, loop
 from resetfx.verification import fuzz
 from resetfx.fixedpoint import quantise
@@ -44,7 +46,7 @@ def setup():
 
 
 def gain_ir(k: float = 1.0):
-    c = model.build_controller({"gain": model.gain(k)}, ["gain"])
+    c = build_controller({"gain": gain(k)}, ["gain"])
     return quantise.build_ir(discretise.discretise(c, 20_000), quantise.POLICIES["default"])
 
 
@@ -227,10 +229,12 @@ def test_kernel_is_cached_on_disk_and_loaded_by_a_new_process(tmp_path):
     """First process compiles (numba cache misses), a second one loads the machine code (hits)."""
     script = textwrap.dedent("""
         import numpy as np
-        from resetfx.model import discretise, blocks as model
+        from resetfx.model import discretise
+        from resetfx.model.blocks import gain
+        from resetfx.model.controller import build_controller
         from resetfx.emulation import emulate
         from resetfx.fixedpoint import quantise
-        c = model.build_controller({"gain": model.gain(3.0)}, ["gain"])
+        c = build_controller({"gain": gain(3.0)}, ["gain"])
         ir = quantise.build_ir(discretise.discretise(c, 20_000), quantise.POLICIES["default"])
         tr = emulate.run_controller(ir, np.arange(-20, 20), fast=True)
         fk = emulate.fast_kernel(ir, strict=True)

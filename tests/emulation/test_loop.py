@@ -22,7 +22,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from resetfx.model import discretise, blocks as model
+from resetfx.model import discretise
+from resetfx.model.blocks import gain, lead, pi
+from resetfx.model.controller import build_controller
+from resetfx.model.paper import PAPER_PLANT_DEN, PiCgLpDesign
 from resetfx.emulation import emulate, loop
 from resetfx.fixedpoint import quantise
 from resetfx.core.errors import SpecError
@@ -39,7 +42,7 @@ def setup():
 
 
 def gain_ir(k: float = 1.0):
-    c = model.build_controller({"gain": model.gain(k)}, ["gain"])
+    c = build_controller({"gain": gain(k)}, ["gain"])
     return quantise.build_ir(discretise.discretise(c, 20_000), quantise.POLICIES["default"])
 
 
@@ -76,8 +79,8 @@ def second_order_step(t, a2, a1, a0):
 
 def test_closed_form_step_agrees_with_scipy():
     t = np.linspace(0, 0.05, 1001)
-    _, s = signal.step(([1.0], list(model.PAPER_PLANT_DEN)), T=t)
-    np.testing.assert_allclose(second_order_step(t, *model.PAPER_PLANT_DEN), s, rtol=0, atol=1e-6 * np.max(s))
+    _, s = signal.step(([1.0], list(PAPER_PLANT_DEN)), T=t)
+    np.testing.assert_allclose(second_order_step(t, *PAPER_PLANT_DEN), s, rtol=0, atol=1e-6 * np.max(s))
 
 
 @pytest.mark.parametrize("latency_ticks", [0, 3, 7, 1000, 1999])
@@ -246,12 +249,12 @@ def test_hardware_loop_statistics_fixed_vs_float(setup, sequence):
 
 def test_linear_design_sensitivity_matches_discrete_loop():
     cfg = LoopConfig(encoder_rounding="round")
-    parts = {"lead": model.lead(25.0, 600.0), "lag": model.pi(1.0, 10.0)}
-    c1 = model.build_controller(parts, ["lead", "lag"])
+    parts = {"lead": lead(25.0, 600.0), "lag": pi(1.0, 10.0)}
+    c1 = build_controller(parts, ["lead", "lag"])
     wc = 2 * np.pi * 100.0
     kp = 1.0 / abs(c1.linear_equivalent().eval_s(1j * wc) * cfg.plant.ss().eval_s(1j * wc))
-    parts["lag"] = model.pi(kp, 10.0)
-    dc = discretise.discretise(model.build_controller(parts, ["lead", "lag"], "pi_lead"), cfg.rate_hz)
+    parts["lag"] = pi(kp, 10.0)
+    dc = discretise.discretise(build_controller(parts, ["lead", "lag"], "pi_lead"), cfg.rate_hz)
     ir = quantise.build_ir(dc, quantise.POLICIES["default"])
     freqs = np.array([10.0, 30.0, 100.0, 300.0])
     L = loop.discrete_loop_gain(dc, cfg, freqs, ir.latency_cycles)
@@ -350,10 +353,11 @@ def test_validation_names_the_field(make, field):
 def test_noise_entry_point_is_configurable():
     """Sensor noise reaches the controller directly (many more resets); actuator noise only through
     the plant; both are seeded and reproducible."""
-    from resetfx.model import discretise, blocks as model
+    from resetfx.model import discretise
+    from resetfx.model.paper import PiCgLpDesign
     from resetfx.fixedpoint import quantise
     from resetfx.emulation.loop import LoopConfig, Scenario, simulate
-    ir = quantise.build_ir(discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20000))
+    ir = quantise.build_ir(discretise.discretise(PiCgLpDesign(kp=43.48).controller(1), 20000))
     runs = {}
     for at in ("sensor", "plant_input"):
         sc = Scenario(freq_hz=5.0, noise_level=0.03, noise_at=at, seed=3)

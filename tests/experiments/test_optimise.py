@@ -3,15 +3,16 @@ import subprocess
 import sys
 from pathlib import Path
 
-from resetfx.model import blocks as model
+from resetfx.model.blocks import fore, lead, lowpass, pi
+from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.experiments.orderings import distinct_orderings, rank_orderings
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
 
 
 def test_four_distinct_orderings_are_the_papers_table_t1():
-    parts = model.PiCgLpDesign(kp=43.48).parts()
-    scores = rank_orderings(parts, model.paper_plant_ss())
+    parts = PiCgLpDesign(kp=43.48).parts()
+    scores = rank_orderings(parts, paper_plant_ss())
     assert sorted(s.paper_number for s in scores) == [1, 2, 3, 4]
     assert scores[0].paper_number == 1      # Lead-Reset-Lag is best
     assert scores[-1].paper_number == 2     # Lag-Reset-Lead is worst
@@ -19,10 +20,10 @@ def test_four_distinct_orderings_are_the_papers_table_t1():
 
 
 def test_orderings_of_three_linear_parts():
-    parts = {"lead": model.lead(25, 600), "lag": model.pi(43.48, 10), "lp": model.lowpass(2000), "reset": model.fore(15.43)}
+    parts = {"lead": lead(25, 600), "lag": pi(43.48, 10), "lp": lowpass(2000), "reset": fore(15.43)}
     orders = distinct_orderings(parts)
     assert len(orders) == 8 and len(set(orders)) == 8
-    best = rank_orderings(parts, model.paper_plant_ss())[0]
+    best = rank_orderings(parts, paper_plant_ss())[0]
     assert best.order.index("lead") < best.order.index("reset") < best.order.index("lag")
 
 

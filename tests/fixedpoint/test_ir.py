@@ -10,7 +10,9 @@ from resetfx.fixedpoint import ir_load
 from resetfx.flow import compare
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import ir as irmod, quantise
-from resetfx.model import blocks as model
+from resetfx.model.blocks import fore
+from resetfx.model.controller import Controller
+from resetfx.model.paper import PiCgLpDesign
 from resetfx.verification import vectors
 from resetfx.model.discretise import DiscreteController, FloatController, discretise
 from resetfx.core.errors import FormatError
@@ -19,7 +21,7 @@ from resetfx.fixedpoint.quantise import POLICIES, WordLengthPolicy, build_ir, pr
 
 FS = 20_000.0
 GOLDEN = Path(__file__).parent / "golden"
-DESIGN = model.PiCgLpDesign(kp=43.48)
+DESIGN = PiCgLpDesign(kp=43.48)
 
 
 def dc_for(seq, shaping=False):
@@ -165,10 +167,10 @@ def test_policy_needing_more_than_64_bits_is_rejected():
 
 
 def test_fixed_point_hosidf_of_fore_matches_analytic():
-    from resetfx.analysis import hosidf as analysis
-    c = model.Controller("fore", (model.fore(15.43, 0.0),))
+    from resetfx.analysis.hosidf import hosidf
+    c = Controller("fore", (fore(15.43, 0.0),))
     ir = build_ir(discretise(c, FS), POLICIES["wide"])
     fh = compare.fixed_point_hosidf(ir, [1.5, 5, 15.43, 50, 100, FS / 100])
     for n in (1, 3):
-        an = analysis.hosidf(c.blocks[0], 2 * np.pi * fh.freq_hz, n)
+        an = hosidf(c.blocks[0], 2 * np.pi * fh.freq_hz, n)
         assert np.max(np.abs(np.abs(fh.harmonics[n]) / np.abs(an) - 1)) < 0.02

@@ -36,11 +36,12 @@ def _h(data) -> str:
 
 
 def _irs():
-    from resetfx.model import discretise, blocks as model
+    from resetfx.model import discretise
+    from resetfx.model.paper import PiCgLpDesign
     from resetfx.verification import fuzz
     from resetfx.fixedpoint import quantise
     out = {}
-    design = model.PiCgLpDesign(kp=43.48, gamma=-0.3)
+    design = PiCgLpDesign(kp=43.48, gamma=-0.3)
     for seq in (1, 2, 3, 4):
         dc = discretise.discretise(design.controller(seq, shaping=seq % 2 == 0), 20_000)
         out[f"paper_seq{seq}"] = quantise.build_ir(dc, quantise.POLICIES["compact"])
@@ -94,8 +95,9 @@ def fingerprint() -> dict:
 
 
 def _irs_dc():
-    from resetfx.model import discretise, blocks as model
-    return discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20_000)
+    from resetfx.model import discretise
+    from resetfx.model.paper import PiCgLpDesign
+    return discretise.discretise(PiCgLpDesign(kp=43.48).controller(1), 20_000)
 
 
 def _run_fingerprint(threads: int, hashseed: int) -> dict:

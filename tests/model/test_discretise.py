@@ -3,13 +3,16 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from resetfx.model import blocks as model
+from resetfx.model.blocks import clegg, fore, lead, lowpass, pi, shaping_filter
+from resetfx.model.controller import Controller, build_controller
+from resetfx.model.paper import PiCgLpDesign
+from resetfx.model.statespace import StateSpace
 from resetfx.model.discretise import FloatController, discretise, discretise_ss
 from resetfx.core.errors import SpecError
 
 FS = 20_000.0
-BLOCKS = [model.lead(25, 600), model.pi(43.48, 10), model.lowpass(200), model.shaping_filter(100, 200, 1.618),
-          model.fore(15.43).ss, model.clegg().ss]
+BLOCKS = [lead(25, 600), pi(43.48, 10), lowpass(200), shaping_filter(100, 200, 1.618),
+          fore(15.43).ss, clegg().ss]
 
 
 def _ss(b):
@@ -45,32 +48,32 @@ def test_tustin_matches_continuous_below_fs_over_50(block):
 
 
 def test_prewarp_is_exact_at_the_prewarp_frequency():
-    ss = model.lead(25, 600).ss
+    ss = lead(25, 600).ss
     f0 = 3000.0
     h = discretise_ss(ss, FS, "tustin", prewarp_hz=f0).freq_response([2 * np.pi * f0])[0]
     assert abs(h - ss.freq_response([2 * np.pi * f0])[0]) < 1e-9 * abs(h)
 
 
 def test_matched_pole_zero_maps_poles_and_dc_gain():
-    ss = model.lead(25, 600).ss
+    ss = lead(25, 600).ss
     d = discretise_ss(ss, FS, "matched")
     assert np.allclose(sorted(d.poles().real), [np.exp(-2 * np.pi * 600 / FS)])
     assert np.allclose(d.zeros().real, [np.exp(-2 * np.pi * 25 / FS)])
     assert abs(d.freq_response([1e-6])[0] - 1.0) < 1e-7
     # strictly proper FORE: its zero at infinity maps to z = -1
-    f = discretise_ss(model.fore(15.43).ss, FS, "matched")
+    f = discretise_ss(fore(15.43).ss, FS, "matched")
     assert np.allclose(f.zeros().real, [-1.0]) and abs(f.freq_response([1e-6])[0] - 1.0) < 1e-7
 
 
 def test_modal_realisation_is_diagonal_for_the_shaping_filter():
-    d = discretise_ss(model.shaping_filter(100, 200, 1.618).ss, FS)
+    d = discretise_ss(shaping_filter(100, 200, 1.618).ss, FS)
     A = d.matrices()[0]
     assert np.allclose(A, np.diag(np.diag(A)))
 
 
 def test_float_controller_linear_when_no_resets_equals_lsim():
     # lead + PI, no reset element: the float controller is an LTI filter
-    c = model.build_controller({"lead": model.lead(25, 600), "lag": model.pi(43.48, 10)}, ["lead", "lag"])
+    c = build_controller({"lead": lead(25, 600), "lag": pi(43.48, 10)}, ["lead", "lag"])
     dc = discretise(c, FS)
     e = np.random.default_rng(0).normal(size=3000)
     y, _ = FloatController(dc).run(e)
@@ -81,7 +84,7 @@ def test_float_controller_linear_when_no_resets_equals_lsim():
 
 
 def test_reset_law_zero_crossing_and_zeno_guard():
-    c = model.Controller("fore", (model.fore(15.43, 0.0),))
+    c = Controller("fore", (fore(15.43, 0.0),))
     fc = FloatController(discretise(c, FS))
     # sign flip every sample: a reset would fire at every sample without the guard
     _, r = fc.run(np.tile([1.0, -1.0], 50))
@@ -91,7 +94,7 @@ def test_reset_law_zero_crossing_and_zeno_guard():
 
 
 def test_sampling_rate_below_twice_the_fastest_corner_is_rejected():
-    c = model.PiCgLpDesign(kp=43.48).controller(1)
+    c = PiCgLpDesign(kp=43.48).controller(1)
     with pytest.raises(SpecError, match=r"loop.rate_hz.*twice the highest corner"):
         discretise(c, 1000.0)
     with pytest.raises(SpecError, match="unknown discretisation method"):
@@ -103,7 +106,7 @@ def test_second_order_tf_with_constant_numerator_has_no_spurious_corner(method):
     """docs/checks.md gap 6: ss2tf round-off in the numerator used to read as a zero near 1e19 rad/s,
     refusing the block at 20 kHz and making matched's exp(s T) overflow.  Real poles 1000 and 5000
     rad/s: matched gives exactly exp(-p T)."""
-    ss = model.StateSpace.from_tf([5e6], [1, 6000, 5e6])
+    ss = StateSpace.from_tf([5e6], [1, 6000, 5e6])
     d = discretise_ss(ss, FS, method, field="lp")
     poles = sorted(np.linalg.eigvals(np.array(d.Ad)).real)
     assert np.all(np.isfinite(poles))

@@ -14,9 +14,11 @@ import pytest
 
 from resetfx.flow import compare
 from resetfx.emulation import loop
-from resetfx.model import blocks as model
+from resetfx.model.blocks import fore
+from resetfx.model.controller import Controller
 from resetfx.fixedpoint import quantise
-from resetfx.model.discretise import FloatController, discretise, reset_fires
+from resetfx.model.discretise import FloatController, discretise
+from resetfx.model.reset_law import reset_fires
 from resetfx.emulation.emulate import run_controller
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.ir import ResetTest, Step
@@ -30,7 +32,7 @@ LAWS = [(zt, zg) for zt in (True, False) for zg in (True, False)]
 @pytest.fixture(scope="module")
 def dc():
     # FORE with gamma = 0 as the only block: its trigger is the error register, exact in both worlds
-    return discretise(model.Controller("fore", (model.fore(15.43, 0.0),)), FS)
+    return discretise(Controller("fore", (fore(15.43, 0.0),)), FS)
 
 
 def _ir(dc, zero_test: bool, zeno_guard: bool):
@@ -126,7 +128,7 @@ def test_bad_switches_and_mixed_laws_are_refused(dc):
         FloatController(dc, True, 1)
     with pytest.raises(SpecError, match="zero_test"):
         loop.FloatLoopController(dc, zero_test="yes")
-    two = discretise(model.Controller("two", (model.fore(15.43, 0.0, name="r1"), model.fore(30.0, 0.0, name="r2"))), FS)
+    two = discretise(Controller("two", (fore(15.43, 0.0, name="r1"), fore(30.0, 0.0, name="r2"))), FS)
     ir = quantise.build_ir(two, quantise.POLICIES["default"])
     first = True
     steps = []

@@ -27,7 +27,8 @@ from hypothesis import HealthCheck, Phase, assume, given, note, settings, strate
 from resetfx.fixedpoint import ir_load
 from resetfx.emulation import emulate
 from resetfx.verification import fuzz, vectors
-from resetfx.model import blocks as model
+from resetfx.model import blocks
+from resetfx.model.controller import Controller
 from resetfx.fixedpoint import ir as irmod
 from resetfx.model.discretise import DiscreteController, FloatController
 from resetfx.core.errors import FormatError, OutputDirError, SpecError
@@ -116,12 +117,12 @@ def test_second_order_block_with_real_poles_discretises_and_quantises(method):
     is 0; its root is a spurious zero near 1e19 rad/s.  Today discretise._fastest_corner_hz then
     refuses the block ("sampling rate 20000 Hz is below twice the highest corner frequency
     2e+18 Hz"); with only that check relaxed, the matched method overflows exp(s T) and the
-    builder crashes with a NaN ValueError (found by resetfx fuzz).  Fix in model.StateSpace.tf."""
+    builder crashes with a NaN ValueError (found by resetfx fuzz).  Fix in statespace.StateSpace.tf."""
     from resetfx.model.discretise import discretise
     from resetfx.fixedpoint.quantise import build_ir
     wn = 2 * np.pi * 600.0
-    blk = model.custom_tf([wn * wn], [1.0, 2 * 1.25 * wn, wn * wn], name="lp2")
-    ctrl = model.Controller("c2", (blk, model.fore(200.0, 0.0, name="r")))
+    blk = blocks.custom_tf([wn * wn], [1.0, 2 * 1.25 * wn, wn * wn], name="lp2")
+    ctrl = Controller("c2", (blk, blocks.fore(200.0, 0.0, name="r")))
     dc = discretise(ctrl, 20_000.0, method)   # must not raise
     assert all(np.all(np.isfinite(m)) for b in dc.blocks for m in b.ss.matrices())
     ir = build_ir(dc)
@@ -247,7 +248,7 @@ def test_most_negative_input_is_inside_the_proven_range():
     from resetfx.fixedpoint.arithmetic import Overflow
     from resetfx.fixedpoint.quantise import WordLengthPolicy, build_ir
     k = 128 / 127 * (1 - 1e-4)
-    ctrl = model.Controller("g1", (model.gain(k, name="g"), model.fore(100.0, 0.0, name="r")))
+    ctrl = Controller("g1", (blocks.gain(k, name="g"), blocks.fore(100.0, 0.0, name="r")))
     ir = build_ir(discretise(ctrl, 20_000.0), WordLengthPolicy(input_bits=8, overflow=Overflow.WRAP))
     e = np.array([-128] * 50 + [127] * 50 + [-(2**31)] * 10, dtype=np.int64)
     tr = emulate.run_controller(ir, e, probes=("g_y",))

@@ -40,7 +40,7 @@ import numpy as np
 from scipy import linalg
 
 from resetfx.analysis.arguments import (_check_design, _check_order, _check_reset, _omega_array, _omega_scalar,
-                                       _return_like)
+                                        _return_like)
 from resetfx.core.errors import SpecError
 from resetfx.model.blocks import ResetElement
 from resetfx.model.controller import SEQUENCES, Controller

@@ -15,7 +15,7 @@ import numpy as np
 
 from resetfx.experiments import paper as experiments
 from resetfx.emulation import loop
-from resetfx.model import blocks as model
+from resetfx.model.controller import sequence_number
 from resetfx.experiments.paper import PaperSetup
 from resetfx.emulation.loop import Job, Scenario, loop_config_from_spec
 
@@ -93,7 +93,7 @@ def closed_loop_section(spec, design, out, section) -> None:
                                     "step responses of the four sequences (paper Fig. stepresponse)"))
         section.images.append(Image("experiments/steps/steps.png", "step responses of the four sequences"))
     if spec.experiments.float_vs_fixed:
-        n = model.sequence_number(spec.sequence) or 1
+        n = sequence_number(spec.sequence) or 1
         rows = experiments.float_vs_fixed(out.sub("float_vs_fixed"), setup, sequences=(n,), quiet=True)
         cols = list(rows[0])
         section.tables.append(Table(cols, [[_fmt(r[c]) for c in cols] for r in rows],

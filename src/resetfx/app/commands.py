@@ -291,7 +291,7 @@ def _setup_fvf(p):
 
 def cmd_fvf(args) -> int:
     from resetfx.experiments import paper as experiments
-    from resetfx.model import blocks as model
+    from resetfx.model.controller import sequence_number
     from resetfx.app.build_experiments import setup_from_spec
     from resetfx.core.errors import SpecError
     from resetfx.reports.outputs import OutputDir
@@ -307,7 +307,7 @@ def cmd_fvf(args) -> int:
     if not (0 <= args.noise <= 100):
         raise SpecError("--noise", f"{args.noise:g} % is out of range", "0 .. 100 %")
     out = OutputDir(args.out, args.force)
-    n = model.sequence_number(spec.sequence) or 1
+    n = sequence_number(spec.sequence) or 1
     rows = experiments.float_vs_fixed(out, setup_from_spec(spec), freqs_hz=tuple(args.freqs), sequences=(n,),
                                       noise_level=args.noise / 100, quiet=args.quiet)
     for r in rows:

@@ -19,8 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
-from resetfx.model import blocks as model
+from resetfx.analysis.hosidf import controller_hosidf, open_loop_hosidf
+from resetfx.model.blocks import Block
+from resetfx.model.controller import SEQUENCES, build_controller
+from resetfx.model.statespace import StateSpace
 from resetfx.core.errors import SpecError
 
 
@@ -33,7 +35,7 @@ class OrderingScore:
     paper_number: int | None
 
 
-def distinct_orderings(parts: dict[str, model.Block]) -> list[tuple[str, ...]]:
+def distinct_orderings(parts: dict[str, Block]) -> list[tuple[str, ...]]:
     resets = [n for n, b in parts.items() if b.is_reset]
     if len(resets) != 1:
         raise SpecError("controller", f"optimise-sequence needs exactly one reset element, got {len(resets)}",
@@ -53,7 +55,7 @@ def _paper_number(parts, order) -> int | None:
     roles = [("reset" if parts[p].is_reset else parts[p].role) for p in order]
     k = roles.index("reset")
     key = (frozenset(roles[:k]), frozenset(roles[k + 1:]))
-    for n, seq in model.SEQUENCES.items():
+    for n, seq in SEQUENCES.items():
         i = seq.index("reset")
         if (frozenset(seq[:i]), frozenset(seq[i + 1:])) == key:
             return n
@@ -79,22 +81,22 @@ def check_band(band_hz) -> tuple[float, float]:
     return lo, hi
 
 
-def rank_orderings(parts: dict[str, model.Block], plant: model.StateSpace | None, band_hz=(1.0, 1000.0),
+def rank_orderings(parts: dict[str, Block], plant: StateSpace | None, band_hz=(1.0, 1000.0),
                    harmonics=(3, 5, 7), points: int = 120) -> list[OrderingScore]:
     lo, hi = check_band(band_hz)
     f = np.logspace(math.log10(lo), math.log10(hi), points)
     w = 2 * np.pi * f
     scores = []
     for order in distinct_orderings(parts):
-        c = model.build_controller(parts, order, name="candidate")
+        c = build_controller(parts, order, name="candidate")
         if plant is None:
-            l1 = np.abs(analysis.controller_hosidf(c, w, 1))
-            ln = sum(np.abs(analysis.controller_hosidf(c, w, n)) for n in harmonics)
-            l3 = np.abs(analysis.controller_hosidf(c, w, 3))
+            l1 = np.abs(controller_hosidf(c, w, 1))
+            ln = sum(np.abs(controller_hosidf(c, w, n)) for n in harmonics)
+            l3 = np.abs(controller_hosidf(c, w, 3))
         else:
-            l1 = np.abs(analysis.open_loop_hosidf(c, plant, w, 1))
-            ln = sum(np.abs(analysis.open_loop_hosidf(c, plant, w, n)) for n in harmonics)
-            l3 = np.abs(analysis.open_loop_hosidf(c, plant, w, 3))
+            l1 = np.abs(open_loop_hosidf(c, plant, w, 1))
+            ln = sum(np.abs(open_loop_hosidf(c, plant, w, n)) for n in harmonics)
+            l3 = np.abs(open_loop_hosidf(c, plant, w, 3))
         j = float(np.mean(ln / l1))
         scores.append(OrderingScore(order, "-".join(p.capitalize() for p in order), j,
                                     float(np.interp(math.sqrt(lo * hi), f, l3)), _paper_number(parts, order)))
@@ -109,8 +111,8 @@ def plot_orderings(parts, plant, scores, band_hz, path_or_out, name="orderings_l
     w = 2 * np.pi * f
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for s in scores:
-        c = model.build_controller(parts, s.order, name="candidate")
-        l3 = analysis.open_loop_hosidf(c, plant, w, 3) if plant is not None else analysis.controller_hosidf(c, w, 3)
+        c = build_controller(parts, s.order, name="candidate")
+        l3 = open_loop_hosidf(c, plant, w, 3) if plant is not None else controller_hosidf(c, w, 3)
         tag = f" (No.{s.paper_number})" if s.paper_number else ""
         ax.loglog(f, np.abs(l3), label=f"{s.name}{tag}: J = {s.score:.3g}")
     ax.set_xlabel("frequency (Hz)")
@@ -132,7 +134,7 @@ class SimulatedScore:
     paper_number: int | None
 
 
-def rank_by_simulation(spec, parts: dict[str, model.Block], freqs_hz=(1.0, 5.0, 10.0, 20.0, 50.0),
+def rank_by_simulation(spec, parts: dict[str, Block], freqs_hz=(1.0, 5.0, 10.0, 20.0, 50.0),
                        amplitude_m: float = 10e-6, noise_level: float = 0.001, seeds=(0, 1)) -> list[SimulatedScore]:
     """Closed-loop ranking on the fixed-point loop emulator: mean pseudo-sensitivity (eq. ``new
     sensitivity``) over ``freqs_hz`` and seeds, each ordering quantised with the same policy."""
@@ -147,7 +149,7 @@ def rank_by_simulation(spec, parts: dict[str, model.Block], freqs_hz=(1.0, 5.0, 
     policy = _replace(uniform_policy(36, spec.fixed_point.policy), dac_bits=spec.loop.dac_bits)
     jobs, orders = [], distinct_orderings(parts)
     for oi, order in enumerate(orders):
-        c = model.build_controller(parts, order, name=f"cand{oi}")
+        c = build_controller(parts, order, name=f"cand{oi}")
         ir = build_ir(discretise(counts_controller(_replace(spec, controller=c)), spec.loop.rate_hz, spec.method), policy)
         for f in freqs_hz:
             for s in seeds:

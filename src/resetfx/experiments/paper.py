@@ -9,7 +9,7 @@ metadata, the README's folder rules):
 * :func:`sensitivity_sweep`: pseudo-sensitivity ``S(w) = max|e(t)| / |r|`` over ``t >= t_ss``
   (paper eq. ``new sensitivity``) and the maximum control input in DAC codes, over frequency x
   sequence x noise level, beside the DF-based sensitivity ``|1/(1 + L_1)|`` of
-  :func:`resetfx.analysis.hosidf.df_sensitivity` (paper Fig. ``S and C``); with ``shaping=True`` the
+  :func:`resetfx.analysis.margins.df_sensitivity` (paper Fig. ``S and C``); with ``shaping=True`` the
   shaping-filter variant (Fig. ``S with additional control2``);
 * :func:`step_responses`: the four sequences' step responses with overshoot, rise time, settling
   time and the residual error (Fig. ``stepresponse``);
@@ -41,9 +41,12 @@ from typing import Sequence
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
+from resetfx.analysis.margins import df_sensitivity
+from resetfx.analysis.tuning import kp_for_crossover
 from resetfx.core import budget
-from resetfx.model import discretise, blocks as model
+from resetfx.model import discretise
+from resetfx.model.controller import SEQUENCE_NAMES
+from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.emulation import loop
 from resetfx.fixedpoint import quantise
 from resetfx.core.errors import SpecError
@@ -59,7 +62,7 @@ PAPER_NOISE_LEVELS = (0.001, 0.01, 0.03)
 @functools.lru_cache(maxsize=None)
 def _kp_native_100hz() -> float:
     """Kp that gives the paper's 100 Hz DF crossover with P(s) numerically as written (43.48)."""
-    return analysis.kp_for_crossover(model.PiCgLpDesign(), model.paper_plant_ss())
+    return kp_for_crossover(PiCgLpDesign(), paper_plant_ss())
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,7 @@ class PaperSetup:
     kp_native: float | None = None
     policy: quantise.WordLengthPolicy = field(default_factory=lambda: quantise.POLICIES["default"])
     method: str = "tustin"
-    design: model.PiCgLpDesign = field(default_factory=model.PiCgLpDesign)
+    design: PiCgLpDesign = field(default_factory=PiCgLpDesign)
     _cache: dict = field(default=None, init=False, compare=False, hash=False, repr=False)
 
     def __post_init__(self):
@@ -112,7 +115,7 @@ class PaperSetup:
         c = self.cfg
         return c.plant.gain_to_counts_codes(self.kp_native_value, c.dac_lsb_v, c.encoder_resolution_m)
 
-    def counts_design(self) -> model.PiCgLpDesign:
+    def counts_design(self) -> PiCgLpDesign:
         return replace(self.design, kp=self.kp_counts_codes)
 
     def discrete(self, sequence: int, shaping: bool = False) -> discretise.DiscreteController:
@@ -320,7 +323,7 @@ def df_sensitivity_abs(setup: PaperSetup, omega_rad_s, shaping: bool = False) ->
     """|1/(1 + L_1(j omega))| of the continuous loop (DF of the reset element); the loop gain is the
     same in every units reading, so it is evaluated with Kp and P in the plant's own units."""
     ctrl = replace(setup.design, kp=setup.kp_native_value).controller(1, shaping=shaping)
-    return np.abs(np.atleast_1d(analysis.df_sensitivity(ctrl, setup.cfg.plant.ss(), omega_rad_s)))
+    return np.abs(np.atleast_1d(df_sensitivity(ctrl, setup.cfg.plant.ss(), omega_rad_s)))
 
 
 def _plot_sweep(res: SweepResult, out: OutputDir, name: str):
@@ -331,7 +334,7 @@ def _plot_sweep(res: SweepResult, out: OutputDir, name: str):
         ax_s, ax_u = axes[r]
         for s in res.sequences:
             ax_s.loglog(res.freqs_hz, res.value("s_pseudo", s, lvl), "o-", ms=3, color=SEQ_COLORS.get(s),
-                        label=f"No.{s} {model.SEQUENCE_NAMES[s]}")
+                        label=f"No.{s} {SEQUENCE_NAMES[s]}")
             ax_u.loglog(res.freqs_hz, res.value("max_abs_dac_code", s, lvl), "o-", ms=3, color=SEQ_COLORS.get(s),
                         label=f"No.{s}")
         ax_s.loglog(res.freqs_hz, res.df_sensitivity, "k--", label="DF sensitivity")
@@ -404,7 +407,7 @@ def step_responses(outdir, setup: PaperSetup | None = None, amplitude_m: float =
     rows = []
     for j, tr, summ in zip(jobs, br.traces, br.summary):
         m = step_metrics(tr.t_s, tr.position_m, amplitude_m)
-        rows.append({"sequence": j.tag[0], "name": model.SEQUENCE_NAMES[j.tag[0]], "amplitude_m": amplitude_m, **m,
+        rows.append({"sequence": j.tag[0], "name": SEQUENCE_NAMES[j.tag[0]], "amplitude_m": amplitude_m, **m,
                      "max_abs_dac_code": float(np.max(np.abs(tr.dac))),
                      "dac_saturated_samples": int(np.sum(np.abs(tr.dac) >= setup.cfg.dac_max)),
                      "resets": int(np.sum(tr.resets))})
@@ -418,7 +421,7 @@ def step_responses(outdir, setup: PaperSetup | None = None, amplitude_m: float =
             s = j.tag[0]
             for ax in axes:
                 ax.plot(tr.t_s, tr.position_m / amplitude_m, color=SEQ_COLORS[s], lw=1,
-                        label=f"No.{s} {model.SEQUENCE_NAMES[s]}")
+                        label=f"No.{s} {SEQUENCE_NAMES[s]}")
         axes[1].set_xlim(0, min(0.1, duration_s))
         axes[0].set_title(f"step responses ({amplitude_m * 1e6:g} um step), y / r")
         axes[1].set_title("first 100 ms")

@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
+from resetfx.analysis.margins import crossover_hz, phase_margin_deg
 from resetfx.experiments import paper as experiments
 from resetfx.emulation import loop
-from resetfx.model import blocks as model
+from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.core.errors import OutputDirError, SpecError
 from resetfx.experiments.paper import PaperSetup, run_jobs
 from resetfx.emulation.loop import Job, LoopConfig, Scenario
@@ -419,7 +419,7 @@ UNIT_READINGS = tuple((i, o) for i in ("dac_code", "V") for o in ("counts", "um"
 def kp_candidates() -> dict[str, float]:
     """Kp readings in the plant's own units: tuned for 100 Hz, 3980 with FORE written 1/(s + wr),
     and 3980 literally."""
-    wr = 2 * math.pi * model.PiCgLpDesign().wr_hz
+    wr = 2 * math.pi * PiCgLpDesign().wr_hz
     return {"Kp for 100 Hz DF crossover (43.48)": experiments._kp_native_100hz(),
             "Kp = 3980 / wr (FORE read as 1/(s + wr), 41.05)": PAPER_KP / wr,
             "Kp = 3980 literally": PAPER_KP}
@@ -438,8 +438,8 @@ def units_study(outdir, settings: ReproSettings | None = None, quiet: bool = Fal
         lsbs = (loop.DAC_LSB_20V, loop.DAC_LSB_NI9263) if iu == "V" else (loop.DAC_LSB_20V,)
         for kname, kv in kps.items():
             try:
-                fc = analysis.crossover_hz(model.PiCgLpDesign(kp=kv).controller(1), model.paper_plant_ss())
-                pm = analysis.phase_margin_deg(model.PiCgLpDesign(kp=kv).controller(1), model.paper_plant_ss(), fc)
+                fc = crossover_hz(PiCgLpDesign(kp=kv).controller(1), paper_plant_ss())
+                pm = phase_margin_deg(PiCgLpDesign(kp=kv).controller(1), paper_plant_ss(), fc)
             except SpecError:
                 fc, pm = float("nan"), float("nan")
             for lsb in lsbs:

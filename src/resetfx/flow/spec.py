@@ -14,7 +14,11 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from resetfx.model import blocks as model
+from resetfx.model.blocks import (Block, clegg, custom_tf, fore, gain, lag, lead, lowpass, pi, reset_element,
+                                  shaping_filter)
+from resetfx.model.controller import SEQUENCES, Controller, build_controller, parse_sequence, sequence_number
+from resetfx.model.paper import PAPER_PLANT_DEN, PiCgLpDesign
+from resetfx.model.statespace import StateSpace
 from resetfx.core import budget as _budget
 from resetfx.core.errors import SpecError, SpecTypeError
 from resetfx.core.identifiers import check_identifier
@@ -39,12 +43,12 @@ class PlantConfig:
     """Plant P(s) and the units it is written in (see docs/units.md)."""
 
     num: tuple[float, ...] = (1.0,)
-    den: tuple[float, ...] = model.PAPER_PLANT_DEN
+    den: tuple[float, ...] = PAPER_PLANT_DEN
     input_unit: str = "dac_code"
     output_unit: str = "counts"
 
-    def ss(self) -> model.StateSpace:
-        return model.StateSpace.from_tf(list(self.num), list(self.den), "plant")
+    def ss(self) -> StateSpace:
+        return StateSpace.from_tf(list(self.num), list(self.den), "plant")
 
 
 @dataclass(frozen=True)
@@ -121,8 +125,8 @@ class Spec:
         Where the spec came from (a file name or the embedded default).
     """
     name: str
-    controller: model.Controller
-    design: model.PiCgLpDesign | None
+    controller: Controller
+    design: PiCgLpDesign | None
     sequence: tuple[str, ...]
     shaping: bool
     plant: PlantConfig
@@ -235,7 +239,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     default_name = "resetfx_ctrl"
     if ct0.get("type", "pi_cglp") == "pi_cglp":
         try:
-            n = model.sequence_number(model.parse_sequence(ct0.get("sequence", 1)))
+            n = sequence_number(parse_sequence(ct0.get("sequence", 1)))
         except SpecError:
             n = None
         default_name = f"picglp_seq{n}" if n else "picglp"
@@ -269,7 +273,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         blocks_t = _table(ct, "blocks", "controller")
         if not blocks_t:
             raise SpecError("controller.blocks", "a custom controller needs blocks", "one table per block")
-        parts: dict[str, model.Block] = {}
+        parts: dict[str, Block] = {}
         shaping_refs = {}
         for bname, bt in blocks_t.items():
             where = key_path("controller.blocks", bname)
@@ -294,8 +298,8 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
             parts[bname] = parts[bname].with_shaping(replace(shp, name=f"{bname}_shaping"))
         if "sequence" not in ct:
             raise SpecError("controller.sequence", "is required for a custom controller", "a list of block names")
-        seq = model.parse_sequence(ct["sequence"])
-        controller = model.build_controller(parts, seq, name=name)
+        seq = parse_sequence(ct["sequence"])
+        controller = build_controller(parts, seq, name=name)
         shaping = any(b.is_reset and b.shaping is not None for b in controller.blocks)
 
     # --- discretisation ---
@@ -394,17 +398,18 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     return Spec(name, controller, design, seq_parts, shaping, plant, method, prewarp, loop, fixed, exp, kp_auto, source)
 
 
-#: The crossover frequency must lie where :func:`resetfx.analysis.hosidf.crossover_hz` searches for it.
+#: The crossover frequency must lie where :func:`resetfx.analysis.margins.crossover_hz` searches for it.
 WC_RANGE_HZ = (0.01, 1.0e5)
 
 
-def _picglp(ct: dict, plant_ss: model.StateSpace, name: str):
+def _picglp(ct: dict, plant_ss: StateSpace, name: str):
     """The PI+CgLp of ``[controller]``: (design, controller, shaping, kp_auto).  ``kp = "auto"``
     tunes the controller that is built (its own sequence, with or without a reset element) for the
     DF crossover |L_1(j wc)| = 1; an explicit ``kp`` must give negative feedback and a crossover."""
-    from resetfx.analysis.hosidf import crossover_hz, kp_for_crossover
+    from resetfx.analysis.margins import crossover_hz
+    from resetfx.analysis.tuning import kp_for_crossover
     _unknown_keys(ct, PICGLP_KEYS, "controller")
-    base = model.PiCgLpDesign()
+    base = PiCgLpDesign()
     kw = {"wc_hz": float(_num(ct, "wc_hz", "controller", base.wc_hz, positive=True, lo=WC_RANGE_HZ[0], hi=WC_RANGE_HZ[1]))}
     for k in ("wd_hz", "wt_hz", "wr_hz", "wi_hz", "wf_hz"):
         kw[k] = _freq(ct, k, "controller", getattr(base, k))
@@ -412,14 +417,14 @@ def _picglp(ct: dict, plant_ss: model.StateSpace, name: str):
     kw["alpha"] = float(_num(ct, "alpha", "controller", base.alpha, positive=True, lo=1e-6, hi=1e6))
     a = ct.get("a", "auto")
     if a == "auto":
-        from resetfx.analysis.hosidf import shaping_a_for
+        from resetfx.analysis.tuning import shaping_a_for
         kw["a"] = shaping_a_for(kw["wc_hz"], kw["wf_hz"])
     else:
         kw["a"] = float(_num(ct, "a", "controller", positive=True, lo=1e-6, hi=1e6))
     if kw["wt_hz"] <= kw["wd_hz"]:
         raise SpecError("controller.wt_hz", f"taming frequency {kw['wt_hz']} Hz must exceed wd_hz = {kw['wd_hz']} Hz",
                         f"> {kw['wd_hz']}")
-    seq = model.parse_sequence(ct.get("sequence", 1))
+    seq = parse_sequence(ct.get("sequence", 1))
     for i, p in enumerate(seq):
         if p not in ("lead", "lag", "reset"):
             raise SpecError(f"controller.sequence[{i}]", f"unknown part {p!r} of a PI+CgLp", "lead, lag, reset")
@@ -439,8 +444,8 @@ def _picglp(ct: dict, plant_ss: model.StateSpace, name: str):
         # L_1 depends on which parts are built, not on their order (the reset element's DF sees a
         # sinusoid wherever it sits), so the parts are tuned in sequence 1's order: the same Kp to
         # the last bit for the four paper orderings, hence the same committed generated code
-        canonical = [p for p in model.SEQUENCES[1] if p in seq]
-        d0 = model.PiCgLpDesign(**kw, kp=sign)
+        canonical = [p for p in SEQUENCES[1] if p in seq]
+        d0 = PiCgLpDesign(**kw, kp=sign)
         kw["kp"] = sign * abs(kp_for_crossover(d0, plant_ss, sequence=canonical, shaping=shaping))
     else:
         kw["kp"] = float(_num(ct, "kp", "controller"))
@@ -449,7 +454,7 @@ def _picglp(ct: dict, plant_ss: model.StateSpace, name: str):
         if kw["kp"] * dc < 0:
             raise SpecError("controller.kp", f"{kw['kp']:g} has the opposite sign of the plant's DC gain {dc:.3g}, "
                             "so the loop has positive feedback", f"{'> 0' if sign > 0 else '< 0'} for this plant, or \"auto\"")
-    design = model.PiCgLpDesign(**kw)
+    design = PiCgLpDesign(**kw)
     controller = replace(design.controller(list(seq), shaping=shaping), name=name)
     if kp != "auto":
         try:
@@ -461,29 +466,29 @@ def _picglp(ct: dict, plant_ss: model.StateSpace, name: str):
     return design, controller, shaping, kp == "auto"
 
 
-def _block(kind: str, name: str, t: dict, where: str) -> model.Block:
+def _block(kind: str, name: str, t: dict, where: str) -> Block:
     if kind == "lead":
-        return model.lead(_freq(t, "wd_hz", where), _freq(t, "wt_hz", where), name=name)
+        return lead(_freq(t, "wd_hz", where), _freq(t, "wt_hz", where), name=name)
     if kind == "pi":
-        return model.pi(_num(t, "kp", where), _freq(t, "wi_hz", where), name=name)
+        return pi(_num(t, "kp", where), _freq(t, "wi_hz", where), name=name)
     if kind == "lag":
-        return model.lag(_freq(t, "wi_hz", where), name=name)
+        return lag(_freq(t, "wi_hz", where), name=name)
     if kind == "lowpass":
-        return model.lowpass(_freq(t, "wf_hz", where), name=name)
+        return lowpass(_freq(t, "wf_hz", where), name=name)
     if kind == "gain":
-        return model.gain(_num(t, "k", where), name=name)
+        return gain(_num(t, "k", where), name=name)
     if kind == "shaping":
-        return model.shaping_filter(_freq(t, "wc_hz", where), _freq(t, "wf_hz", where),
-                                    _num(t, "a", where, positive=True, lo=1e-6, hi=1e6), name=name)
+        return shaping_filter(_freq(t, "wc_hz", where), _freq(t, "wf_hz", where),
+                              _num(t, "a", where, positive=True, lo=1e-6, hi=1e6), name=name)
     if kind == "tf":
         if "num" not in t or "den" not in t:
             raise SpecError(f"{where}.{'num' if 'num' not in t else 'den'}", "is required", "a list of numbers")
-        return model.custom_tf(_num_list(t["num"], f"{where}.num"), _num_list(t["den"], f"{where}.den"), name=name)
+        return custom_tf(_num_list(t["num"], f"{where}.num"), _num_list(t["den"], f"{where}.den"), name=name)
     gamma = _num(t, "gamma", where, 0.0, lo=-1, hi=1)
     if kind == "fore":
-        return model.fore(_freq(t, "wr_hz", where), gamma, name=name)
+        return fore(_freq(t, "wr_hz", where), gamma, name=name)
     if kind == "clegg":
-        return model.clegg(gamma, name=name, ki=float(_num(t, "ki", where, 1.0)))
+        return clegg(gamma, name=name, ki=float(_num(t, "ki", where, 1.0)))
     for k in ("A", "B", "C"):
         if k not in t:
             raise SpecError(f"{where}.{k}", "is required for a general reset element", "matrices A, B, C and scalar D")
@@ -494,10 +499,10 @@ def _block(kind: str, name: str, t: dict, where: str) -> model.Block:
         raise SpecError(f"{where}.A", f"is {n} x {len(A[0])}", "a square n x n matrix")
     B = vector(t["B"], f"{where}.B", n)
     C = vector(t["C"], f"{where}.C", n)
-    return model.reset_element(A, B, C, _num(t, "D", where, 0.0), gamma, name=name)
+    return reset_element(A, B, C, _num(t, "D", where, 0.0), gamma, name=name)
 
 
-def counts_controller(spec: Spec) -> model.Controller:
+def counts_controller(spec: Spec) -> Controller:
     """The controller in the FPGA's units (encoder counts in, DAC codes out): the last block's output
     is scaled by :attr:`Spec.units_gain`.  A positive scale keeps every sign, hence every reset."""
     g = spec.units_gain
@@ -505,6 +510,6 @@ def counts_controller(spec: Spec) -> model.Controller:
         return spec.controller
     last = spec.controller.blocks[-1]
     ss = last.ss
-    scaled = model.StateSpace(ss.A, ss.B, tuple(c * g for c in ss.C), ss.D * g)
+    scaled = StateSpace(ss.A, ss.B, tuple(c * g for c in ss.C), ss.D * g)
     blocks = spec.controller.blocks[:-1] + (replace(last, ss=scaled),)
-    return model.Controller(spec.controller.name, blocks)
+    return Controller(spec.controller.name, blocks)

@@ -12,8 +12,10 @@ import math
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
-from resetfx.model import blocks as model
+from resetfx.analysis.hosidf import controller_hosidf, open_loop_hosidf, sequence_l3
+from resetfx.analysis.margins import analysis_table
+from resetfx.model.controller import SEQUENCE_NAMES
+from resetfx.model.paper import PAPER_KP
 from resetfx.reports.outputs import OutputDir
 from resetfx.flow.spec import Spec
 
@@ -35,7 +37,7 @@ def analyse(spec: Spec, out: OutputDir) -> str:
     has_one_reset = len(ctrl.reset_elements) == 1
     rows = {}
     if has_one_reset:
-        rows = analysis.analysis_table(ctrl, plant)
+        rows = analysis_table(ctrl, plant)
     lines = [f"design {spec.name}: {ctrl.sequence_name} ({spec.source})"]
     if rows:
         lines += [f"  DF crossover      {rows['crossover_hz']:.2f} Hz",
@@ -43,7 +45,7 @@ def analyse(spec: Spec, out: OutputDir) -> str:
                   f"  peak |S_DF|       {rows['peak_df_sensitivity']:.3f}"]
     if spec.design is not None:
         lines.append(f"  Kp                {spec.design.kp:.4g} ({'tuned for the DF crossover at wc' if spec.kp_auto else 'from the spec'}); "
-                     f"paper: {model.PAPER_KP:g}")
+                     f"paper: {PAPER_KP:g}")
         lines.append(f"  note: {KP_NOTE}")
     # CSV of the DF of controller and open loop, and |L_n|
     buf = io.StringIO()
@@ -51,10 +53,10 @@ def analyse(spec: Spec, out: OutputDir) -> str:
     header = ["freq_hz", "C1_mag", "C1_phase_deg", "L1_mag", "L1_phase_deg", "S_df_mag", "L3_mag", "L5_mag"]
     wr.writerow(header)
     if has_one_reset:
-        c1 = analysis.controller_hosidf(ctrl, w, 1)
-        l1 = analysis.open_loop_hosidf(ctrl, plant, w, 1)
-        l3 = analysis.open_loop_hosidf(ctrl, plant, w, 3)
-        l5 = analysis.open_loop_hosidf(ctrl, plant, w, 5)
+        c1 = controller_hosidf(ctrl, w, 1)
+        l1 = open_loop_hosidf(ctrl, plant, w, 1)
+        l3 = open_loop_hosidf(ctrl, plant, w, 3)
+        l5 = open_loop_hosidf(ctrl, plant, w, 5)
     else:
         lin = ctrl.linear_equivalent()
         c1 = lin.freq_response(w)
@@ -85,7 +87,7 @@ def analyse(spec: Spec, out: OutputDir) -> str:
     plt.close(fig)
 
     if spec.design is not None:
-        l3s = analysis.sequence_l3(spec.design, plant, w, shaping=spec.shaping)
+        l3s = sequence_l3(spec.design, plant, w, shaping=spec.shaping)
         buf = io.StringIO()
         wr = csv.writer(buf)
         wr.writerow(["freq_hz"] + [f"L3_seq{n}" for n in sorted(l3s)])
@@ -94,7 +96,7 @@ def analyse(spec: Spec, out: OutputDir) -> str:
         out.write_text("l3_sequences.csv", buf.getvalue())
         fig, ax = plt.subplots(figsize=(8, 4.5))
         for n in sorted(l3s):
-            ax.loglog(f, np.abs(l3s[n]), label=f"No.{n} {model.SEQUENCE_NAMES[n]}")
+            ax.loglog(f, np.abs(l3s[n]), label=f"No.{n} {SEQUENCE_NAMES[n]}")
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel("$|L_3(j\\omega)|$")
         ax.set_title("third-harmonic open loop of the four sequences (TABLE T1)")
@@ -108,7 +110,7 @@ def analyse(spec: Spec, out: OutputDir) -> str:
     summary = {"design": spec.name, "sequence": ctrl.sequence_name, **{k: (v if not isinstance(v, float) or math.isfinite(v) else None)
                                                                      for k, v in rows.items()}}
     if spec.design is not None:
-        summary.update(kp=spec.design.kp, kp_paper=model.PAPER_KP, kp_note=KP_NOTE)
+        summary.update(kp=spec.design.kp, kp_paper=PAPER_KP, kp_note=KP_NOTE)
     import json
     out.write_text("analysis.json", json.dumps(summary, indent=1, sort_keys=True, default=str) + "\n")
     return "\n".join(lines)

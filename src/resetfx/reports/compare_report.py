@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
+from resetfx.analysis.hosidf import controller_hosidf
 from resetfx.flow import compare as cmp
 from resetfx.reports.outputs import OutputDir
 from resetfx.flow.pipeline import design_from_spec
@@ -49,7 +49,7 @@ def run_compare(spec: Spec, out: OutputDir, quiet: bool = False, design=None) ->
         w = csv.writer(buf)
         w.writerow(["freq_hz", "n", "fixed_mag", "analytic_mag", "fixed_phase_deg", "analytic_phase_deg"])
         for n in (1, 3, 5):
-            an = analysis.controller_hosidf(ctrl, 2 * np.pi * fh.freq_hz, n) * g
+            an = controller_hosidf(ctrl, 2 * np.pi * fh.freq_hz, n) * g
             l, = ax.loglog(fh.freq_hz, np.abs(an), label=f"analytic $H_{n}$")
             ax.loglog(fh.freq_hz, np.abs(fh.harmonics[n]), "o", color=l.get_color(), label=f"bit-true $H_{n}$")
             for i, fr in enumerate(fh.freq_hz):

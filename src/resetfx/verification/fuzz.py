@@ -47,7 +47,8 @@ import numpy as np
 from resetfx.fixedpoint import ir_load
 from resetfx.core import budget
 from resetfx.emulation import emulate
-from resetfx.model import blocks as model
+from resetfx.model.blocks import Block, clegg, custom_tf, fore, gain, lag, lead, lowpass, pi, shaping_filter
+from resetfx.model.controller import Controller
 from resetfx.fixedpoint import ir as irmod
 from resetfx.core.errors import FormatError, ResetfxError, SpecError
 from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding, int_bits_for
@@ -159,29 +160,29 @@ class BlockSpec:
     def p(self, key: str) -> float:
         return dict(self.params)[key]
 
-    def build(self) -> model.Block:
+    def build(self) -> Block:
         p = dict(self.params)
         shp = self.shaping.build() if self.shaping is not None else None
         k = self.kind
         if k == "lead":
-            return model.lead(p["wd_hz"], p["wt_hz"], name=self.name)
+            return lead(p["wd_hz"], p["wt_hz"], name=self.name)
         if k == "lag":
-            return model.lag(p["wi_hz"], name=self.name)
+            return lag(p["wi_hz"], name=self.name)
         if k == "pi":
-            return model.pi(p["kp"], p["wi_hz"], name=self.name)
+            return pi(p["kp"], p["wi_hz"], name=self.name)
         if k == "lowpass":
-            return model.lowpass(p["wf_hz"], name=self.name)
+            return lowpass(p["wf_hz"], name=self.name)
         if k == "gain":
-            return model.gain(p["k"], name=self.name)
+            return gain(p["k"], name=self.name)
         if k == "shaping":
-            return model.shaping_filter(p["wc_hz"], p["wf_hz"], p["a"], name=self.name)
+            return shaping_filter(p["wc_hz"], p["wf_hz"], p["a"], name=self.name)
         if k == "tf2":
             wn = 2 * math.pi * p["wn_hz"]
-            return model.custom_tf([p["k"] * wn * wn], [1.0, 2 * p["zeta"] * wn, wn * wn], name=self.name)
+            return custom_tf([p["k"] * wn * wn], [1.0, 2 * p["zeta"] * wn, wn * wn], name=self.name)
         if k == "fore":
-            return model.fore(p["wr_hz"], p["gamma"], shp, name=self.name)
+            return fore(p["wr_hz"], p["gamma"], shp, name=self.name)
         if k == "clegg":
-            return model.clegg(p["gamma"], shp, name=self.name, ki=p["ki"])
+            return clegg(p["gamma"], shp, name=self.name, ki=p["ki"])
         raise SpecError(f"fuzz.blocks.{self.name}.kind", f"unknown kind {k!r}", ", ".join(LINEAR_KINDS + RESET_KINDS))
 
     def to_dict(self) -> dict:
@@ -223,8 +224,8 @@ class FuzzDesign:
     input_seed: int = 0
 
     # -- the pipeline ------------------------------------------------------------------------
-    def controller(self) -> model.Controller:
-        return model.Controller(self.name, tuple(b.build() for b in self.blocks))
+    def controller(self) -> Controller:
+        return Controller(self.name, tuple(b.build() for b in self.blocks))
 
     def discrete(self):
         from resetfx.model.discretise import discretise
