@@ -132,7 +132,7 @@ def test_in_process_run_matches_the_subprocesses(fingerprints):
 
 def test_repeated_builds_give_identical_ir_and_code():
     from resetfx.verification import fuzz
-    from resetfx.fixedpoint import ir as irmod
+    from resetfx.fixedpoint import ir as irmod, ir_load
     from resetfx.codegen import c_lang
     for i in range(5):
         d1 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
