@@ -37,7 +37,9 @@ from resetfx.core.errors import SpecError
 from resetfx.emulation import emulate
 from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding, int_bits_for
 from resetfx.fixedpoint.ir import ControllerIR
-from resetfx.model import blocks as model
+from resetfx.model import blocks
+from resetfx.model.controller import Controller
+from resetfx.model.discretise import discretise
 from resetfx.verification.inputs import INPUT_KINDS, make_input
 
 FS_HZ = 20_000.0
@@ -47,7 +49,7 @@ LINEAR_KINDS = ("lead", "lag", "pi", "lowpass", "gain", "shaping", "tf2")
 RESET_KINDS = ("fore", "clegg")
 SHAPING_KINDS = ("shaping", "lowpass", "lead")
 #: Parameters of each block kind, in order: those of its model factory (what :meth:`BlockSpec.build` passes).
-BLOCK_PARAMS = {kind: model.BLOCK_FACTORIES[kind][1] for kind in LINEAR_KINDS + RESET_KINDS}
+BLOCK_PARAMS = {kind: blocks.BLOCK_FACTORIES[kind][1] for kind in LINEAR_KINDS + RESET_KINDS}
 #: Samples of a design's input on which the peak of a ``narrow`` register is measured.
 NARROW_PROBE_SAMPLES = 20_000
 
@@ -142,14 +144,14 @@ class BlockSpec:
         """The parameter ``key``."""
         return dict(self.params)[key]
 
-    def build(self) -> model.Block:
+    def build(self) -> blocks.Block:
         """The model block, made by the kind's factory in :data:`resetfx.model.blocks.BLOCK_FACTORIES`."""
         shp = self.shaping.build() if self.shaping is not None else None
         if self.kind not in BLOCK_PARAMS:
             raise SpecError(f"fuzz.blocks.{self.name}.kind", f"unknown kind {self.kind!r}",
                             ", ".join(LINEAR_KINDS + RESET_KINDS))
         # a linear block has no shaping filter: the loader refuses one, a hand-made spec's is ignored
-        return model.block_from_params(self.kind, self.name, dict(self.params), shp if self.is_reset else None)
+        return blocks.block_from_params(self.kind, self.name, dict(self.params), shp if self.is_reset else None)
 
     def to_dict(self) -> dict:
         """JSON-able form; numbers as ``float.hex`` text, so the round trip is exact."""
@@ -193,13 +195,12 @@ class FuzzDesign:
     input_seed: int = 0
 
     # -- the pipeline ------------------------------------------------------------------------
-    def controller(self) -> model.Controller:
+    def controller(self) -> Controller:
         """The continuous-time controller: the blocks in order."""
-        return model.Controller(self.name, tuple(b.build() for b in self.blocks))
+        return Controller(self.name, tuple(b.build() for b in self.blocks))
 
     def discrete(self):
         """The controller discretised at ``fs_hz`` with ``method``."""
-        from resetfx.model.discretise import discretise
         return discretise(self.controller(), self.fs_hz, self.method)
 
     def policy(self, overrides: tuple = ()):
