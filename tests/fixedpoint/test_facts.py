@@ -10,10 +10,10 @@ from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding
 from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR, Node, Register, ResetTest, Step, Term
 from resetfx.fixedpoint.quantise import POLICIES, build_ir
-from resetfx.model import blocks as model
+from resetfx.model.paper import PiCgLpDesign
 from resetfx.model.discretise import discretise
 
-DESIGN = model.PiCgLpDesign(kp=43.48)
+DESIGN = PiCgLpDesign(kp=43.48)
 
 
 def built(seq=1, policy=POLICIES["default"]) -> ControllerIR:
