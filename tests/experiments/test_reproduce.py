@@ -8,16 +8,21 @@ final report of the issue), not asserted either way.
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import pytest
 
 from resetfx.experiments import reproduce as rp
+from resetfx.reports import experiment_files
+from resetfx.reports.paper_report import write_reproduction
 
 
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
-    return rp.reproduce(out, fast=True, quiet=True, print_report=False)
+    res = rp.reproduce(fast=True, quiet=True)
+    # the study writes nothing; the report and experiment files are written from its result
+    return SimpleNamespace(tables=res.tables, claims=res.claims, report_path=write_reproduction(out, res))
 
 
 def test_paper_numbers_are_verbatim():
@@ -89,8 +94,10 @@ def test_units_study_prefers_dac_code_to_counts(tmp_path):
     settings = rp.ReproSettings(seeds=(0,), settle_periods=2, settle_min_s=0.5, measure_periods=2, measure_min_s=0.5)
     kps = rp.kp_candidates()
     kp_tuned = [k for k in kps if k.startswith("Kp for 100 Hz")][0]
-    rows = rp.units_study(tmp_path, settings, quiet=True, print_report=False, kp_readings={kp_tuned: kps[kp_tuned]},
-                          readings=(("dac_code", "counts"), ("V", "m"), ("V", "counts")))
+    study = rp.units_study(settings, quiet=True, kp_readings={kp_tuned: kps[kp_tuned]},
+                           readings=(("dac_code", "counts"), ("V", "m"), ("V", "counts")))
+    experiment_files.write_units_study(tmp_path, study)
+    rows = list(study.rows)
     best = rows[0]
     assert (best["input_unit"], best["output_unit"]) == ("dac_code", "counts")
     assert best["dac_cells_within_2x"] == 20

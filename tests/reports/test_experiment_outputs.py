@@ -1,4 +1,5 @@
-"""Experiment files (resetfx.experiments.paper, resetfx.experiments.reproduce) are written through OutputDir.
+"""Experiment files (of resetfx.experiments.closed_loop and resetfx.experiments.reproduce results, written by
+resetfx.reports.experiment_files) go through OutputDir.
 
 Truths independent of the writers: SHA-256 of the files on disk against the folder's record, the
 PNG chunk list read byte by byte (no ``Software`` text chunk: fixed metadata), ``csv`` parsing the
@@ -13,8 +14,9 @@ import struct
 
 import pytest
 
-from resetfx.experiments import paper as experiments, reproduce
+from resetfx.experiments import closed_loop, paper as experiments, reproduce
 from resetfx.core.errors import OutputDirError
+from resetfx.reports import experiment_files
 from resetfx.reports.outputs import MARKER, OutputDir
 
 
@@ -45,8 +47,10 @@ def setup():
 
 def _run(root, setup):
     out = OutputDir(root)
-    st = experiments.step_responses(out.sub("steps"), setup, duration_s=0.2, sequences=(1,), quiet=True)
-    fvf = experiments.float_vs_fixed(out.sub("fvf"), setup, freqs_hz=(10.0,), sequences=(1,), quiet=True)
+    st = closed_loop.step_responses(setup, duration_s=0.2, sequences=(1,), quiet=True)
+    experiment_files.write_steps(out.sub("steps"), st)
+    fvf = closed_loop.float_vs_fixed(setup, freqs_hz=(10.0,), sequences=(1,), quiet=True)
+    experiment_files.write_float_vs_fixed(out.sub("fvf"), fvf)
     return out, st, fvf
 
 
@@ -64,11 +68,11 @@ def test_experiment_files_are_recorded_atomic_and_png_metadata_fixed(tmp_path, s
         assert b"Software" not in _png_text_keys((root / png).read_bytes())
     # contents as before: csv with the rows returned, JSON with the setup and rows
     raw = (root / "steps/steps.csv").read_bytes()
-    assert raw.count(b"\r\n") == len(st["rows"]) + 1
+    assert raw.count(b"\r\n") == len(st.rows) + 1
     back = list(csv.DictReader(io.StringIO(raw.decode(), newline="")))
-    assert back == [{k: str(v) for k, v in r.items()} for r in st["rows"]]
+    assert back == [{k: str(v) for k, v in r.items()} for r in st.rows]
     j = json.loads((root / "fvf/float_vs_fixed.json").read_text())
-    assert j["setup"] == json.loads(json.dumps(setup.describe())) and len(j["rows"]) == len(fvf) == 1
+    assert j["setup"] == json.loads(json.dumps(setup.describe())) and len(j["rows"]) == len(fvf.rows) == 1
     # the same run again gives the same bytes (the PNGs included)
     out2, _, _ = _run(tmp_path / "b", setup)
     for rel in files:
@@ -80,15 +84,17 @@ def test_a_path_of_someone_elses_files_is_refused(tmp_path, setup):
     d.mkdir()
     (d / "notes.txt").write_text("mine")
     with pytest.raises(OutputDirError, match="did not make"):
-        experiments.step_responses(d, setup, duration_s=0.2, sequences=(1,), quiet=True)
+        experiment_files.write_steps(d, closed_loop.step_responses(setup, duration_s=0.2, sequences=(1,), quiet=True))
     with pytest.raises(OutputDirError, match="did not make"):
-        reproduce.units_study(d, readings=(), print_report=False, quiet=True)
+        experiment_files.write_units_study(d, reproduce.units_study(readings=(), quiet=True))
     assert sorted(p.name for p in d.iterdir()) == ["notes.txt"]
 
 
 def test_units_study_writes_through_outputdir(tmp_path):
     out = OutputDir(tmp_path / "u")
-    rows = reproduce.units_study(out.sub("units"), readings=(), print_report=False, quiet=True)
+    study = reproduce.units_study(readings=(), quiet=True)
+    experiment_files.write_units_study(out.sub("units"), study)
+    rows = list(study.rows)
     assert rows == []
     rec = _recorded(out.path)
     for rel in ("units/units_study.csv", "units/units_study.md"):

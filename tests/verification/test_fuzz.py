@@ -380,8 +380,7 @@ def test_fuzz_cli_run_summary_and_output_folder_rules(tmp_path, capsys):
 def test_fuzz_subcommand_is_registered_in_the_cli(tmp_path):
     """`resetfx fuzz` is a registered subcommand and runs."""
     from resetfx.app import cli
-    from resetfx.app import commands as cli_commands  # noqa: F401
-    names = [n for n, _, _ in cli._EXTRA_COMMANDS]
+    names = [c.name for c in cli.COMMANDS]
     assert "fuzz" in names
     if not HAVE_GCC:
         pytest.skip("gcc not installed")

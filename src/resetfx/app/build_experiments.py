@@ -1,129 +1,111 @@
 """The closed-loop parts of ``resetfx build``: step responses, float vs fixed in the loop, sweeps and
 the paper's tables, for the spec's own design on the spec's own stage.
 
-Owns the bridge from a :class:`resetfx.flow.spec.Spec` to the loop emulator (:mod:`resetfx.emulation.loop`) and the
-experiments (:mod:`resetfx.experiments.paper`, :mod:`resetfx.experiments.reproduce`): the spec's loop hardware, plant
-units, controller gain and word-length policy become a :class:`~resetfx.experiments.paper.PaperSetup`.
+Owns which experiments the build runs for a spec (its ``[experiments]`` switches) and what of them
+the build report shows: each study of :mod:`resetfx.experiments` runs with the spec's setup
+(:func:`resetfx.experiments.paper.setup_from_spec`), its files are written by
+:mod:`resetfx.reports.experiment_files` and :mod:`resetfx.reports.paper_report`, and its results
+become the blocks (paragraphs, then tables, then images) of the report's sections.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import replace
-from pathlib import Path
 
-import numpy as np
-
-from resetfx.experiments import paper as experiments
-from resetfx.emulation import loop
+from resetfx.experiments import closed_loop
+from resetfx.experiments.paper import setup_from_spec
 from resetfx.model import blocks as model
-from resetfx.experiments.paper import PaperSetup
-from resetfx.emulation.loop import Job, Scenario, loop_config_from_spec
+from resetfx.reports import experiment_files as files
+from resetfx.reports.document import Block, Image, Table
+from resetfx.reports.outputs import OutputDir
+
+__all__ = ["closed_loop_blocks", "reproduce_blocks"]
 
 
-def setup_from_spec(spec, design=None) -> PaperSetup | None:
-    """The experiments' setup for a PI+CgLp spec (None for custom controllers)."""
-    if spec.design is None:
-        return None
-    cfg = loop_config_from_spec(spec)
-    policy = design.policy if design is not None else spec.fixed_point.policy
-    return PaperSetup(cfg, spec.design.kp, policy, spec.method, spec.design)
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def own_step_response(spec, design, out, amplitude_m: float = 10e-6, duration_s: float = 1.0) -> dict:
-    """Step response of the spec's controller, fixed point (IR) and float64, in the spec's loop."""
-    cfg = replace(loop_config_from_spec(spec), latency_ticks=design.ir.latency_cycles) \
-        if "latency_ticks" in loop.LoopConfig.__dataclass_fields__ else loop_config_from_spec(spec)
-    sc = Scenario(reference="step", amplitude_m=amplitude_m, duration_s=duration_s, t_ss_s=duration_s / 2)
-    fl = loop.FloatLoopController(design.dc, "half_up", design.policy.input_bits, design.ir.latency_cycles,
-                                  *design.ir.reset_law)
-    br = loop.run_batch([Job(design.ir, sc), Job(fl, sc)], cfg, record=True, parallel=False)
-    rows = []
-    for label, tr in zip(("fixed point (IR)", "float64"), br.traces):
-        m = experiments.step_metrics(tr.t_s, tr.position_m, amplitude_m)
-        rows.append({"controller": label, **m, "max_abs_dac_code": float(np.max(np.abs(tr.dac))),
-                     "resets": int(np.sum(tr.resets))})
-    plt = _plt()
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6))
-    for (label, tr), ls in zip(zip(("fixed point (IR)", "float64"), br.traces), ("-", "--")):
-        axes[0].plot(tr.t_s, tr.position_m / amplitude_m, ls, lw=1, label=label)
-        axes[1].plot(tr.t_s, tr.dac, ls, lw=0.8, label=label)
-    axes[0].set_ylabel("y / r")
-    axes[1].set_ylabel("DAC code")
-    axes[0].set_title(f"{spec.name}: {amplitude_m * 1e6:g} um step on the emulated stage")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        ax.set_xlabel("time (s)")
-        ax.set_xlim(0, min(0.2, duration_s))
-    fig.tight_layout()
-    out.savefig(fig, "own_step.png")
-    plt.close(fig)
-    out.write_text("own_step.json", json.dumps(rows, indent=1, default=float) + "\n")
-    return {"rows": rows}
-
-
-def _fmt(v):
+def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def closed_loop_section(spec, design, out, section) -> None:
-    from resetfx.app.build import Image, Table
-    res = own_step_response(spec, design, out)
-    keys = [k for k in res["rows"][0] if k != "controller"]
-    section.paragraphs.append("Closed loop on the cycle-accurate compactRIO loop emulator (encoder counts, fixed-point IR, "
-                              f"DAC codes at tick {design.ir.latency_cycles}, exact sub-period ZOH plant).")
-    section.tables.append(Table(["controller"] + keys, [[r["controller"]] + [_fmt(r[k]) for k in keys] for r in res["rows"]],
-                                "step response of this design: fixed point vs float64"))
-    section.images.append(Image("experiments/own_step.png", "step response, fixed point vs float64"))
+def closed_loop_blocks(spec, design, out: OutputDir, folder: str) -> list[Block]:
+    """The closed-loop section: the design's own step response, and for a PI+CgLp the four
+    sequences' step responses, float vs fixed in the loop and the sweep (as the spec asks).
+
+    Parameters
+    ----------
+    spec : resetfx.flow.spec.Spec
+        The spec.
+    design : resetfx.flow.pipeline.Design
+        The built design.
+    out : OutputDir
+        The experiments' folder.
+    folder : str
+        ``out`` relative to the report (for the images' paths).
+
+    Returns
+    -------
+    list of Block
+        A paragraph, the tables, the images.
+    """
+    own = closed_loop.own_step_response(spec, design)
+    files.write_own_step(out, own, spec.name)
+    keys = [k for k in own.rows[0] if k != "controller"]
+    paragraphs = ["Closed loop on the cycle-accurate compactRIO loop emulator (encoder counts, fixed-point IR, "
+                  f"DAC codes at tick {design.ir.latency_cycles}, exact sub-period ZOH plant)."]
+    tables = [Table(["controller"] + keys, [[r["controller"]] + [_fmt(r[k]) for k in keys] for r in own.rows],
+                    "step response of this design: fixed point vs float64")]
+    images = [Image(f"{folder}/own_step.png", "step response, fixed point vs float64")]
     setup = setup_from_spec(spec, design)
-    if setup is None:
-        return
-    if spec.experiments.step_response:
-        st = experiments.step_responses(out.sub("steps"), setup, quiet=True)
+    ex = spec.experiments
+    if setup is not None and ex.step_response:
+        st = closed_loop.step_responses(setup, quiet=True)
+        files.write_steps(out.sub("steps"), st)
         cols = ["sequence", "name", "overshoot_pct", "rise_time_s", "settling_time_s", "final_error_pct", "max_abs_dac_code"]
-        cols = [c for c in cols if c in st["rows"][0]]
-        section.tables.append(Table(cols, [[_fmt(r[c]) for c in cols] for r in st["rows"]],
-                                    "step responses of the four sequences (paper Fig. stepresponse)"))
-        section.images.append(Image("experiments/steps/steps.png", "step responses of the four sequences"))
-    if spec.experiments.float_vs_fixed:
+        cols = [c for c in cols if c in st.rows[0]]
+        tables.append(Table(cols, [[_fmt(r[c]) for c in cols] for r in st.rows],
+                            "step responses of the four sequences (paper Fig. stepresponse)"))
+        images.append(Image(f"{folder}/steps/steps.png", "step responses of the four sequences"))
+    if setup is not None and ex.float_vs_fixed:
         n = model.sequence_number(spec.sequence) or 1
-        rows = experiments.float_vs_fixed(out.sub("float_vs_fixed"), setup, sequences=(n,), quiet=True)
-        cols = list(rows[0])
-        section.tables.append(Table(cols, [[_fmt(r[c]) for c in cols] for r in rows],
-                                    "float64 vs fixed point in the same loop (same noise and disturbance)"))
-        section.images.append(Image("experiments/float_vs_fixed/float_vs_fixed.png", "closed loop, fixed point vs float64"))
-    if spec.experiments.sensitivity_sweep:
-        sweep = out.sub("sweep")
-        experiments.sensitivity_sweep(sweep, setup, quiet=True)
-        for png in sorted(sweep.path.glob("*.png")):
-            section.images.append(Image(f"experiments/sweep/{png.name}", "pseudo-sensitivity and max control input"))
+        fvf = closed_loop.float_vs_fixed(setup, sequences=(n,), quiet=True)
+        files.write_float_vs_fixed(out.sub("float_vs_fixed"), fvf)
+        cols = list(fvf.rows[0])
+        tables.append(Table(cols, [[_fmt(r[c]) for c in cols] for r in fvf.rows],
+                            "float64 vs fixed point in the same loop (same noise and disturbance)"))
+        images.append(Image(f"{folder}/float_vs_fixed/float_vs_fixed.png", "closed loop, fixed point vs float64"))
+    if setup is not None and ex.sensitivity_sweep:
+        files.write_sweep(out.sub("sweep"), closed_loop.sensitivity_sweep(setup, quiet=True))
+        images.append(Image(f"{folder}/sweep/sweep.png", "pseudo-sensitivity and max control input"))
+    return paragraphs + tables + images
 
 
-def reproduce_section(spec, out, section, fast: bool = False) -> None:
-    from resetfx.app.build import Image, _md_table
+def reproduce_blocks(spec, out: OutputDir, folder: str, fast: bool = False) -> list[Block]:
+    """The paper-reproduction section: the paper's tables and claims (the tables of the
+    reproduction report, captioned with their headings) and its figures.
+
+    Parameters
+    ----------
+    spec : resetfx.flow.spec.Spec
+        A PI+CgLp spec.
+    out : OutputDir
+        The reproduction's folder.
+    folder : str
+        ``out`` relative to the report.
+    fast : bool
+        Fewer seeds, shorter runs.
+
+    Returns
+    -------
+    list of Block
+        A paragraph, the tables, the images.
+    """
     from resetfx.experiments.reproduce import reproduce
-    setup = setup_from_spec(spec)
-    res = reproduce(out, setup=setup, fast=fast, quiet=True, print_report=False)
-    text = res.report_path.read_text()
-    block, title = [], None
-    for line in text.splitlines() + [""]:
-        if line.startswith("|"):
-            block.append(line)
-        elif block:
-            t = _md_table("\n".join(block))
-            t.caption = title or ""
-            section.tables.append(t)
-            block = []
-        if line.startswith("#"):
-            title = line.lstrip("# ").strip()
+    from resetfx.reports.paper_report import reproduction_document, reproduction_figures, write_reproduction
+    res = reproduce(setup=setup_from_spec(spec), fast=fast, quiet=True)
+    write_reproduction(out, res)
+    doc = reproduction_document(res)
+    tables = [replace(t, caption=s.title) for s in doc.sections for t in s.tables]
     held = sum(c.holds for c in res.claims)
-    section.paragraphs.append(f"{held}/{len(res.claims)} of the paper's qualitative claims reproduced; full report: reproduce/report.md")
-    for png in sorted(out.path.rglob("*.png"))[:6]:
-        section.images.append(Image(f"reproduce/{png.relative_to(out.path)}", png.stem.replace("_", " ")))
+    blocks: list[Block] = [f"{held}/{len(res.claims)} of the paper's qualitative claims reproduced; "
+                           f"full report: {folder}/report.md"]
+    images = [Image(f"{folder}/{p}", p.rsplit("/", 1)[-1][:-len(".png")].replace("_", " "))
+              for p in reproduction_figures(res)[:6]]
+    return blocks + tables + images

@@ -9,7 +9,9 @@ the open loop, eq. ``DFHOSIDFol``:
 
 (L_1, the DF, is the same for every ordering, so J ranks the orderings by their harmonics alone).
 The paper's conclusion - lead before, lag after the reset element - is the smallest J for its
-PI+CgLp; ``tests/experiments/test_optimise.py`` checks that it comes out.
+PI+CgLp; ``tests/experiments/test_optimise.py`` checks that it comes out.  :func:`rank_by_simulation`
+ranks the same orderings in closed loop on the fixed-point loop emulator.  Nothing here writes a
+file: the ranking's files and figure are :func:`resetfx.reports.experiment_files.write_orderings`.
 """
 from __future__ import annotations
 
@@ -99,28 +101,6 @@ def rank_orderings(parts: dict[str, model.Block], plant: model.StateSpace | None
         scores.append(OrderingScore(order, "-".join(p.capitalize() for p in order), j,
                                     float(np.interp(math.sqrt(lo * hi), f, l3)), _paper_number(parts, order)))
     return sorted(scores, key=lambda s: s.score)
-
-
-def plot_orderings(parts, plant, scores, band_hz, path_or_out, name="orderings_l3.png"):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    f = np.logspace(math.log10(band_hz[0]), math.log10(band_hz[1]), 200)
-    w = 2 * np.pi * f
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for s in scores:
-        c = model.build_controller(parts, s.order, name="candidate")
-        l3 = analysis.open_loop_hosidf(c, plant, w, 3) if plant is not None else analysis.controller_hosidf(c, w, 3)
-        tag = f" (No.{s.paper_number})" if s.paper_number else ""
-        ax.loglog(f, np.abs(l3), label=f"{s.name}{tag}: J = {s.score:.3g}")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("$|L_3(j\\omega)|$")
-    ax.set_title("orderings ranked by the HOSIDF criterion (smallest J first)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path_or_out.savefig(fig, name)
-    plt.close(fig)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,9 @@ continuous design (:mod:`resetfx.analysis.hosidf`):
   uniform word length meeting an error budget (default: within 1 DAC count on the test signals);
 * :func:`fixed_point_hosidf` - drive the bit-true controller open loop with sinusoids and extract
   the steady-state harmonics by FFT, to set against the analytic HOSIDF.
+
+It computes and returns; the tables, files and figures of a comparison are
+:mod:`resetfx.reports.compare_report` and :mod:`resetfx.reports.plots`.
 """
 from __future__ import annotations
 
@@ -140,14 +143,6 @@ class ComparisonReport:
     def max_dev_counts(self) -> float:
         return max(s.max_dev_counts for s in self.signals)
 
-    def table(self) -> str:
-        lines = ["| signal | samples | max dev (counts) | RMS dev (counts) | max dev (V) | SQNR (dB) | resets float/fixed | differing reset instants |",
-                 "|---|---:|---:|---:|---:|---:|---:|---:|"]
-        for s in self.signals:
-            lines.append(f"| {s.name} | {s.n_samples} | {s.max_dev_counts:.3g} | {s.rms_dev_counts:.3g} | {s.max_dev_v:.3g} | "
-                         f"{s.sqnr_db:.1f} | {s.resets_float}/{s.resets_fixed} | {s.reset_instants_differing} |")
-        return "\n".join(lines)
-
 
 def _float_dac(y: np.ndarray, dac_max: int) -> np.ndarray:
     """The float controller's output seen through an ideal DAC of the same code range (no rounding):
@@ -218,32 +213,6 @@ def compare(dc: DiscreteController, ir: ControllerIR, signals: dict[str, np.ndar
     return ComparisonReport(ir.meta_dict().get("policy", ""), out, blocks, sat, ovf_total)
 
 
-def plot_block_responses(dc: DiscreteController, ir: ControllerIR, out, name: str = "block_responses.png") -> None:
-    """Bode magnitude/phase of every float vs quantised block (PNG written atomically into ``out``)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    f = np.logspace(-1, math.log10(dc.fs_hz / 2 * 0.99), 400)
-    w = 2 * np.pi * f
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for b in dc.blocks:
-        hf = b.ss.freq_response(w)
-        hq = quantised_block_ss(ir, b.name).freq_response(w)
-        l, = a1.semilogx(f, 20 * np.log10(np.abs(hf)), label=f"{b.name} float")
-        a1.semilogx(f, 20 * np.log10(np.abs(hq)), "--", color=l.get_color(), label=f"{b.name} fixed")
-        a2.semilogx(f, np.degrees(np.angle(hf)), color=l.get_color())
-        a2.semilogx(f, np.degrees(np.angle(hq)), "--", color=l.get_color())
-    a1.set_ylabel("|H| (dB)")
-    a2.set_ylabel("phase (deg)")
-    a2.set_xlabel("frequency (Hz)")
-    a1.legend(fontsize=7, ncol=2)
-    a1.set_title(f"float vs quantised blocks ({ir.meta_dict().get('policy', '')})")
-    fig.tight_layout()
-    out.savefig(fig, name)
-    plt.close(fig)
-
-
 # ---------------------------------------------------------------------------------------------
 # Word-length sweep and selection
 # ---------------------------------------------------------------------------------------------
@@ -302,25 +271,6 @@ def choose_policy(dc: DiscreteController, budget_counts: float = 1.0, base: Word
     raise FormatError(f"no word length in {list(words)[0]}..{list(words)[-1]} bits meets the error budget of "
                       f"{budget_counts} DAC counts (best: {min(r.max_dev_counts for r in rows):.3g}); "
                       f"relax fixed_point.error_budget_counts")
-
-
-def plot_sweep(rows: list[SweepRow], out, name: str = "wordlength_sweep.png", budget_counts: float | None = None) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    ok = [r for r in rows if math.isfinite(r.max_dev_counts)]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.semilogy([r.word_bits for r in ok], [max(r.max_dev_counts, 1e-3) for r in ok], "o-", label="max |dev|")
-    ax.semilogy([r.word_bits for r in ok], [max(r.rms_dev_counts, 1e-3) for r in ok], "s--", label="RMS dev")
-    if budget_counts:
-        ax.axhline(budget_counts, color="k", lw=0.8, ls=":", label="budget")
-    ax.set_xlabel("signal/state word length (bits)")
-    ax.set_ylabel("deviation from float (DAC counts)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    out.savefig(fig, name)
-    plt.close(fig)
 
 
 # ---------------------------------------------------------------------------------------------

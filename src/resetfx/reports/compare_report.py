@@ -1,72 +1,123 @@
-"""``resetfx compare``: the float vs fixed-point report of one design (tables, CSV/JSON, PNG)."""
+"""``resetfx compare``: the float vs fixed-point report of one design (tables, CSV/JSON, PNG).
+
+Owns how the comparison of :mod:`resetfx.flow.compare` reads: the deviation of every test signal
+and the pole/zero displacement of every block as :class:`~resetfx.reports.document.Table` s,
+``compare.md`` and ``compare.json``, the word-length sweep (CSV and PNG), the float vs quantised
+block responses and the bit-true HOSIDF against the analytic one (CSV and PNG).  The returned
+:class:`CompareReport` carries the tables and images, so the build report shows them without
+reading any file back.
+"""
 from __future__ import annotations
 
-import csv
-import io
-import json
-import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from resetfx.analysis import hosidf as analysis
+from resetfx.core.progress import Progress
 from resetfx.flow import compare as cmp
-from resetfx.reports.outputs import OutputDir
 from resetfx.flow.pipeline import design_from_spec
 from resetfx.flow.spec import Spec
+from resetfx.reports import plots
+from resetfx.reports.data_files import write_json, write_rows
+from resetfx.reports.document import Document, Image, Table, to_markdown
+from resetfx.reports.outputs import OutputDir
+
+__all__ = ["CompareReport", "deviation_table", "run_compare"]
 
 
-def run_compare(spec: Spec, out: OutputDir, quiet: bool = False, design=None) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from resetfx.core.progress import Progress
+@dataclass(frozen=True)
+class CompareReport:
+    """The comparison as a person reads it: the one-line verdict, the tables, the figures (paths
+    relative to the comparison's folder)."""
 
+    verdict: str
+    deviation: Table
+    blocks: Table
+    images: tuple[Image, ...]
+
+    @property
+    def text(self) -> str:
+        """The console summary: the verdict and the deviation table."""
+        return f"{self.verdict}\n{self.deviation.markdown()}"
+
+
+def deviation_table(rep: cmp.ComparisonReport) -> Table:
+    """Fixed against float per test signal: deviation (counts, V), SQNR, resets and the reset
+    instants that differ.
+
+    Parameters
+    ----------
+    rep : resetfx.flow.compare.ComparisonReport
+        The comparison.
+
+    Returns
+    -------
+    Table
+    """
+    return Table(["signal", "samples", "max dev (counts)", "RMS dev (counts)", "max dev (V)", "SQNR (dB)",
+                  "resets float/fixed", "differing reset instants"],
+                 [[s.name, str(s.n_samples), f"{s.max_dev_counts:.3g}", f"{s.rms_dev_counts:.3g}", f"{s.max_dev_v:.3g}",
+                   f"{s.sqnr_db:.1f}", f"{s.resets_float}/{s.resets_fixed}", str(s.reset_instants_differing)]
+                  for s in rep.signals], align="l" + "r" * 7)
+
+
+def _hosidf_files(spec: Spec, ir, out: OutputDir) -> None:
+    """Bit-true HOSIDF of the whole controller against the analytic one: CSV and PNG."""
+    f = np.array([1, 2, 5, 10, 20, 50, 100, 200])
+    fh = cmp.fixed_point_hosidf(ir, f, amplitude_counts=0.5 * ir.reg("e").fmt.max_int)
+    g = spec.units_gain
+    analytic = {n: analysis.controller_hosidf(spec.controller, 2 * np.pi * fh.freq_hz, n) * g for n in (1, 3, 5)}
+    rows = []
+    for n, an in analytic.items():
+        for i, fr in enumerate(fh.freq_hz):
+            rows.append([f"{fr:.6g}", n, f"{abs(fh.harmonics[n][i]):.6g}", f"{abs(an[i]):.6g}",
+                         f"{np.degrees(np.angle(fh.harmonics[n][i])):.3f}", f"{np.degrees(np.angle(an[i])):.3f}"])
+    plots.plot_fixed_point_hosidf(out, fh.freq_hz, analytic, fh.harmonics)
+    write_rows(out, "fixed_point_hosidf.csv",
+               ["freq_hz", "n", "fixed_mag", "analytic_mag", "fixed_phase_deg", "analytic_phase_deg"], rows)
+
+
+def run_compare(spec: Spec, out: OutputDir, quiet: bool = False, design=None) -> CompareReport:
+    """Compare the design's fixed-point IR with its float64 controller and write the report's files.
+
+    Parameters
+    ----------
+    spec : Spec
+        The design spec.
+    out : OutputDir
+        The folder.
+    quiet : bool
+        No progress output.
+    design : resetfx.flow.pipeline.Design, optional
+        The built design (built from ``spec`` when not given).
+
+    Returns
+    -------
+    CompareReport
+    """
     prog = Progress("compare", 4, quiet)
     design = design if design is not None else design_from_spec(spec)
     prog.step("policy chosen")
     dc, ir = design.dc, design.ir
     rep = cmp.compare(dc, ir, dac_lsb_v=spec.loop.dac_lsb_v)
-    cmp.plot_block_responses(dc, ir, out)
+    plots.plot_block_responses(dc, ir, out)
     prog.step("compared")
     rows = design.sweep or tuple(cmp.wordlength_sweep(dc, range(16, 49, 4), spec.fixed_point.policy))
-    buf = io.StringIO()
-    w = csv.writer(buf)
-    w.writerow(["word_bits", "total_register_bits", "max_dev_counts", "rms_dev_counts", "reset_instants_differing", "error"])
-    for r in rows:
-        w.writerow([r.word_bits, r.total_bits, f"{r.max_dev_counts:.6g}", f"{r.rms_dev_counts:.6g}", r.reset_instants_differing, r.error])
-    out.write_text("wordlength_sweep.csv", buf.getvalue())
-    cmp.plot_sweep(list(rows), out, budget_counts=spec.fixed_point.error_budget_counts)
+    write_rows(out, "wordlength_sweep.csv",
+               ["word_bits", "total_register_bits", "max_dev_counts", "rms_dev_counts", "reset_instants_differing", "error"],
+               [[r.word_bits, r.total_bits, f"{r.max_dev_counts:.6g}", f"{r.rms_dev_counts:.6g}",
+                 r.reset_instants_differing, r.error] for r in rows])
+    plots.plot_sweep(list(rows), out, budget_counts=spec.fixed_point.error_budget_counts)
     prog.step("word-length sweep")
-    # fixed-point HOSIDF of the whole controller against the analytic one
-    lines = []
+    images = [Image("block_responses.png", "float vs quantised blocks"),
+              Image("wordlength_sweep.png", "word length vs deviation from float")]
     if len(spec.controller.reset_elements) == 1:
-        f = np.array([1, 2, 5, 10, 20, 50, 100, 200])
-        fh = cmp.fixed_point_hosidf(ir, f, amplitude_counts=0.5 * ir.reg("e").fmt.max_int)
-        ctrl = spec.controller
-        g = spec.units_gain
-        fig, ax = plt.subplots(figsize=(8, 4.5))
-        buf = io.StringIO()
-        w = csv.writer(buf)
-        w.writerow(["freq_hz", "n", "fixed_mag", "analytic_mag", "fixed_phase_deg", "analytic_phase_deg"])
-        for n in (1, 3, 5):
-            an = analysis.controller_hosidf(ctrl, 2 * np.pi * fh.freq_hz, n) * g
-            l, = ax.loglog(fh.freq_hz, np.abs(an), label=f"analytic $H_{n}$")
-            ax.loglog(fh.freq_hz, np.abs(fh.harmonics[n]), "o", color=l.get_color(), label=f"bit-true $H_{n}$")
-            for i, fr in enumerate(fh.freq_hz):
-                w.writerow([f"{fr:.6g}", n, f"{abs(fh.harmonics[n][i]):.6g}", f"{abs(an[i]):.6g}",
-                            f"{np.degrees(np.angle(fh.harmonics[n][i])):.3f}", f"{np.degrees(np.angle(an[i])):.3f}"])
-        ax.set_xlabel("frequency (Hz)")
-        ax.set_ylabel("|H_n| (DAC counts per count)")
-        ax.set_title("HOSIDF of the bit-true controller vs the continuous design")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, ncol=3)
-        fig.tight_layout()
-        out.savefig(fig, "fixed_point_hosidf.png")
-        plt.close(fig)
-        out.write_text("fixed_point_hosidf.csv", buf.getvalue())
+        _hosidf_files(spec, ir, out)
+        images.append(Image("fixed_point_hosidf.png", "HOSIDF of the bit-true controller vs the continuous design"))
     prog.step("fixed-point HOSIDF")
     prog.done()
-    data = {
+    write_json(out, "compare.json", {
         "policy": design.policy.label(), "ir_digest": ir.digest(),
         "signals": [s.__dict__ for s in rep.signals],
         "blocks": [{"block": b.block, "max_pole_shift": b.max_pole_shift, "max_zero_shift": b.max_zero_shift,
@@ -75,15 +126,16 @@ def run_compare(spec: Spec, out: OutputDir, quiet: bool = False, design=None) ->
                    for b in rep.blocks],
         "saturating_nodes": rep.saturating_nodes, "overflow_events": rep.overflow_events,
         "budget_counts": spec.fixed_point.error_budget_counts,
-    }
-    out.write_text("compare.json", json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
-    md = [f"# float vs fixed point: {spec.name}", "", f"policy `{design.policy.label()}`, IR `{ir.digest()}`", "",
-          rep.table(), "", "| block | max pole shift | max zero shift | DC gain error |", "|---|---:|---:|---:|"]
-    for b in rep.blocks:
-        md.append(f"| {b.block} | {b.max_pole_shift:.3g} | {b.max_zero_shift:.3g} | {b.dc_gain_error_rel:.3g} |")
-    md += ["", f"saturating nodes (anti-windup clamp / DAC): {', '.join(rep.saturating_nodes) or 'none'}", ""]
-    out.write_text("compare.md", "\n".join(md) + "\n")
-    lines.append(f"policy {design.policy.label()}: max deviation {rep.max_dev_counts:.3g} DAC counts "
-                 f"(budget {spec.fixed_point.error_budget_counts:g})")
-    lines.append(rep.table())
-    return "\n".join(lines)
+    }, sort_keys=True, newline=True, default=str)
+    deviation = deviation_table(rep)
+    blocks = Table(["block", "max pole shift", "max zero shift", "DC gain error"],
+                   [[b.block, f"{b.max_pole_shift:.3g}", f"{b.max_zero_shift:.3g}", f"{b.dc_gain_error_rel:.3g}"]
+                    for b in rep.blocks], align="lrrr")
+    doc = Document(f"float vs fixed point: {spec.name}",
+                   (f"policy `{design.policy.label()}`, IR `{ir.digest()}`", deviation, blocks,
+                    f"saturating nodes (anti-windup clamp / DAC): {', '.join(rep.saturating_nodes) or 'none'}"))
+    # compare.md has always ended with a blank line; kept, so the file's bytes do not change
+    out.write_text("compare.md", to_markdown(doc) + "\n")
+    verdict = (f"policy {design.policy.label()}: max deviation {rep.max_dev_counts:.3g} DAC counts "
+               f"(budget {spec.fixed_point.error_budget_counts:g})")
+    return CompareReport(verdict, deviation, blocks, tuple(images))

@@ -1,0 +1,173 @@
+"""The experiment subcommands of ``resetfx``, as data: optimise-sequence, reproduce, sweep, step, float-vs-fixed.
+
+Owns what each of these commands does with its arguments: check them (one-line errors naming the
+option), run the study of :mod:`resetfx.experiments` (which returns a result and writes nothing),
+hand the result to its writer in :mod:`resetfx.reports`, print the summary.  Each is a
+:class:`~resetfx.app.common.Command` in :data:`COMMANDS`.
+"""
+from __future__ import annotations
+
+from resetfx.app.common import Command, add_common, say
+from resetfx.core.errors import EXIT_OK, SpecError
+
+__all__ = ["COMMANDS"]
+
+
+def _paper_spec(args, why: str):
+    """The spec of a command that needs the PI+CgLp structure (the paper's four sequences)."""
+    from resetfx.flow.spec import load_spec
+    spec = load_spec(args.spec)
+    if spec.design is None:
+        raise SpecError("controller.type", why, "pi_cglp")
+    return spec
+
+
+def _optimise_arguments(p):
+    add_common(p)
+    p.add_argument("--band", nargs=2, type=float, default=(1.0, 1000.0), metavar=("F_LO_HZ", "F_HI_HZ"))
+    p.add_argument("--harmonics", nargs="+", type=int, default=(3, 5, 7))
+    p.add_argument("--no-plant", action="store_true", help="rank by the controller's harmonics alone")
+    p.add_argument("--simulate", action="store_true",
+                   help="also rank by closed-loop simulation (pseudo-sensitivity on the fixed-point loop emulator)")
+
+
+def cmd_optimise(args) -> int:
+    from resetfx.experiments.orderings import check_band, rank_by_simulation, rank_orderings
+    from resetfx.flow.spec import load_spec
+    from resetfx.reports.experiment_files import write_orderings, write_simulated_ranking
+    from resetfx.reports.outputs import OutputDir
+    spec = load_spec(args.spec)
+    if len(args.harmonics) > 20:
+        raise SpecError("--harmonics", f"{len(args.harmonics)} harmonics given", "at most 20 odd harmonics")
+    for n in args.harmonics:
+        if n < 2 or n % 2 == 0 or n > 99:
+            raise SpecError("--harmonics", f"{n} is not an odd harmonic in 3..99 (even HOSIDFs of reset elements vanish)",
+                            "3, 5, 7, ..., 99")
+    check_band(args.band)
+    parts = spec.design.parts(spec.shaping) if spec.design is not None else {b.name: b for b in spec.controller.blocks}
+    plant = None if args.no_plant else spec.plant.ss()
+    scores = rank_orderings(parts, plant, tuple(args.band), tuple(args.harmonics))
+    out = OutputDir(args.out, args.force)
+    table = write_orderings(out, spec.name, tuple(args.band), tuple(args.harmonics), scores, parts, plant)
+    say(args, table.markdown(), f"best: {scores[0].name}; wrote {out.path}/ranking.md and orderings_l3.png")
+    if args.simulate:
+        sim = rank_by_simulation(spec, parts)
+        table = write_simulated_ranking(out, sim)
+        say(args, table.markdown(), f"best in closed loop: {sim[0].name}")
+    return EXIT_OK
+
+
+def _reproduce_arguments(p):
+    add_common(p)
+    p.add_argument("--fast", action="store_true", help="fewer seeds, shorter runs, 9 sweep frequencies")
+    p.add_argument("--units-study", action="store_true", help="also rank the readings of the plant's units (docs/units.md)")
+    p.add_argument("--no-sweeps", action="store_true", help="the tables and step responses only, no sweeps")
+
+
+def cmd_reproduce(args) -> int:
+    from resetfx.experiments.paper import setup_from_spec
+    from resetfx.experiments.reproduce import reproduce, units_study
+    from resetfx.reports.document import to_markdown
+    from resetfx.reports.experiment_files import write_units_study
+    from resetfx.reports.outputs import OutputDir
+    from resetfx.reports.paper_report import reproduction_document, write_reproduction
+    spec = _paper_spec(args, "the paper's tables need the PI+CgLp structure")
+    out = OutputDir(args.out, args.force)         # once: the units study goes into a subfolder of the same run
+    res = reproduce(setup=setup_from_spec(spec), fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps)
+    report = write_reproduction(out, res)
+    if not args.quiet:
+        print(to_markdown(reproduction_document(res)))
+    if args.units_study:
+        write_units_study(out.sub("units"), units_study(quiet=args.quiet))
+    held = sum(c.holds for c in res.claims)
+    print(f"{held}/{len(res.claims)} qualitative claims reproduced; report {report}")
+    return EXIT_OK
+
+
+def _sweep_arguments(p):
+    add_common(p)
+    p.add_argument("--freqs", type=int, default=20, help="number of log-spaced frequencies, 1-1000 Hz")
+    p.add_argument("--shaping", action="store_true", help="also the shaping-filter sweep of sequences 1 and 4 at 3 % noise")
+
+
+def cmd_sweep(args) -> int:
+    from resetfx.experiments import closed_loop
+    from resetfx.experiments.paper import setup_from_spec
+    from resetfx.reports.experiment_files import write_shaping, write_sweep
+    from resetfx.reports.outputs import OutputDir
+    spec = _paper_spec(args, "the sweep compares the four sequences of a PI+CgLp")
+    if not 2 <= args.freqs <= 200:
+        raise SpecError("--freqs", f"{args.freqs} is out of range", "2..200")
+    out = OutputDir(args.out, args.force)
+    setup = setup_from_spec(spec)
+    freqs = closed_loop.default_freqs_hz(args.freqs)
+    write_sweep(out, closed_loop.sensitivity_sweep(setup, freqs, quiet=args.quiet))
+    if args.shaping:
+        write_shaping(out, closed_loop.shaping_sweep(setup, freqs, quiet=args.quiet))
+    say(args, f"wrote the sweep to {out.path}/")
+    return EXIT_OK
+
+
+def _step_arguments(p):
+    add_common(p)
+    p.add_argument("--amplitude-um", type=float, default=10.0)
+
+
+def cmd_step(args) -> int:
+    from resetfx.experiments import closed_loop
+    from resetfx.experiments.paper import setup_from_spec
+    from resetfx.reports.experiment_files import write_steps
+    from resetfx.reports.outputs import OutputDir
+    spec = _paper_spec(args, "step compares the four sequences of a PI+CgLp; use build for custom designs")
+    if not (0 < args.amplitude_um <= 1e4):
+        raise SpecError("--amplitude-um", f"{args.amplitude_um} is out of range", "0 < A <= 10000 um")
+    out = OutputDir(args.out, args.force)
+    st = closed_loop.step_responses(setup_from_spec(spec), amplitude_m=args.amplitude_um * 1e-6, quiet=args.quiet)
+    write_steps(out, st)
+    for r in st.rows:
+        say(args, "  " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()))
+    return EXIT_OK
+
+
+def _fvf_arguments(p):
+    add_common(p)
+    p.add_argument("--freqs", nargs="+", type=float, default=(1.0, 10.0, 100.0), help="reference frequencies (Hz)")
+    p.add_argument("--noise", type=float, default=1.0, help="measurement noise, %% of the reference amplitude")
+
+
+def cmd_fvf(args) -> int:
+    from resetfx.experiments import closed_loop
+    from resetfx.experiments.paper import setup_from_spec
+    from resetfx.model import blocks as model
+    from resetfx.reports.experiment_files import write_float_vs_fixed
+    from resetfx.reports.outputs import OutputDir
+    spec = _paper_spec(args, "float-vs-fixed runs the PI+CgLp sequences; use build for custom designs")
+    if len(args.freqs) > 50:
+        raise SpecError("--freqs", f"{len(args.freqs)} frequencies given", "at most 50")
+    for f in args.freqs:
+        if not (0 < f < spec.loop.rate_hz / 2):
+            raise SpecError("--freqs", f"{f} Hz is out of range", f"0 < f < {spec.loop.rate_hz / 2:g} Hz")
+    if not (0 <= args.noise <= 100):
+        raise SpecError("--noise", f"{args.noise:g} % is out of range", "0 .. 100 %")
+    out = OutputDir(args.out, args.force)
+    n = model.sequence_number(spec.sequence) or 1
+    res = closed_loop.float_vs_fixed(setup_from_spec(spec), freqs_hz=tuple(args.freqs), sequences=(n,),
+                                     noise_level=args.noise / 100, quiet=args.quiet)
+    write_float_vs_fixed(out, res)
+    for r in res.rows:
+        say(args, f"  {r['freq_hz']:g} Hz: max|e| fixed {r['fixed_max_abs_e_counts']:g} / float {r['float_max_abs_e_counts']:g} counts, "
+                  f"max DAC fixed {r['fixed_max_abs_dac_code']:g} / float {r['float_max_abs_dac_code']:g}")
+    return EXIT_OK
+
+
+COMMANDS = (
+    Command("optimise-sequence", "rank all distinct orderings of the parts around the reset element by the HOSIDF "
+            "criterion", _optimise_arguments, cmd_optimise),
+    Command("reproduce", "the paper's TABLES 1experiment, 2experiment and 3experiment on the fixed-point loop emulator",
+            _reproduce_arguments, cmd_reproduce),
+    Command("sweep", "pseudo-sensitivity and max control input over frequency x sequence x noise (paper Fig. S and C)",
+            _sweep_arguments, cmd_sweep),
+    Command("step", "step responses of the four sequences on the emulated stage", _step_arguments, cmd_step),
+    Command("float-vs-fixed", "the same closed-loop scenarios with the fixed-point IR and the float64 controller, "
+            "side by side", _fvf_arguments, cmd_fvf),
+)
