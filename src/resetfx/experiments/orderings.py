@@ -36,6 +36,19 @@ class OrderingScore:
 
 
 def distinct_orderings(parts: dict[str, model.Block]) -> list[tuple[str, ...]]:
+    """Every distinct ordering of ``parts`` around its one reset element.
+
+    Parameters
+    ----------
+    parts : dict
+        Name -> block; exactly one reset element, any number of linear parts.
+
+    Returns
+    -------
+    list of tuple of str
+        One ordering per split of the linear parts into before / after the reset element (linear
+        parts commute, so their order within a side does not matter).
+    """
     resets = [n for n, b in parts.items() if b.is_reset]
     if len(resets) != 1:
         raise SpecError("controller", f"optimise-sequence needs exactly one reset element, got {len(resets)}",
@@ -83,6 +96,25 @@ def check_band(band_hz) -> tuple[float, float]:
 
 def rank_orderings(parts: dict[str, model.Block], plant: model.StateSpace | None, band_hz=(1.0, 1000.0),
                    harmonics=(3, 5, 7), points: int = 120) -> list[OrderingScore]:
+    """The distinct orderings ranked by the HOSIDF criterion J (module docstring), best first.
+
+    Parameters
+    ----------
+    parts : dict
+        Name -> block of the controller.
+    plant : resetfx.model.blocks.StateSpace or None
+        The plant (J of the open loop); None ranks by the controller's harmonics alone.
+    band_hz : (float, float)
+        The band J is averaged over (:func:`check_band`).
+    harmonics : sequence of int
+        The odd harmonics summed.
+    points : int
+        Log-spaced frequencies in the band.
+
+    Returns
+    -------
+    list of OrderingScore
+    """
     lo, hi = check_band(band_hz)
     f = np.logspace(math.log10(lo), math.log10(hi), points)
     w = 2 * np.pi * f
