@@ -309,9 +309,10 @@ def test_wrap_override_that_holds_its_bound_needs_no_opt_in(tmp_path, capsys):
 _ASAN_CHILD = """
 import resource
 import numpy as np
-from resetfx import discretise, model, quantise
-from resetfx.errors import EnvironmentProblem, VerificationError
-from resetfx.verify_c import verify_c
+from resetfx.model import discretise, blocks as model
+from resetfx.fixedpoint import quantise
+from resetfx.core.errors import EnvironmentProblem, VerificationError
+from resetfx.verification.c_target import verify_c
 ir = quantise.build_ir(discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20_000))
 # ASan reserves ~15 TB of shadow address space at start-up: an 8 GB limit makes it fail to start
 resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
