@@ -38,7 +38,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
 from resetfx.emulation import emulate, loop
-from resetfx.experiments import paper as experiments, reproduce  # noqa: E402
+from resetfx.experiments import closed_loop, paper as experiments, reproduce  # noqa: E402
 from resetfx.codegen import c_lang  # noqa: E402
 from resetfx.core.templates import render  # noqa: E402
 from resetfx.emulation.loop import Job, Scenario  # noqa: E402
@@ -146,13 +146,12 @@ def run_ref(lib, ir, cfg: loop.LoopConfig, sig: loop.Signals, record: bool):
 # ---------------------------------------------------------------------------------------------
 
 def _sweep_and_tables(setup):
-    with tempfile.TemporaryDirectory() as td:
-        t0 = time.perf_counter()
-        sw = experiments.sensitivity_sweep(td, setup, quiet=True, plot=False)
-        t_sweep = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        tabs = reproduce.run_tables(setup, reproduce.ReproSettings(), quiet=True)
-        t_tab = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sw = closed_loop.sensitivity_sweep(setup, quiet=True)       # the study writes nothing
+    t_sweep = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tabs = reproduce.run_tables(setup, reproduce.ReproSettings(), quiet=True)
+    t_tab = time.perf_counter() - t0
     return sw, t_sweep, tabs, t_tab
 
 

@@ -17,6 +17,7 @@ __all__ = ["COMMANDS", "FUZZ"]
 
 
 def cmd_analyse(args) -> int:
+    """``resetfx analyse``: the DF/HOSIDF analysis into ``-o``; returns the exit status."""
     from resetfx.flow.spec import load_spec
     from resetfx.reports.analysis_report import analyse
     from resetfx.reports.outputs import OutputDir
@@ -28,6 +29,7 @@ def cmd_analyse(args) -> int:
 
 
 def cmd_compare(args) -> int:
+    """``resetfx compare``: float vs fixed point of the design into ``-o``; returns the exit status."""
     from resetfx.flow.pipeline import design_from_spec
     from resetfx.flow.spec import load_spec
     from resetfx.reports.compare_report import run_compare
@@ -46,6 +48,7 @@ def _init_arguments(p):
 
 
 def cmd_init(args) -> int:
+    """``resetfx init``: write the commented starter spec; returns the exit status."""
     from resetfx.flow.starter import STARTER_SPEC
     from resetfx.reports.outputs import write_new_file
     # the checks (empty path, a folder, below a file, exists) and the atomic write live with the
@@ -65,6 +68,7 @@ def _generate_arguments(p):
 
 
 def cmd_generate(args) -> int:
+    """``resetfx generate``: C and Verilog (or the paper set) into ``-o``; returns the exit status."""
     from resetfx.flow.generate import generated_files
     from resetfx.flow.pipeline import design_from_spec
     from resetfx.flow.spec import check_identifier, load_spec
@@ -106,6 +110,7 @@ def _verify_arguments(p):
 
 
 def cmd_verify(args) -> int:
+    """``resetfx verify``: generated code against the emulator; status 1 when it differs."""
     from resetfx.app.build import BUILD_DIR, closed_loop_trace
     from resetfx.core.progress import Progress
     from resetfx.flow.pipeline import design_from_spec
@@ -141,6 +146,7 @@ def _build_arguments(p):
 
 
 def cmd_build(args) -> int:
+    """``resetfx build``: the main job; status 1 when verification failed."""
     from resetfx.app.build import build
     from resetfx.flow.pipeline import design_from_spec
     from resetfx.flow.spec import load_spec
@@ -161,6 +167,7 @@ def _fuzz_arguments(p):
 
 
 def cmd_fuzz(args) -> int:
+    """``resetfx fuzz``: run by :mod:`resetfx.verification.fuzz`; returns its exit status."""
     from resetfx.verification.fuzz import cmd_fuzz as run
     return run(args)
 

@@ -32,6 +32,7 @@ def _optimise_arguments(p):
 
 
 def cmd_optimise(args) -> int:
+    """``resetfx optimise-sequence``: rank the orderings, write the ranking; returns the exit status."""
     from resetfx.experiments.orderings import check_band, rank_by_simulation, rank_orderings
     from resetfx.flow.spec import load_spec
     from resetfx.reports.experiment_files import write_orderings, write_simulated_ranking
@@ -65,6 +66,7 @@ def _reproduce_arguments(p):
 
 
 def cmd_reproduce(args) -> int:
+    """``resetfx reproduce``: the paper's tables and claims (and the units study); returns the exit status."""
     from resetfx.experiments.paper import setup_from_spec
     from resetfx.experiments.reproduce import reproduce, units_study
     from resetfx.reports.document import to_markdown
@@ -91,6 +93,7 @@ def _sweep_arguments(p):
 
 
 def cmd_sweep(args) -> int:
+    """``resetfx sweep``: the pseudo-sensitivity sweep (and the shaping comparison); returns the exit status."""
     from resetfx.experiments import closed_loop
     from resetfx.experiments.paper import setup_from_spec
     from resetfx.reports.experiment_files import write_shaping, write_sweep
@@ -114,6 +117,7 @@ def _step_arguments(p):
 
 
 def cmd_step(args) -> int:
+    """``resetfx step``: the four sequences' step responses; returns the exit status."""
     from resetfx.experiments import closed_loop
     from resetfx.experiments.paper import setup_from_spec
     from resetfx.reports.experiment_files import write_steps
@@ -136,6 +140,7 @@ def _fvf_arguments(p):
 
 
 def cmd_fvf(args) -> int:
+    """``resetfx float-vs-fixed``: fixed point against float64 in the loop; returns the exit status."""
     from resetfx.experiments import closed_loop
     from resetfx.experiments.paper import setup_from_spec
     from resetfx.model import blocks as model
