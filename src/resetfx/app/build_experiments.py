@@ -13,7 +13,7 @@ from dataclasses import replace
 
 from resetfx.experiments import closed_loop
 from resetfx.experiments.paper import setup_from_spec
-from resetfx.model import blocks as model
+from resetfx.model.controller import sequence_number
 from resetfx.reports import experiment_files as files
 from resetfx.reports.document import Block, Image, Table
 from resetfx.reports.outputs import OutputDir
@@ -64,7 +64,7 @@ def closed_loop_blocks(spec, design, out: OutputDir, folder: str) -> list[Block]
                             "step responses of the four sequences (paper Fig. stepresponse)"))
         images.append(Image(f"{folder}/steps/steps.png", "step responses of the four sequences"))
     if setup is not None and ex.float_vs_fixed:
-        n = model.sequence_number(spec.sequence) or 1
+        n = sequence_number(spec.sequence) or 1
         fvf = closed_loop.float_vs_fixed(setup, sequences=(n,), quiet=True)
         files.write_float_vs_fixed(out.sub("float_vs_fixed"), fvf)
         cols = list(fvf.rows[0])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 
+from resetfx.app import fuzz_cli
 from resetfx.app.common import Command, add_common, add_sample_options, sample_counts, say
 from resetfx.core.errors import EXIT_FAIL, EXIT_OK
 
@@ -161,17 +162,6 @@ def cmd_build(args) -> int:
     return EXIT_OK if res.ok else EXIT_FAIL
 
 
-def _fuzz_arguments(p):
-    from resetfx.verification.fuzz import setup_cli
-    setup_cli(p)
-
-
-def cmd_fuzz(args) -> int:
-    """``resetfx fuzz``: run by :mod:`resetfx.verification.fuzz`; returns its exit status."""
-    from resetfx.verification.fuzz import cmd_fuzz as run
-    return run(args)
-
-
 COMMANDS = (
     Command("analyse", "DF/HOSIDF analysis: crossover, phase margin, Kp, |L_3| of the four sequences",
             add_common, cmd_analyse),
@@ -188,4 +178,4 @@ COMMANDS = (
 
 #: Listed last in ``resetfx --help``, after the experiment commands.
 FUZZ = Command("fuzz", "random designs: emulator vs C (vs Verilog) bit for bit; failing designs saved as JSON reproducers",
-               _fuzz_arguments, cmd_fuzz)
+               fuzz_cli.setup_cli, fuzz_cli.cmd_fuzz)

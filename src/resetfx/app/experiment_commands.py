@@ -143,7 +143,7 @@ def cmd_fvf(args) -> int:
     """``resetfx float-vs-fixed``: fixed point against float64 in the loop; returns the exit status."""
     from resetfx.experiments import closed_loop
     from resetfx.experiments.paper import setup_from_spec
-    from resetfx.model import blocks as model
+    from resetfx.model.controller import sequence_number
     from resetfx.reports.experiment_files import write_float_vs_fixed
     from resetfx.reports.outputs import OutputDir
     spec = _paper_spec(args, "float-vs-fixed runs the PI+CgLp sequences; use build for custom designs")
@@ -155,7 +155,7 @@ def cmd_fvf(args) -> int:
     if not (0 <= args.noise <= 100):
         raise SpecError("--noise", f"{args.noise:g} % is out of range", "0 .. 100 %")
     out = OutputDir(args.out, args.force)
-    n = model.sequence_number(spec.sequence) or 1
+    n = sequence_number(spec.sequence) or 1
     res = closed_loop.float_vs_fixed(setup_from_spec(spec), freqs_hz=tuple(args.freqs), sequences=(n,),
                                      noise_level=args.noise / 100, quiet=args.quiet)
     write_float_vs_fixed(out, res)

@@ -8,7 +8,7 @@ by :mod:`resetfx.reports.experiment_files`):
 * :func:`sensitivity_sweep`: pseudo-sensitivity ``S(w) = max|e(t)| / |r|`` over ``t >= t_ss``
   (paper eq. ``new sensitivity``) and the maximum control input in DAC codes, over frequency x
   sequence x noise level, beside the DF-based sensitivity ``|1/(1 + L_1)|`` of
-  :func:`resetfx.analysis.hosidf.df_sensitivity` (paper Fig. ``S and C``); with ``shaping=True`` the
+  :func:`resetfx.analysis.margins.df_sensitivity` (paper Fig. ``S and C``); with ``shaping=True`` the
   shaping-filter variant, and :func:`shaping_sweep` both side by side (Fig. ``S with additional control2``);
 * :func:`step_responses`: the four sequences' step responses with overshoot, rise time, settling
   time and the residual error (Fig. ``stepresponse``);
@@ -33,12 +33,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
+from resetfx.analysis.margins import df_sensitivity
 from resetfx.core.errors import SpecError
 from resetfx.emulation import loop
 from resetfx.emulation.loop import Job, Scenario
 from resetfx.experiments.paper import PAPER_NOISE_LEVELS, PAPER_SEQUENCES, SUMMARY_COLUMN, PaperSetup, run_jobs
-from resetfx.model import blocks as model
+from resetfx.model.controller import SEQUENCE_NAMES
 
 
 # ---------------------------------------------------------------------------------------------
@@ -151,7 +151,7 @@ def df_sensitivity_abs(setup: PaperSetup, omega_rad_s, shaping: bool = False) ->
     """|1/(1 + L_1(j omega))| of the continuous loop (DF of the reset element); the loop gain is the
     same in every units reading, so it is evaluated with Kp and P in the plant's own units."""
     ctrl = replace(setup.design, kp=setup.kp_native_value).controller(1, shaping=shaping)
-    return np.abs(np.atleast_1d(analysis.df_sensitivity(ctrl, setup.cfg.plant.ss(), omega_rad_s)))
+    return np.abs(np.atleast_1d(df_sensitivity(ctrl, setup.cfg.plant.ss(), omega_rad_s)))
 
 
 @dataclass(frozen=True)
@@ -246,7 +246,7 @@ def step_responses(setup: PaperSetup | None = None, amplitude_m: float = 10e-6, 
     rows = []
     for j, tr in zip(jobs, br.traces):
         m = step_metrics(tr.t_s, tr.position_m, amplitude_m)
-        rows.append({"sequence": j.tag[0], "name": model.SEQUENCE_NAMES[j.tag[0]], "amplitude_m": amplitude_m, **m,
+        rows.append({"sequence": j.tag[0], "name": SEQUENCE_NAMES[j.tag[0]], "amplitude_m": amplitude_m, **m,
                      "max_abs_dac_code": float(np.max(np.abs(tr.dac))),
                      "dac_saturated_samples": int(np.sum(np.abs(tr.dac) >= setup.cfg.dac_max)),
                      "resets": int(np.sum(tr.resets))})

@@ -16,9 +16,10 @@ from typing import Sequence
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
+from resetfx.analysis.tuning import kp_for_crossover
 from resetfx.core import budget
-from resetfx.model import discretise, blocks as model
+from resetfx.model import discretise
+from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.emulation import loop
 from resetfx.fixedpoint import quantise
 from resetfx.core.errors import SpecError
@@ -35,7 +36,7 @@ SUMMARY_COLUMN = {name: i for i, name in enumerate(loop.SUMMARY_FIELDS)}
 @functools.lru_cache(maxsize=None)
 def _kp_native_100hz() -> float:
     """Kp that gives the paper's 100 Hz DF crossover with P(s) numerically as written (43.48)."""
-    return analysis.kp_for_crossover(model.PiCgLpDesign(), model.paper_plant_ss())
+    return kp_for_crossover(PiCgLpDesign(), paper_plant_ss())
 
 
 @dataclass(frozen=True)
@@ -52,7 +53,7 @@ class PaperSetup:
     kp_native: float | None = None
     policy: quantise.WordLengthPolicy = field(default_factory=lambda: quantise.POLICIES["default"])
     method: str = "tustin"
-    design: model.PiCgLpDesign = field(default_factory=model.PiCgLpDesign)
+    design: PiCgLpDesign = field(default_factory=PiCgLpDesign)
     _cache: dict = field(default=None, init=False, compare=False, hash=False, repr=False)
 
     def __post_init__(self):
@@ -88,7 +89,7 @@ class PaperSetup:
         c = self.cfg
         return c.plant.gain_to_counts_codes(self.kp_native_value, c.dac_lsb_v, c.encoder_resolution_m)
 
-    def counts_design(self) -> model.PiCgLpDesign:
+    def counts_design(self) -> PiCgLpDesign:
         return replace(self.design, kp=self.kp_counts_codes)
 
     def discrete(self, sequence: int, shaping: bool = False) -> discretise.DiscreteController:

@@ -13,9 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
+from resetfx.analysis.hosidf import controller_hosidf, open_loop_hosidf, sequence_l3
+from resetfx.analysis.margins import analysis_table
 from resetfx.flow.spec import Spec
-from resetfx.model import blocks as model
+from resetfx.model.paper import PAPER_KP
 from resetfx.reports import plots
 from resetfx.reports.data_files import write_json, write_rows
 from resetfx.reports.document import Image
@@ -63,7 +64,7 @@ def analyse(spec: Spec, out: OutputDir) -> AnalysisReport:
     has_one_reset = len(ctrl.reset_elements) == 1
     rows = {}
     if has_one_reset:
-        rows = analysis.analysis_table(ctrl, plant)
+        rows = analysis_table(ctrl, plant)
     heading = f"design {spec.name}: {ctrl.sequence_name} ({spec.source})"
     lines = []
     if rows:
@@ -72,14 +73,14 @@ def analyse(spec: Spec, out: OutputDir) -> AnalysisReport:
                   f"peak |S_DF|       {rows['peak_df_sensitivity']:.3f}"]
     if spec.design is not None:
         lines.append(f"Kp                {spec.design.kp:.4g} ({'tuned for the DF crossover at wc' if spec.kp_auto else 'from the spec'}); "
-                     f"paper: {model.PAPER_KP:g}")
+                     f"paper: {PAPER_KP:g}")
         lines.append(f"note: {KP_NOTE}")
     # CSV of the DF of controller and open loop, and |L_n|
     if has_one_reset:
-        c1 = analysis.controller_hosidf(ctrl, w, 1)
-        l1 = analysis.open_loop_hosidf(ctrl, plant, w, 1)
-        l3 = analysis.open_loop_hosidf(ctrl, plant, w, 3)
-        l5 = analysis.open_loop_hosidf(ctrl, plant, w, 5)
+        c1 = controller_hosidf(ctrl, w, 1)
+        l1 = open_loop_hosidf(ctrl, plant, w, 1)
+        l3 = open_loop_hosidf(ctrl, plant, w, 3)
+        l5 = open_loop_hosidf(ctrl, plant, w, 5)
     else:
         lin = ctrl.linear_equivalent()
         c1 = lin.freq_response(w)
@@ -95,7 +96,7 @@ def analyse(spec: Spec, out: OutputDir) -> AnalysisReport:
     images = [Image("df_bode.png", "DF Bode plot of the controller and the open loop")]
 
     if spec.design is not None:
-        l3s = analysis.sequence_l3(spec.design, plant, w, shaping=spec.shaping)
+        l3s = sequence_l3(spec.design, plant, w, shaping=spec.shaping)
         write_rows(out, "l3_sequences.csv", ["freq_hz"] + [f"L3_seq{n}" for n in sorted(l3s)],
                    ([f"{f[i]:.6g}"] + [f"{abs(l3s[n][i]):.6g}" for n in sorted(l3s)] for i in range(len(f))))
         plots.plot_l3_sequences(out, f, l3s)
@@ -105,6 +106,6 @@ def analyse(spec: Spec, out: OutputDir) -> AnalysisReport:
     summary = {"design": spec.name, "sequence": ctrl.sequence_name, **{k: (v if not isinstance(v, float) or math.isfinite(v) else None)
                                                                      for k, v in rows.items()}}
     if spec.design is not None:
-        summary.update(kp=spec.design.kp, kp_paper=model.PAPER_KP, kp_note=KP_NOTE)
+        summary.update(kp=spec.design.kp, kp_paper=PAPER_KP, kp_note=KP_NOTE)
     write_json(out, "analysis.json", summary, sort_keys=True, newline=True, default=str)
     return AnalysisReport(heading, tuple(lines), tuple(images))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
+from resetfx.analysis.hosidf import controller_hosidf
 from resetfx.core.progress import Progress
 from resetfx.flow import compare as cmp
 from resetfx.flow.pipeline import design_from_spec
@@ -67,7 +67,7 @@ def _hosidf_files(spec: Spec, ir, out: OutputDir) -> None:
     f = np.array([1, 2, 5, 10, 20, 50, 100, 200])
     fh = cmp.fixed_point_hosidf(ir, f, amplitude_counts=0.5 * ir.reg("e").fmt.max_int)
     g = spec.units_gain
-    analytic = {n: analysis.controller_hosidf(spec.controller, 2 * np.pi * fh.freq_hz, n) * g for n in (1, 3, 5)}
+    analytic = {n: controller_hosidf(spec.controller, 2 * np.pi * fh.freq_hz, n) * g for n in (1, 3, 5)}
     rows = []
     for n, an in analytic.items():
         for i, fr in enumerate(fh.freq_hz):

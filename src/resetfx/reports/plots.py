@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from resetfx.analysis import hosidf as analysis
-from resetfx.model import blocks as model
+from resetfx.analysis.hosidf import controller_hosidf, open_loop_hosidf
+from resetfx.model.controller import SEQUENCE_NAMES, build_controller
 from resetfx.reports.outputs import OutputDir
 
 #: Colour of each of the paper's four sequences (TABLE T1), the same in every figure.
@@ -83,7 +83,7 @@ def plot_l3_sequences(out: OutputDir, f, l3s: dict, name: str = "l3_sequences.pn
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for n in sorted(l3s):
-        ax.loglog(f, np.abs(l3s[n]), label=f"No.{n} {model.SEQUENCE_NAMES[n]}")
+        ax.loglog(f, np.abs(l3s[n]), label=f"No.{n} {SEQUENCE_NAMES[n]}")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("$|L_3(j\\omega)|$")
     ax.set_title("third-harmonic open loop of the four sequences (TABLE T1)")
@@ -194,7 +194,7 @@ def plot_orderings(parts, plant, scores, band_hz, out: OutputDir, name: str = "o
     ----------
     parts : dict
         The controller's parts (:func:`resetfx.experiments.orderings.rank_orderings`).
-    plant : resetfx.model.blocks.StateSpace or None
+    plant : resetfx.model.statespace.StateSpace or None
         The plant; None plots the controller's harmonic alone.
     scores : sequence of resetfx.experiments.orderings.OrderingScore
         The ranking, best first.
@@ -210,8 +210,8 @@ def plot_orderings(parts, plant, scores, band_hz, out: OutputDir, name: str = "o
     w = 2 * np.pi * f
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for s in scores:
-        c = model.build_controller(parts, s.order, name="candidate")
-        l3 = analysis.open_loop_hosidf(c, plant, w, 3) if plant is not None else analysis.controller_hosidf(c, w, 3)
+        c = build_controller(parts, s.order, name="candidate")
+        l3 = open_loop_hosidf(c, plant, w, 3) if plant is not None else controller_hosidf(c, w, 3)
         tag = f" (No.{s.paper_number})" if s.paper_number else ""
         ax.loglog(f, np.abs(l3), label=f"{s.name}{tag}: J = {s.score:.3g}")
     ax.set_xlabel("frequency (Hz)")
@@ -237,7 +237,7 @@ def plot_pseudo_sensitivity(res, out: OutputDir, name: str) -> None:
         ax_s, ax_u = axes[r]
         for s in res.sequences:
             ax_s.loglog(res.freqs_hz, res.value("s_pseudo", s, lvl), "o-", ms=3, color=SEQ_COLORS.get(s),
-                        label=f"No.{s} {model.SEQUENCE_NAMES[s]}")
+                        label=f"No.{s} {SEQUENCE_NAMES[s]}")
             ax_u.loglog(res.freqs_hz, res.value("max_abs_dac_code", s, lvl), "o-", ms=3, color=SEQ_COLORS.get(s),
                         label=f"No.{s}")
         ax_s.loglog(res.freqs_hz, res.df_sensitivity, "k--", label="DF sensitivity")
@@ -280,7 +280,7 @@ def plot_steps(res, out: OutputDir, name: str = "steps.png") -> None:
     for s, tr in res.traces.items():
         for ax in axes:
             ax.plot(tr.t_s, tr.position_m / amplitude_m, color=SEQ_COLORS[s], lw=1,
-                    label=f"No.{s} {model.SEQUENCE_NAMES[s]}")
+                    label=f"No.{s} {SEQUENCE_NAMES[s]}")
     axes[1].set_xlim(0, min(0.1, res.duration_s))
     axes[0].set_title(f"step responses ({amplitude_m * 1e6:g} um step), y / r")
     axes[1].set_title("first 100 ms")
