@@ -9,7 +9,9 @@ the open loop, eq. ``DFHOSIDFol``:
 
 (L_1, the DF, is the same for every ordering, so J ranks the orderings by their harmonics alone).
 The paper's conclusion - lead before, lag after the reset element - is the smallest J for its
-PI+CgLp; ``tests/experiments/test_optimise.py`` checks that it comes out.
+PI+CgLp; ``tests/experiments/test_optimise.py`` checks that it comes out.  :func:`rank_by_simulation`
+ranks the same orderings in closed loop on the fixed-point loop emulator.  Nothing here writes a
+file: the ranking's files and figure are :func:`resetfx.reports.experiment_files.write_orderings`.
 """
 from __future__ import annotations
 
@@ -36,6 +38,19 @@ class OrderingScore:
 
 
 def distinct_orderings(parts: dict[str, Block]) -> list[tuple[str, ...]]:
+    """Every distinct ordering of ``parts`` around its one reset element.
+
+    Parameters
+    ----------
+    parts : dict
+        Name -> block; exactly one reset element, any number of linear parts.
+
+    Returns
+    -------
+    list of tuple of str
+        One ordering per split of the linear parts into before / after the reset element (linear
+        parts commute, so their order within a side does not matter).
+    """
     resets = [n for n, b in parts.items() if b.is_reset]
     if len(resets) != 1:
         raise SpecError("controller", f"optimise-sequence needs exactly one reset element, got {len(resets)}",
@@ -83,6 +98,25 @@ def check_band(band_hz) -> tuple[float, float]:
 
 def rank_orderings(parts: dict[str, Block], plant: StateSpace | None, band_hz=(1.0, 1000.0),
                    harmonics=(3, 5, 7), points: int = 120) -> list[OrderingScore]:
+    """The distinct orderings ranked by the HOSIDF criterion J (module docstring), best first.
+
+    Parameters
+    ----------
+    parts : dict
+        Name -> block of the controller.
+    plant : resetfx.model.statespace.StateSpace or None
+        The plant (J of the open loop); None ranks by the controller's harmonics alone.
+    band_hz : (float, float)
+        The band J is averaged over (:func:`check_band`).
+    harmonics : sequence of int
+        The odd harmonics summed.
+    points : int
+        Log-spaced frequencies in the band.
+
+    Returns
+    -------
+    list of OrderingScore
+    """
     lo, hi = check_band(band_hz)
     f = np.logspace(math.log10(lo), math.log10(hi), points)
     w = 2 * np.pi * f
@@ -101,28 +135,6 @@ def rank_orderings(parts: dict[str, Block], plant: StateSpace | None, band_hz=(1
         scores.append(OrderingScore(order, "-".join(p.capitalize() for p in order), j,
                                     float(np.interp(math.sqrt(lo * hi), f, l3)), _paper_number(parts, order)))
     return sorted(scores, key=lambda s: s.score)
-
-
-def plot_orderings(parts, plant, scores, band_hz, path_or_out, name="orderings_l3.png"):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    f = np.logspace(math.log10(band_hz[0]), math.log10(band_hz[1]), 200)
-    w = 2 * np.pi * f
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for s in scores:
-        c = build_controller(parts, s.order, name="candidate")
-        l3 = open_loop_hosidf(c, plant, w, 3) if plant is not None else controller_hosidf(c, w, 3)
-        tag = f" (No.{s.paper_number})" if s.paper_number else ""
-        ax.loglog(f, np.abs(l3), label=f"{s.name}{tag}: J = {s.score:.3g}")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("$|L_3(j\\omega)|$")
-    ax.set_title("orderings ranked by the HOSIDF criterion (smallest J first)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path_or_out.savefig(fig, name)
-    plt.close(fig)
 
 
 @dataclass(frozen=True)
