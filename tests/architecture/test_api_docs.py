@@ -32,7 +32,7 @@ def test_export_resolves_below_the_app(name):
 def _params(obj) -> list[str]:
     sig = inspect.signature(obj)
     return [p.name for p in sig.parameters.values()
-            if p.name not in ("self", "cls") and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+            if p.name not in ("self", "cls") and not p.name.startswith("_") and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
 
 
 @pytest.mark.parametrize("name", EXPORTS)

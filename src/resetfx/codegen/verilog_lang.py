@@ -290,7 +290,19 @@ def verilog_context(ir: ControllerIR, module: str | None = None) -> dict:
 
 def render_verilog(ir: ControllerIR, module: str | None = None) -> dict[str, str]:
     """Render the controller module; returns ``{"<module>.v": text}`` (the file name must match
-    the module name for Verilator's DECLFILENAME rule and for most FPGA tool flows)."""
+    the module name for Verilator's DECLFILENAME rule and for most FPGA tool flows).
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The quantised controller.
+    module : str, optional
+        Module name (default: the IR's name); must be a Verilog identifier, not a reserved name.
+
+    Returns
+    -------
+    dict of str to str
+        ``{"<module>.v": text}``, byte-reproducible from the IR."""
     ctx = verilog_context(ir, module)
     return {f"{ctx['module']}.v": render("verilog/controller.v.j2", ctx)}
 

@@ -410,7 +410,27 @@ def run_controller(ir: ControllerIR, e_raw, record_states: bool = False, regs: n
 
     ``fast=True`` runs the kernel specialised for this IR (:func:`fast_kernel`: straight-line code
     per step, compiled once per IR and cached on disk) instead of the generic interpreter; the
-    results are bit-identical, the generic interpreter is used when it is unavailable."""
+    results are bit-identical, the generic interpreter is used when it is unavailable.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The quantised controller.
+    e_raw : array_like of int
+        Error counts, one per sample (the encoder count error, before input saturation).
+    record_states : bool
+        Also return every persisting register after every sample.
+    regs : ndarray, optional
+        The register file to start from and update in place (continuing a run in chunks).
+    probes : tuple of str
+        Register names whose value after every sample is returned.
+    fast : bool
+        Use the kernel specialised for this IR.
+
+    Returns
+    -------
+    ControllerTrace
+        DAC codes, overflow counts and, if asked, states and probes."""
     e = _check_input(ir, e_raw)
     if not _HAVE_NUMBA:  # pragma: no cover
         return reference_run(ir, e, record_states)

@@ -161,6 +161,32 @@ class BlockInfo:
 
 @dataclass(frozen=True)
 class ControllerIR:
+    """The quantised controller: the single source of truth every back-end renders or runs.
+
+    Attributes
+    ----------
+    name : str
+        Controller name (C prefix, Verilog module).
+    fs_hz : float
+        Sample rate in Hz.
+    method : str
+        Discretisation method the coefficients came from.
+    registers : tuple of Register
+        Every register with its Q format, role, proven bound and initial value.
+    steps : tuple of Step
+        The schedule: one step per FPGA cycle, each a tuple of nodes (multiply-accumulate, requantise)
+        and reset tests.
+    blocks : tuple of BlockInfo
+        Which registers belong to which block of the controller (for reports and the reset law).
+    raw_input : str
+        The register holding the encoder error counts.
+    output : str
+        The register holding the DAC code.
+    meta : tuple of (str, str)
+        Free-text facts (policy, source); safe characters only.
+    version : int
+        IR format version.
+    """
     name: str
     fs_hz: float
     method: str

@@ -50,6 +50,27 @@ class WordLengthPolicy:
     ``overrides`` maps register names to formats the user wants instead of the chosen ones.
     ``wrap_ok`` names the overridden registers that may wrap: with ``overflow = WRAP`` an override
     narrower than the register's proven bound is refused unless it is listed here.
+
+    Attributes
+    ----------
+    signal_bits, state_bits, coef_bits : int
+        Word lengths of block signals, block states and coefficients, bits.
+    rounding : Rounding
+        Rounding of every requantisation.
+    overflow : Overflow
+        Saturate or wrap on overflow.
+    input_bits : int
+        Error counts saturate to +/- 2^(input_bits - 1) - 1.
+    dac_bits : int
+        DAC code width, bits.
+    integrator_headroom : float
+        Anti-windup clamp of integrators, in DAC full scales.
+    zeno_guard : bool
+        No reset in the sample after a reset (the float reference follows the same law).
+    overrides : tuple of (str, QFormat)
+        Register formats the user fixes.
+    wrap_ok : tuple of str
+        Overridden registers allowed to wrap.
     """
 
     signal_bits: int = 32
@@ -252,7 +273,24 @@ def _make_node(dst: str, real_terms, regs: dict[str, Register], policy: WordLeng
 
 def build_ir(dc: DiscreteController, policy: WordLengthPolicy = WordLengthPolicy(),
              _extra: dict[str, int] | None = None) -> ControllerIR:
-    """Quantise ``dc`` under ``policy``; formats from the range analysis, then proved on the IR."""
+    """Quantise ``dc`` under ``policy``; formats from the range analysis, then proved on the IR.
+
+    Parameters
+    ----------
+    dc : DiscreteController
+        The float64 discrete controller (counts -> DAC codes).
+    policy : WordLengthPolicy
+        Word lengths, rounding, overflow and the reset law's Zeno guard.
+
+    Returns
+    -------
+    ControllerIR
+        The quantised IR; every register's bound proven on the quantised arithmetic.
+
+    Raises
+    ------
+    FormatError
+        A register does not fit the policy's words, or an accumulator exceeds 64 bits."""
     extra = dict(_extra or {})
     for _attempt in range(12):
         ir = _build_once(dc, policy, extra)

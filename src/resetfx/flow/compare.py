@@ -154,7 +154,25 @@ def float_runs(dc: DiscreteController, signals: dict[str, np.ndarray], reset_law
 def compare(dc: DiscreteController, ir: ControllerIR, signals: dict[str, np.ndarray] | None = None,
             dac_lsb_v: float = DEFAULT_DAC_LSB_V, floats: dict | None = None) -> ComparisonReport:
     """Fixed (``ir``) vs float (``dc``) on ``signals`` (default :func:`resetfx.verification.inputs.budget_signals`).  ``floats``
-    (from :func:`float_runs`) must have been run with ``ir.reset_law``."""
+    (from :func:`float_runs`) must have been run with ``ir.reset_law``.
+
+    Parameters
+    ----------
+    dc : DiscreteController
+        The float64 reference controller.
+    ir : ControllerIR
+        The quantised controller.
+    signals : dict of str to ndarray, optional
+        Named input signals in error counts (default: the budget signals).
+    dac_lsb_v : float
+        Volts per DAC count, to express deviations in volts.
+    floats : dict, optional
+        Float runs already computed by :func:`float_runs` (reused by the word-length search).
+
+    Returns
+    -------
+    ComparisonReport
+        Per-signal deviation (DAC counts), SQNR (dB) and the pole/zero displacement of every block."""
     signals = signals if signals is not None else budget_signals(dc.fs_hz)
     floats = floats if floats is not None else float_runs(dc, signals, ir.reset_law)
     dac_max = ir.reg(ir.output).fmt.max_int

@@ -92,7 +92,14 @@ def sequence_number(parts: Sequence[str]) -> int | None:
 
 @dataclass(frozen=True)
 class Controller:
-    """An ordered series of blocks: u_0 = e, u_{i+1} = block_i(u_i), controller output = u_N."""
+    """An ordered series of blocks: u_0 = e, u_{i+1} = block_i(u_i), controller output = u_N.
+
+    Attributes
+    ----------
+    name : str
+        Controller name.
+    blocks : tuple of Block
+        The parts in signal order (LinearBlock or ResetElement), e.g. lead, reset, lag for sequence 1."""
 
     name: str
     blocks: tuple[Block, ...]

@@ -149,7 +149,23 @@ def discretise_ss(ss: StateSpace, fs_hz: float, method: str = "tustin", prewarp_
 
 def discretise(controller: Controller, fs_hz: float = 20_000.0, method: str = "tustin",
                prewarp_hz: float | None = None) -> DiscreteController:
-    """Discretise every block (and every shaping filter) of ``controller`` with the same method."""
+    """Discretise every block (and every shaping filter) of ``controller`` with the same method.
+
+    Parameters
+    ----------
+    controller : Controller
+        The continuous-time controller.
+    fs_hz : float
+        Sample rate, Hz.
+    method : str
+        ``"tustin"``, ``"zoh"`` or ``"matched"`` (exact path, :mod:`resetfx.model.exact`).
+    prewarp_hz : float, optional
+        Tustin prewarping frequency, Hz.
+
+    Returns
+    -------
+    DiscreteController
+        One discrete state space per block, in the controller's order."""
     if not (isinstance(fs_hz, (int, float)) and math.isfinite(fs_hz) and fs_hz > 0):
         raise SpecError("loop.rate_hz", f"sampling rate must be positive, got {fs_hz!r}", "> 0 Hz")
     method = parse_method(method)

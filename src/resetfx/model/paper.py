@@ -26,6 +26,27 @@ class PiCgLpDesign:
     error unless the plant scaling says otherwise; see :mod:`resetfx.model.plant`).  ``alpha`` =
     wd/wr is the CgLp correction factor, ``wf_hz`` and ``a`` the shaping filter's knobs: wf = 2 wc,
     a from eq. ``aaa`` (:mod:`resetfx.analysis.tuning`).
+
+    Attributes
+    ----------
+    wc_hz : float
+        Bandwidth (DF crossover), Hz.
+    wd_hz, wt_hz : float
+        Lead corner and taming frequency, Hz.
+    wr_hz : float
+        FORE corner, Hz (wd / alpha).
+    wi_hz : float
+        Integrator corner, Hz.
+    gamma : float
+        Reset matrix A_rho = gamma I, in [-1, 1].
+    kp : float
+        Proportional gain (controller units).
+    alpha : float
+        CgLp correction factor wd / wr.
+    wf_hz : float
+        Shaping-filter low-pass corner, Hz.
+    a : float
+        Shaping-filter lead knob (dimensionless).
     """
 
     wc_hz: float = 100.0

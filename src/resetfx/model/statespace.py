@@ -110,7 +110,18 @@ def transfer_at(matrices: Matrices, points) -> np.ndarray:
 
 @dataclass(frozen=True)
 class StateSpace:
-    """SISO continuous-time state space, stored as tuples so it is hashable and frozen."""
+    """SISO continuous-time state space, stored as tuples so it is hashable and frozen.
+
+    Attributes
+    ----------
+    A : tuple of tuple of float
+        State matrix (n x n), 1/s.
+    B : tuple of float
+        Input vector (n).
+    C : tuple of float
+        Output vector (n).
+    D : float
+        Feedthrough."""
 
     A: tuple[tuple[float, ...], ...]
     B: tuple[float, ...]
