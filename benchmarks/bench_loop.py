@@ -42,6 +42,7 @@ from resetfx.experiments import closed_loop, paper as experiments, reproduce  # 
 from resetfx.codegen import c_lang  # noqa: E402
 from resetfx.core.templates import render  # noqa: E402
 from resetfx.emulation.loop import Job, Scenario  # noqa: E402
+from resetfx.toolchain.tools import cc_command  # noqa: E402
 
 I64P = ctypes.POINTER(ctypes.c_int64)
 F64P = ctypes.POINTER(ctypes.c_double)
@@ -54,7 +55,7 @@ def _p(a, t):
 
 
 def _gcc(sources, so: Path, include: Path | None = None):
-    cmd = ["gcc", "-O2", "-std=c99", "-shared", "-fPIC", *( ["-I", str(include)] if include else []),
+    cmd = [*cc_command(), "-O2", "-std=c99", "-shared", "-fPIC", *( ["-I", str(include)] if include else []),
            "-o", str(so), *[str(s) for s in sources], "-lm"]
     subprocess.run(cmd, check=True)
     return ctypes.CDLL(str(so))

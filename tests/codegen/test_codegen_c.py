@@ -33,7 +33,8 @@ from resetfx.fixedpoint import ir as irmod
 from resetfx.codegen import c_lang
 from resetfx.core.errors import FormatError, SpecError, ToolError, VerificationError
 from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding
-from resetfx.verification.c_target import WARNING_FLAGS, CVerifyResult, build_c, compile_c, verify_c
+from resetfx.toolchain.gcc import WARNING_FLAGS, compile_c
+from resetfx.verification.c_target import CVerifyResult, build_c, verify_c
 
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
@@ -335,12 +336,12 @@ def test_one_lsb_coefficient_change_is_caught(tmp_path):
     ir_bumped = replace(ir, steps=tuple(steps))
     expected = _first_divergence(emulate.run_controller(ir, e, record_states=True),
                                  emulate.run_controller(ir_bumped, e, record_states=True))
-    assert m["sample"] == expected
-    assert m["input"] == int(e[expected])
-    assert m["previous_inputs"] == [int(x) for x in e[max(0, expected - 8):expected]]
-    assert m["differing"] and all(m["emulator"]["states"][n] != m["c"]["states"][n] for n in m["differing"] if n != "dac")
+    assert m.sample == expected
+    assert m.input == int(e[expected])
+    assert list(m.history) == [int(x) for x in e[max(0, expected - 8):expected]]
+    assert m.fields and all(m.expected[n] != m.got[n] for n in m.fields if n != ir.output)
     text = res.describe()
-    assert "MISMATCH" in text and f"first differing sample {expected}" in text and "<--" in text
+    assert "MISMATCH" in text and f"first mismatch at sample {expected}" in text and "<--" in text
 
     assert_exact(verify_c(ir_bumped, e, tmp_path / "bumped", sources=sources), min_samples=100_000)
 
@@ -357,8 +358,8 @@ def test_rounding_constant_change_is_caught(tmp_path):
     op["round"]["half"] = c_lang.uint64_literal(1 << (op["round"]["shift"] - 2))
     res = verify_c(ir, long_vectors(ir, seed=2)[:300_000], tmp_path, sources=c_lang.render_c_context(ctx))
     assert not res.ok
-    assert res.first_mismatch["sample"] >= 0
-    assert "first differing sample" in res.describe()
+    assert res.first_mismatch.sample >= 0
+    assert "first mismatch at sample" in res.describe()
 
 
 @pytest.mark.tools

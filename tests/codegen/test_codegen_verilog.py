@@ -29,6 +29,7 @@ from resetfx.model import discretise
 from resetfx.model.paper import PiCgLpDesign
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import quantise
+from resetfx.toolchain import verilator, yosys
 from resetfx.verification import inputs, hdl_target as verify_hdl
 from resetfx.codegen import verilog_lang
 from resetfx.core.errors import FormatError, SpecError, ToolError
@@ -244,15 +245,10 @@ def test_wrong_acc_bits_and_raw_input_are_refused():
 
 
 def test_missing_tool_is_a_tool_error(monkeypatch, tmp_path):
+    # nothing to clear: the finder caches nothing, the version cache is keyed by the command
     monkeypatch.setenv("RESETFX_VERILATOR", str(tmp_path / "no-such-verilator"))
-    verify_hdl.verilator_command.cache_clear()
-    verify_hdl.verilator_version.cache_clear()
-    try:
-        with pytest.raises(ToolError, match="no-such-verilator"):
-            verify_hdl.lint_verilog(tiny_ir(), tmp_path)
-    finally:
-        verify_hdl.verilator_command.cache_clear()
-        verify_hdl.verilator_version.cache_clear()
+    with pytest.raises(ToolError, match="no-such-verilator"):
+        verilator.lint_verilog(tiny_ir(), tmp_path)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -262,7 +258,7 @@ def test_missing_tool_is_a_tool_error(monkeypatch, tmp_path):
 @pytest.mark.tools
 def test_lint_clean(irs, hdl_workdir):
     for key, ir in irs.items():
-        assert verify_hdl.lint_verilog(ir, hdl_workdir) == [], key
+        assert verilator.lint_verilog(ir, hdl_workdir) == [], key
 
 
 @pytest.mark.tools
@@ -270,7 +266,7 @@ def test_lint_reports_warnings(hdl_workdir):
     """The lint check is not vacuous: an implicit width extension is reported."""
     bad = {"badmod.v": "module badmod (input wire [3:0] a, output wire [7:0] y);\n"
                        "    assign y = a;\nendmodule\n"}
-    msgs = verify_hdl.lint_verilog(bad, hdl_workdir)
+    msgs = verilator.lint_verilog(bad, hdl_workdir)
     assert any("WIDTH" in m for m in msgs)
 
 
@@ -321,10 +317,10 @@ def test_broken_render_fails_with_first_mismatch(matrix):
     r = matrix["broken"]
     assert not r.ok and r.n_mismatched_samples > 0
     fm = r.first_mismatch
-    assert fm is not None and fm["fields"]
-    assert {"sample", "input", "emulator", "hdl"} <= set(fm)
-    for name in fm["fields"]:
-        assert fm["emulator"][name] != fm["hdl"][name]
+    assert fm is not None and fm.fields
+    assert fm.target == "HDL" and set(fm.fields) <= set(fm.expected) == set(fm.got)
+    for name in fm.fields:
+        assert fm.expected[name] != fm.got[name]
     assert r.latency_cycles_measured == r.latency_cycles_expected     # the timing is still right
     assert "first mismatch at sample" in r.describe()
 
@@ -336,9 +332,9 @@ def test_latency_is_checked(matrix, irs):
     L = irs[matrix_id(1, False, "default")].latency_cycles
     early, never = matrix["early_valid"], matrix["no_valid"]
     assert not early.ok and early.latency_cycles_measured == L - 1
-    assert "latency" in early.first_mismatch["fields"]
+    assert "latency" in early.first_mismatch.fields
     assert not never.ok and never.latency_cycles_measured == -1
-    assert never.first_mismatch["sample"] == 0 and never.first_mismatch["hdl"]["latency"] == -1
+    assert never.first_mismatch.sample == 0 and never.first_mismatch.got["latency"] == -1
     assert matrix[matrix_id(1, False, "default")].ok
 
 
@@ -358,7 +354,7 @@ def test_single_step_ir_and_build_cache(hdl_workdir):
 
 @pytest.mark.tools
 def test_synthesis_report(hdl_workdir):
-    rep = verify_hdl.synthesise(build(1, False), hdl_workdir)
+    rep = yosys.synthesise(build(1, False), hdl_workdir)
     assert rep.lut > 0 and rep.ff > 0 and rep.dsp > 0
     assert rep.longest_path_cells > 0 and rep.path_loops == 0
     assert "ltp -noff" in rep.describe() and "DSP48E1" in rep.describe()

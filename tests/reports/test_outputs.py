@@ -443,10 +443,14 @@ def test_timeout_ends_the_whole_group():
 def test_missing_program_is_tool_missing(tmp_path, monkeypatch, capsys):
     with pytest.raises(ToolMissingError):
         toolrun.run([str(tmp_path / "no-such-tool")])
-    from resetfx.verification import c_target as verify_c
-    monkeypatch.setenv("CC", "no-such-cc-resetfx")
+    from resetfx.toolchain import tools
+    monkeypatch.delenv("RESETFX_CC", raising=False)
+    monkeypatch.setenv("CC", "no-such-cc-resetfx")          # the conventional name still counts
     with pytest.raises(ToolMissingError):
-        verify_c.find_compiler()
+        tools.cc_command()
+    monkeypatch.setenv("RESETFX_CC", "no-such-cc-resetfx")
+    with pytest.raises(ToolMissingError, match="RESETFX_CC"):
+        tools.cc_command()
 
 
 def test_stale_marked_temp_folder_removed_unmarked_kept(tmp_path):
@@ -523,10 +527,10 @@ def test_sigterm_ends_tool_groups_and_removes_the_build_folder(tmp_path):
 
 @pytest.mark.tools
 def test_after_sigkill_the_next_run_ends_leftovers_and_cleans_up(tmp_path):
-    from resetfx.verification import hdl_target as verify_hdl
+    from resetfx.toolchain import hdl_work
     _, _, kids, work = _stop_verify_during_verilator(tmp_path, signal.SIGKILL)   # no chance to clean up
     assert list(work.glob(".build-*")), "the killed run left its temporary build folder"
-    verify_hdl._workdir(work)              # what the next run does first
+    hdl_work.work_folder(work)             # what the next run does first
     deadline = time.monotonic() + 5
     while any(_alive(p) for p in kids) and time.monotonic() < deadline:
         time.sleep(0.1)

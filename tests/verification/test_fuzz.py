@@ -42,8 +42,9 @@ N = 20_000
 
 try:
     from resetfx.verification import hdl_target as _verify_hdl  # noqa: F401
+    from resetfx.toolchain.tools import verilator_command
     try:
-        _verify_hdl.verilator_command()
+        verilator_command()
         HDL_SKIP = ""
     except Exception as exc:  # ToolError: Verilator missing
         HDL_SKIP = f"Verilator not available: {exc}"

@@ -76,7 +76,7 @@ def generated_files(ir: ControllerIR, name: str | None = None, verilog: bool = T
     """
     resources = None
     if synth and verilog:
-        from resetfx.verification.hdl_target import synthesise
+        from resetfx.toolchain.yosys import synthesise
         resources = _synth_dict(synthesise(ir))
     files = render_all(ir, name, verilog, resources)
     if resources is not None:
@@ -109,7 +109,7 @@ def paper_set_files(verilog: bool = True, synth: bool = False) -> dict[str, dict
         design = design_from_spec(spec)
         resources = None
         if synth and verilog:
-            from resetfx.verification.hdl_target import synthesise
+            from resetfx.toolchain.yosys import synthesise
             resources = _synth_dict(synthesise(design.ir))
         files = render_all(design.ir, spec.name, verilog, resources)
         if resources is not None:

@@ -1,7 +1,7 @@
 """Running external tools (gcc, Verilator and its make/c++ children, Yosys, the compiled harnesses)
 so that none outlives the resetfx run that started it.
 
-Owns three things:
+Owns four things:
 
 * :func:`run`: ``subprocess.run`` with each tool in its own process group (a new session), the
   whole group ended (SIGTERM, then SIGKILL) on a timeout, an exception or an interrupt -- killing
@@ -11,7 +11,9 @@ Owns three things:
 * :func:`temp_dir` / :func:`clean_stale`: temporary build folders carry a marker naming the run
   (pid and start time) and the tool process groups it started; a run killed with SIGKILL cannot
   clean up, so the next run in that folder ends the groups still running there and removes the
-  folders whose run is gone.  Only folders with the marker are touched.
+  folders whose run is gone.  Only folders with the marker are touched;
+* :func:`run_checked`: :func:`run` for a tool step whose failure is a :class:`ToolError` naming the
+  step, with the tail of the tool's output.
 """
 from __future__ import annotations
 
@@ -23,9 +25,9 @@ import subprocess
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Sequence
 
-from resetfx.core.errors import ToolMissingError
+from resetfx.core.errors import ToolError, ToolMissingError
 
 #: Exit status after SIGTERM (128 + 15, what a shell reports for a process killed by it).
 EXIT_TERMINATED = 128 + signal.SIGTERM
@@ -210,3 +212,44 @@ def run(cmd: Sequence[str], *, cwd=None, env=None, timeout: float | None = None,
     except (ProcessLookupError, PermissionError):
         pass
     return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+def run_checked(cmd: Sequence[str], cwd: Path, what: str, timeout: float = 1800.0,
+                ok_codes: Iterable[int] = (0,)) -> subprocess.CompletedProcess:
+    """:func:`run` one step of a tool flow (a Verilator build, a simulation, a Yosys run).
+
+    Parameters
+    ----------
+    cmd : sequence of str
+        The command.
+    cwd : Path
+        Its working folder (named in the failure message).
+    what : str
+        The step, for messages (``"Verilator build"``).
+    timeout : float
+        Seconds before the process group is ended.
+    ok_codes : iterable of int
+        Exit statuses that are not a failure (a lint run exits 1 with warnings).
+
+    Returns
+    -------
+    subprocess.CompletedProcess
+        With text stdout and stderr.
+
+    Raises
+    ------
+    ToolMissingError
+        The program cannot be started (the message starts with ``what``).
+    ToolError
+        Timed out, or an exit status outside ``ok_codes`` (the last 40 lines of output included).
+    """
+    try:
+        proc = run(list(cmd), cwd=cwd, timeout=timeout)
+    except ToolMissingError as exc:
+        raise ToolMissingError(f"{what}: {exc}") from exc
+    except subprocess.TimeoutExpired as exc:
+        raise ToolError(f"{what}: {cmd[0]} did not finish within {timeout:.0f} s") from exc
+    if proc.returncode not in tuple(ok_codes):
+        tail = "\n".join((proc.stdout + "\n" + proc.stderr).strip().splitlines()[-40:])
+        raise ToolError(f"{what} failed (exit status {proc.returncode}) in {cwd}:\n{tail}")
+    return proc

@@ -1,21 +1,18 @@
-"""Bit-exact verification of the generated C against the IR emulator, with gcc.
+"""Bit-exact verification of the generated C against the IR emulator.
 
-Owns: compiling the rendered controller together with a test harness (``templates/c/harness.c.j2``),
-driving it with integer error sequences through binary files, and comparing its DAC code and
-every persisting register, sample by sample and bit for bit, with
-:func:`resetfx.emulation.emulate.run_controller`.  It decides nothing about the arithmetic: both sides come
-from the same IR.
-
-The harness is compiled with the same warning flags every generated file must pass
-(:data:`WARNING_FLAGS`, ``-Werror``); ``sanitize=True`` builds it with UBSan and ASan instead
-(``-fno-sanitize-recover=all``: the first undefined operation aborts the run, which is reported as
-a verification failure).
+Owns: the test harness (``templates/c/harness.c.j2``) around the rendered controller, driving it
+with integer error sequences through binary files, and comparing its DAC code and every persisting
+register, sample by sample and bit for bit, with :func:`resetfx.emulation.emulate.run_controller`
+(the first difference as a :class:`resetfx.verification.mismatch.Mismatch`).  It decides nothing
+about the arithmetic: both sides come from the same IR.  Compiling (the compiler, its flags) is
+:mod:`resetfx.toolchain.gcc`: the harness is built with the warning flags every generated file must
+pass, and ``sanitize=True`` builds it with UBSan and ASan instead (the first undefined operation
+aborts the run, which is reported as a verification failure).
 """
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
+import re
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -23,23 +20,19 @@ from pathlib import Path
 
 import numpy as np
 
-from resetfx.emulation import emulate
 from resetfx.codegen import c_lang
-import re
-
-from resetfx.toolchain import run as toolrun
-from resetfx.core.errors import EnvironmentProblem, SpecError, ToolError, ToolMissingError, VerificationError
+from resetfx.core.errors import EnvironmentProblem, SpecError, ToolError, VerificationError
+from resetfx.emulation import emulate
 from resetfx.fixedpoint.ir import ControllerIR
+from resetfx.toolchain import run as toolrun
+from resetfx.toolchain.gcc import OPT_FLAGS, SANITIZE_FLAGS, WARNING_FLAGS, compile_c
+from resetfx.toolchain.tools import cc_command
+from resetfx.verification.mismatch import Mismatch, dac_saturations, first_mismatch, format_mismatch
 
-#: Flags the generated C must compile cleanly with (the project's C contract).
-WARNING_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror")
-#: Optimised build used for the long comparisons.
-OPT_FLAGS = ("-O2",)
-#: Sanitizer build: undefined behaviour and memory errors abort the run.
-SANITIZE_FLAGS = ("-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=undefined,address",
-                  "-fno-sanitize-recover=all")
-#: Inputs shown before the first mismatch.
-HISTORY = 8
+#: Kept for verification/fuzz.py (``_require_tools``) until it calls
+#: :func:`resetfx.toolchain.tools.cc_command` itself; nothing else uses this name.
+find_compiler = cc_command
+
 #: Harness exit codes that mean "could not do its job" rather than "the controller misbehaved".
 _HARNESS_USAGE, _HARNESS_IO = 2, 3
 #: What the sanitizer runtime prints when it cannot start (address-space limits, ulimit -v, a
@@ -49,33 +42,7 @@ _SANITIZER_STARTUP = re.compile(r"AddressSanitizer failed to|ReserveShadowMemory
                                 r"Sanitizer: failed to (?:allocate|reserve|mmap)|ERROR: Failed to mmap")
 
 
-def find_compiler(cc: str | None = None) -> str:
-    """Path of the C compiler (``cc``, else ``$CC``, else ``gcc``); :class:`ToolError` if missing."""
-    name = cc or os.environ.get("CC") or "gcc"
-    path = shutil.which(name)
-    if path is None:
-        raise ToolMissingError(f"C compiler {name!r} not found on PATH; install gcc (e.g. 'apt-get install gcc') "
-                        f"or set CC to a gcc-compatible compiler")
-    return path
-
-
-def compile_c(sources: list[Path], exe: Path, flags, cc: str | None = None, workdir: Path | None = None) -> Path:
-    """Compile ``sources`` into ``exe``; :class:`ToolError` with the compiler's stderr on failure."""
-    compiler = find_compiler(cc)
-    cmd = [compiler, *flags, *[str(s) for s in sources], "-o", str(exe)]
-    try:
-        proc = toolrun.run(cmd, cwd=workdir, timeout=300)      # own process group, ended on signals
-    except subprocess.TimeoutExpired as exc:
-        raise ToolError(f"C compilation timed out after {exc.timeout} s: {' '.join(cmd)}") from exc
-    if proc.returncode != 0:
-        raise ToolError(f"C compilation failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr.strip()}")
-    if proc.stderr.strip():
-        # with -Werror a warning is an error; anything left on stderr (notes) is still worth failing
-        raise ToolError(f"C compiler printed diagnostics: {' '.join(cmd)}\n{proc.stderr.strip()}")
-    return exe
-
-
-@dataclass
+@dataclass(frozen=True)
 class CBuild:
     """A compiled harness for one IR (compile once, run many vector sets)."""
 
@@ -168,67 +135,68 @@ def build_c(ir: ControllerIR, workdir: Path, sanitize: bool = False, sources: di
                   tuple(r.name for r in ir.state_registers))
 
 
-@dataclass
+@dataclass(frozen=True)
 class CVerifyResult:
     """Outcome of one C-versus-emulator comparison.
 
     ``n_resets`` counts reset events (samples x reset elements whose flag was set);
-    ``n_dac_saturations`` counts samples whose DAC code is the minimum or maximum code.
-    ``first_mismatch`` is ``None`` or a dict with ``sample``, ``input``, ``emulator`` and ``c``
-    (each ``{"dac": int, "states": {name: int}}``), ``differing`` (names of what differs) and
-    ``previous_inputs`` (up to :data:`HISTORY` inputs before it, oldest first).
+    ``n_dac_saturations`` is :func:`~resetfx.verification.mismatch.dac_saturations` of the
+    emulator's DAC codes.  ``first_mismatch`` is ``None`` or the first differing sample (target
+    ``"C"``; compared values: ``ir.output`` and every state register).
     """
 
     ok: bool
     n_samples: int
     n_resets: int
     n_dac_saturations: int
-    first_mismatch: dict | None
+    first_mismatch: Mismatch | None
     ir_name: str = ""
     ir_digest: str = ""
     sanitize: bool = False
     n_mismatched_samples: int = 0
-    overflow_events: dict = field(default_factory=dict)
+    overflow_events: dict = field(default_factory=dict, hash=False)
     compile_seconds: float = 0.0
     run_seconds: float = 0.0
 
     def describe(self) -> str:
+        """What was compared and the verdict; the first mismatch's text when there is one."""
         build = "sanitizer build" if self.sanitize else "-O2 build"
         head = (f"C target of {self.ir_name} (IR {self.ir_digest}, {build}): {self.n_samples} samples, "
                 f"{self.n_resets} reset events, {self.n_dac_saturations} samples at a DAC limit")
         if self.ok:
             return head + " -- bit-exact with the emulator (DAC code and every state register)."
-        m = self.first_mismatch or {}
-        lines = [head + f" -- MISMATCH in {self.n_mismatched_samples} samples.",
-                 f"first differing sample {m.get('sample')} (input {m.get('input')}); differs: "
-                 f"{', '.join(m.get('differing', []))}",
-                 f"  previous inputs: {m.get('previous_inputs')}",
-                 f"  {'register':<16}{'emulator':>22}{'C':>22}"]
-        em, c = m.get("emulator", {}), m.get("c", {})
-        lines.append(f"  {'dac':<16}{em.get('dac')!s:>22}{c.get('dac')!s:>22}"
-                     + ("   <--" if em.get("dac") != c.get("dac") else ""))
-        for name, v in em.get("states", {}).items():
-            cv = c.get("states", {}).get(name)
-            lines.append(f"  {name:<16}{v!s:>22}{cv!s:>22}" + ("   <--" if v != cv else ""))
+        lines = [head + f" -- MISMATCH in {self.n_mismatched_samples} samples."]
+        if self.first_mismatch is not None:
+            lines.append(format_mismatch(self.first_mismatch))
         return "\n".join(lines)
 
 
 def compare(ir: ControllerIR, vectors, c_dac: np.ndarray, c_states: np.ndarray,
-            trace: emulate.ControllerTrace) -> tuple[int, dict | None]:
-    """Number of differing samples and the first mismatch record (``None`` when bit-exact)."""
-    e = np.asarray(vectors, dtype=np.int64)
-    em_states = trace.states
-    bad = (c_dac != trace.dac) | np.any(c_states != em_states, axis=1)
-    n_bad = int(np.count_nonzero(bad))
-    if n_bad == 0:
-        return 0, None
-    k = int(np.argmax(bad))
-    names = trace.state_names
-    em = {"dac": int(trace.dac[k]), "states": {n: int(em_states[k, j]) for j, n in enumerate(names)}}
-    cc = {"dac": int(c_dac[k]), "states": {n: int(c_states[k, j]) for j, n in enumerate(names)}}
-    differing = (["dac"] if em["dac"] != cc["dac"] else []) + [n for n in names if em["states"][n] != cc["states"][n]]
-    return n_bad, {"sample": k, "input": int(e[k]), "emulator": em, "c": cc, "differing": differing,
-                   "previous_inputs": [int(x) for x in e[max(0, k - HISTORY):k]]}
+            trace: emulate.ControllerTrace) -> tuple[int, Mismatch | None]:
+    """Compare the harness output with the emulator trace, sample by sample.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller.
+    vectors : array_like
+        The inputs.
+    c_dac, c_states : np.ndarray
+        The harness's DAC codes (n,) and state registers (n, n_states).
+    trace : ControllerTrace
+        The emulator's run on ``vectors`` with recorded states.
+
+    Returns
+    -------
+    n_bad : int
+        Differing samples.
+    mismatch : Mismatch or None
+        The first one (``None`` when bit-exact).
+    """
+    names = (ir.output, *trace.state_names)
+    expected = np.column_stack([np.asarray(trace.dac, dtype=np.int64), np.asarray(trace.states, dtype=np.int64)])
+    got = np.column_stack([np.asarray(c_dac, dtype=np.int64), np.asarray(c_states, dtype=np.int64)])
+    return first_mismatch("C", names, expected, got, np.asarray(vectors, dtype=np.int64))
 
 
 def verify_build(build: CBuild, vectors, trace: emulate.ControllerTrace | None = None,
@@ -246,8 +214,7 @@ def verify_build(build: CBuild, vectors, trace: emulate.ControllerTrace | None =
     c_dac, c_states = build.run(e, tag=tag)
     run_s = time.perf_counter() - t0
     n_bad, first = compare(ir, e, c_dac, c_states, trace)
-    dac_fmt = ir.reg(ir.output).fmt
-    n_sat = int(np.count_nonzero((trace.dac == dac_fmt.min_int) | (trace.dac == dac_fmt.max_int)))
+    n_sat = dac_saturations(ir, trace.dac)
     return CVerifyResult(ok=n_bad == 0, n_samples=int(e.shape[0]), n_resets=int(trace.resets.sum()),
                          n_dac_saturations=n_sat, first_mismatch=first, ir_name=ir.name, ir_digest=ir.digest(),
                          sanitize=build.sanitize, n_mismatched_samples=n_bad,
@@ -274,7 +241,7 @@ def verify_c(ir: ControllerIR, vectors: np.ndarray, workdir: Path | None = None,
         Compile these rendered files instead of ``render_c(ir, prefix)`` (fault injection, review
         of edited code).
     prefix, cc : str, optional
-        C prefix (default ``ir.name``) and compiler (default ``$CC`` or ``gcc``).
+        C prefix (default ``ir.name``) and compiler (default: :func:`resetfx.toolchain.tools.cc_command`).
 
     Returns
     -------

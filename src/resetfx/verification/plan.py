@@ -5,12 +5,13 @@ full input range, small random inputs with many resets, edge cases, closed-loop 
 the loop emulator), running gcc and Verilator through :mod:`resetfx.verification.c_target` and
 :mod:`resetfx.verification.hdl_target`, and the verdict: every output sample and every persisting register
 equal, and the Verilog latency equal to the IR's.  The first mismatch is reported with the inputs
-and the states of all sides.
+and the states of all sides.  It returns data (:class:`VerifyReport`, one :class:`TargetResult` row
+per target); its table is :func:`resetfx.reports.verify_report.verify_table`.
 """
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -18,8 +19,15 @@ from resetfx.verification import inputs as vec
 from resetfx.fixedpoint.ir import ControllerIR
 
 
-@dataclass
+@dataclass(frozen=True)
 class TargetResult:
+    """One row of the verification: a target (a build of the C, the Verilog) on one vector family.
+
+    ``n_dac_saturations`` is :func:`resetfx.verification.mismatch.dac_saturations` for every target;
+    ``detail`` the target's own description of a failure (empty when bit-exact);
+    ``latency_measured`` the Verilog's strobe-to-valid latency (None for C).
+    """
+
     target: str
     family: str
     ok: bool
@@ -30,30 +38,28 @@ class TargetResult:
     latency_measured: int | None = None
 
 
-@dataclass
+@dataclass(frozen=True)
 class VerifyReport:
+    """The verdict of :func:`verify_design`: one row per target, in the order they ran."""
+
     ir_digest: str
     latency_cycles: int
-    results: list[TargetResult] = field(default_factory=list)
+    results: tuple[TargetResult, ...] = ()
 
     @property
     def ok(self) -> bool:
+        """Every target ran and was bit-exact (and the Verilog latency right)."""
         return bool(self.results) and all(r.ok for r in self.results)
 
-    def table(self) -> str:
-        lines = ["| target | vectors | samples | resets | DAC saturations | latency | result |", "|---|---|---:|---:|---:|---:|---|"]
-        for r in self.results:
-            lat = "" if r.latency_measured is None else f"{r.latency_measured} (IR {self.latency_cycles})"
-            lines.append(f"| {r.target} | {r.family} | {r.n_samples} | {r.n_resets} | {r.n_dac_saturations} | {lat} | "
-                         f"{'bit-exact' if r.ok else 'MISMATCH'} |")
-        return "\n".join(lines)
-
     def to_dict(self) -> dict:
+        """The JSON form (``verify.json``)."""
         return {"ok": self.ok, "ir_digest": self.ir_digest, "latency_cycles": self.latency_cycles,
                 "results": [r.__dict__ for r in self.results]}
 
 
 def vector_families(ir: ControllerIR, n: int, seed: int = 0, closed_loop: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The input families, name -> error counts: edge cases, ``n // 2`` small random inputs (many
+    resets), ``n - n // 2`` full-range ones (saturation), and ``closed_loop`` when given."""
     fams = {
         "edge cases": vec.edge_cases(ir, seed),
         "random small (resets)": vec.random_small(ir, max(1000, n // 2), seed + 1),
@@ -66,6 +72,30 @@ def vector_families(ir: ControllerIR, n: int, seed: int = 0, closed_loop: np.nda
 
 def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_000, verilog: bool = True,
                   closed_loop: np.ndarray | None = None, workdir=None, seed: int = 0, progress=None) -> VerifyReport:
+    """Verify the C (``-O2`` and sanitizer builds) and, if ``verilog``, the Verilog of ``ir``.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller.
+    n_c, n_verilog : int
+        Samples per target (checked against the budgets first).
+    verilog : bool
+        Also simulate the Verilog.
+    closed_loop : np.ndarray, optional
+        Error counts of a closed-loop run, one more vector family.
+    workdir : str or Path, optional
+        Tool work folder (builds, harness I/O).
+    seed : int
+        Seed of the random families.
+    progress : Progress, optional
+        Told after each target.
+
+    Returns
+    -------
+    VerifyReport
+        One row per target; a mismatch is a row with ``ok`` False, not an exception.
+    """
     from resetfx.core.budget import MAX_VERIFY_SAMPLES_C, MAX_VERIFY_SAMPLES_VERILOG, check_verify
     from resetfx.verification.c_target import verify_c
     # the lengths size every vector and trace below: checked (and refused with one line) first
@@ -73,16 +103,16 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
     n_c = check_verify("experiments.verify_samples_c", n_c, MAX_VERIFY_SAMPLES_C, n_states)
     if verilog:
         n_verilog = check_verify("experiments.verify_samples_verilog", n_verilog, MAX_VERIFY_SAMPLES_VERILOG, n_states)
-    rep = VerifyReport(ir.digest(), ir.latency_cycles)
+    rows: list[TargetResult] = []
     c_vecs = np.concatenate(list(vector_families(ir, n_c, seed, closed_loop).values()))
     r = verify_c(ir, c_vecs, workdir=workdir)
-    rep.results.append(TargetResult("C (gcc -O2)", "edge + random + closed loop", r.ok, r.n_samples, r.n_resets,
+    rows.append(TargetResult("C (gcc -O2)", "edge + random + closed loop", r.ok, r.n_samples, r.n_resets,
                                     r.n_dac_saturations, "" if r.ok else r.describe()))
     if progress:
         progress.step("C verified")
     rs = verify_c(ir, np.concatenate([vec.edge_cases(ir, seed), vec.random_small(ir, 50_000, seed + 5)]),
                   workdir=workdir, sanitize=True)
-    rep.results.append(TargetResult("C (UBSan+ASan)", "edge + random small", rs.ok, rs.n_samples, rs.n_resets,
+    rows.append(TargetResult("C (UBSan+ASan)", "edge + random small", rs.ok, rs.n_samples, rs.n_resets,
                                     rs.n_dac_saturations, "" if rs.ok else rs.describe()))
     if progress:
         progress.step("C sanitizers")
@@ -93,8 +123,8 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         rv = verify_verilog(ir, v_vecs, workdir=workdir)
         lat = getattr(rv, "latency_cycles_measured", None)
         ok = rv.ok and (lat is None or lat == ir.latency_cycles)
-        rep.results.append(TargetResult("Verilog (Verilator)", "edge + random + closed loop", ok, rv.n_samples, rv.n_resets,
+        rows.append(TargetResult("Verilog (Verilator)", "edge + random + closed loop", ok, rv.n_samples, rv.n_resets,
                                         rv.n_dac_saturations, "" if rv.ok else rv.describe(), lat))
         if progress:
             progress.step("Verilog verified")
-    return rep
+    return VerifyReport(ir.digest(), ir.latency_cycles, tuple(rows))
