@@ -10,7 +10,6 @@ per target); its table is :func:`resetfx.reports.verify_report.verify_table`.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import numpy as np
