@@ -52,6 +52,8 @@ def test_text_names_sample_fields_history_and_marks_differences():
     missing = mm.format_mismatch(mm.first_mismatch("C", names, expected, expected[:11], inputs, missing="stopped")[1])
     assert "differs: stopped" in missing and all(ln.endswith(" -") for ln in missing.splitlines()[3:])
     assert m.to_dict()["fields"] == ["x"]
+    _, two = mm.first_mismatch("kernel", names, expected, got, inputs, reference="interpreter")
+    assert mm.format_mismatch(two).splitlines()[2].split() == ["value", "interpreter", "kernel"]
 
 
 def test_dac_saturations_count_codes_at_either_limit():

@@ -49,6 +49,9 @@ class Mismatch:
         Up to :data:`HISTORY` inputs before the sample, oldest first.
     notes : tuple of str
         What else the target reported about the sample (protocol violations), in words.
+    reference : str
+        Who gave ``expected``: the emulator, unless a check compares two emulators (the fuzzer's
+        kernel against the reference interpreter).
     """
 
     target: str
@@ -59,16 +62,18 @@ class Mismatch:
     got: dict[str, int] = field(hash=False)
     history: tuple[int, ...]
     notes: tuple[str, ...] = ()
+    reference: str = "emulator"
 
     def to_dict(self) -> dict:
         """Plain JSON-ready data (lists for tuples)."""
         return {"target": self.target, "sample": self.sample, "input": self.input, "fields": list(self.fields),
                 "expected": dict(self.expected), "got": dict(self.got), "history": list(self.history),
-                "notes": list(self.notes)}
+                "notes": list(self.notes), "reference": self.reference}
 
 
 def first_mismatch(target: str, names: Sequence[str], expected: np.ndarray, got: np.ndarray,
-                   inputs: np.ndarray, missing: str = MISSING) -> tuple[int, Mismatch | None]:
+                   inputs: np.ndarray, missing: str = MISSING,
+                   reference: str = "emulator") -> tuple[int, Mismatch | None]:
     """Compare two tables sample by sample and describe the first differing sample.
 
     Parameters
@@ -85,6 +90,8 @@ def first_mismatch(target: str, names: Sequence[str], expected: np.ndarray, got:
         The n inputs.
     missing : str
         The field named at sample m when m < n.
+    reference : str
+        :attr:`Mismatch.reference`.
 
     Returns
     -------
@@ -110,7 +117,7 @@ def first_mismatch(target: str, names: Sequence[str], expected: np.ndarray, got:
     e = np.asarray(inputs)
     return n_bad, Mismatch(target=target, sample=k, input=int(e[k]), fields=fields,
                            expected={name: int(v) for name, v in zip(names, expected[k])}, got=got_vals,
-                           history=tuple(int(x) for x in e[max(0, k - HISTORY):k]))
+                           history=tuple(int(x) for x in e[max(0, k - HISTORY):k]), reference=reference)
 
 
 def format_mismatch(m: Mismatch, indent: str = "") -> str:
@@ -132,7 +139,7 @@ def format_mismatch(m: Mismatch, indent: str = "") -> str:
     lines = [f"first mismatch at sample {m.sample} (input {m.input}); differs: {', '.join(m.fields)}",
              f"  previous inputs: {list(m.history)}"]
     lines += [f"  {note}" for note in m.notes]
-    lines.append(f"  {'value':<16}{'emulator':>22}{m.target:>22}")
+    lines.append(f"  {'value':<16}{m.reference:>22}{m.target:>22}")
     for name, v in m.expected.items():
         g = m.got.get(name, "-")
         lines.append(f"  {name:<16}{v!s:>22}{g!s:>22}" + ("   <--" if name in m.fields else ""))
