@@ -29,7 +29,7 @@ from resetfx.toolchain.gcc import OPT_FLAGS, SANITIZE_FLAGS, WARNING_FLAGS, comp
 from resetfx.toolchain.tools import cc_command
 from resetfx.verification.mismatch import Mismatch, dac_saturations, first_mismatch, format_mismatch
 
-#: Kept for verification/fuzz.py (``_require_tools``) until it calls
+#: Kept for verification/fuzz_check.py (``_require_tools``) until it calls
 #: :func:`resetfx.toolchain.tools.cc_command` itself; nothing else uses this name.
 find_compiler = cc_command
 
