@@ -6,7 +6,7 @@ the loop emulator), running gcc and Verilator through :mod:`resetfx.verification
 :mod:`resetfx.verification.hdl_target`, and the verdict: every output sample and every persisting register
 equal, and the Verilog latency equal to the IR's.  The first mismatch is reported with the inputs
 and the states of all sides.  It returns data (:class:`VerifyReport`, one :class:`TargetResult` row
-per target); its table is :func:`resetfx.reports.verify_report.verify_table`.
+per target); its table is :func:`resetfx.reports.verify_report.verification_table`.
 """
 from __future__ import annotations
 
@@ -106,13 +106,13 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
     c_vecs = np.concatenate(list(vector_families(ir, n_c, seed, closed_loop).values()))
     r = verify_c(ir, c_vecs, workdir=workdir)
     rows.append(TargetResult("C (gcc -O2)", "edge + random + closed loop", r.ok, r.n_samples, r.n_resets,
-                                    r.n_dac_saturations, "" if r.ok else r.describe()))
+                             r.n_dac_saturations, "" if r.ok else r.describe()))
     if progress:
         progress.step("C verified")
     rs = verify_c(ir, np.concatenate([vec.edge_cases(ir, seed), vec.random_small(ir, 50_000, seed + 5)]),
                   workdir=workdir, sanitize=True)
     rows.append(TargetResult("C (UBSan+ASan)", "edge + random small", rs.ok, rs.n_samples, rs.n_resets,
-                                    rs.n_dac_saturations, "" if rs.ok else rs.describe()))
+                             rs.n_dac_saturations, "" if rs.ok else rs.describe()))
     if progress:
         progress.step("C sanitizers")
     if verilog:
@@ -123,7 +123,7 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         lat = getattr(rv, "latency_cycles_measured", None)
         ok = rv.ok and (lat is None or lat == ir.latency_cycles)
         rows.append(TargetResult("Verilog (Verilator)", "edge + random + closed loop", ok, rv.n_samples, rv.n_resets,
-                                        rv.n_dac_saturations, "" if rv.ok else rv.describe(), lat))
+                                 rv.n_dac_saturations, "" if rv.ok else rv.describe(), lat))
         if progress:
             progress.step("Verilog verified")
     return VerifyReport(ir.digest(), ir.latency_cycles, tuple(rows))
