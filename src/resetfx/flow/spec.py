@@ -9,14 +9,11 @@ Everything downstream receives frozen dataclasses, never the raw dict.
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
-from resetfx.model.blocks import (Block, clegg, custom_tf, fore, gain, lag, lead, lowpass, pi, reset_element,
-                                  shaping_filter)
-from resetfx.model.controller import SEQUENCES, Controller, build_controller, parse_sequence, sequence_number
+from resetfx.model.blocks import Block
+from resetfx.model.controller import Controller, build_controller, parse_sequence, sequence_number
 from resetfx.model.paper import PAPER_PLANT_DEN, PiCgLpDesign
 from resetfx.model.statespace import StateSpace
 from resetfx.core import budget as _budget
@@ -24,9 +21,9 @@ from resetfx.core.errors import SpecError, SpecTypeError
 from resetfx.core.identifiers import check_identifier
 from resetfx.fixedpoint.arithmetic import parse_overflow, parse_rounding
 from resetfx.fixedpoint.quantise import POLICIES, WordLengthPolicy
-from resetfx.core.spec_values import (boolean as _bool, freq as _freq, key_path, matrix, num as _num, num_list
-                                      as _num_list, read_toml, string as _str, table_of as _table,
-                                      unknown_keys as _unknown_keys, vector)
+from resetfx.core.spec_values import (boolean as _bool, key_path, num as _num, num_list
+                                      as _num_list, read_toml, string as _str, table_of as _table, unknown_keys as _unknown_keys)
+from resetfx.flow.spec_controller import (BLOCK_KINDS, CUSTOM_KEYS, block_from_table, picglp_from_table)
 
 # ---------------------------------------------------------------------------------------------
 # helpers
@@ -162,23 +159,6 @@ def _output_units_per_count(unit: str, loop: LoopConfig) -> float:
 
 
 TOP_KEYS = {"name", "controller", "plant", "discretisation", "loop", "sensor", "actuator", "fixed_point", "experiments"}
-PICGLP_KEYS = {"type", "sequence", "shaping", "wc_hz", "wd_hz", "wt_hz", "wr_hz", "wi_hz", "gamma", "kp", "alpha",
-               "wf_hz", "a"}
-CUSTOM_KEYS = {"type", "sequence", "blocks"}
-BLOCK_KINDS = {
-    "lead": {"kind", "wd_hz", "wt_hz"},
-    "pi": {"kind", "kp", "wi_hz"},
-    "lag": {"kind", "wi_hz"},
-    "lowpass": {"kind", "wf_hz"},
-    "gain": {"kind", "k"},
-    "shaping": {"kind", "wc_hz", "wf_hz", "a"},
-    "tf": {"kind", "num", "den"},
-    "fore": {"kind", "wr_hz", "gamma", "shaping"},
-    "clegg": {"kind", "gamma", "shaping", "ki"},
-    "reset": {"kind", "A", "B", "C", "D", "gamma", "shaping"},
-}
-
-
 def default_spec() -> Spec:
     """The embedded default: the paper's PI+CgLp in sequence 1 on the paper's stage.
 
@@ -267,7 +247,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     design = None
     kp_auto = False
     if ctype == "pi_cglp":
-        design, controller, shaping, kp_auto = _picglp(ct, plant_ss, name)
+        design, controller, shaping, kp_auto = picglp_from_table(ct, plant_ss, name)
     else:
         _unknown_keys(ct, CUSTOM_KEYS, "controller")
         blocks_t = _table(ct, "blocks", "controller")
@@ -283,7 +263,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
             kind = _str(bt, "kind", where, None, tuple(BLOCK_KINDS))
             _unknown_keys(bt, BLOCK_KINDS[kind], where)
             try:
-                parts[bname] = _block(kind, bname, bt, where)
+                parts[bname] = block_from_table(kind, bname, bt, where)
             except SpecError as exc:
                 if exc.field == bname or exc.field.startswith(bname + "."):
                     raise SpecError(f"controller.blocks.{exc.field}", exc.message, exc.allowed) from None
@@ -396,110 +376,6 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     )
     seq_parts = tuple(b.name for b in controller.blocks)
     return Spec(name, controller, design, seq_parts, shaping, plant, method, prewarp, loop, fixed, exp, kp_auto, source)
-
-
-#: The crossover frequency must lie where :func:`resetfx.analysis.margins.crossover_hz` searches for it.
-WC_RANGE_HZ = (0.01, 1.0e5)
-
-
-def _picglp(ct: dict, plant_ss: StateSpace, name: str):
-    """The PI+CgLp of ``[controller]``: (design, controller, shaping, kp_auto).  ``kp = "auto"``
-    tunes the controller that is built (its own sequence, with or without a reset element) for the
-    DF crossover |L_1(j wc)| = 1; an explicit ``kp`` must give negative feedback and a crossover."""
-    from resetfx.analysis.margins import crossover_hz
-    from resetfx.analysis.tuning import kp_for_crossover
-    _unknown_keys(ct, PICGLP_KEYS, "controller")
-    base = PiCgLpDesign()
-    kw = {"wc_hz": float(_num(ct, "wc_hz", "controller", base.wc_hz, positive=True, lo=WC_RANGE_HZ[0], hi=WC_RANGE_HZ[1]))}
-    for k in ("wd_hz", "wt_hz", "wr_hz", "wi_hz", "wf_hz"):
-        kw[k] = _freq(ct, k, "controller", getattr(base, k))
-    kw["gamma"] = float(_num(ct, "gamma", "controller", base.gamma, lo=-1, hi=1))
-    kw["alpha"] = float(_num(ct, "alpha", "controller", base.alpha, positive=True, lo=1e-6, hi=1e6))
-    a = ct.get("a", "auto")
-    if a == "auto":
-        from resetfx.analysis.tuning import shaping_a_for
-        kw["a"] = shaping_a_for(kw["wc_hz"], kw["wf_hz"])
-    else:
-        kw["a"] = float(_num(ct, "a", "controller", positive=True, lo=1e-6, hi=1e6))
-    if kw["wt_hz"] <= kw["wd_hz"]:
-        raise SpecError("controller.wt_hz", f"taming frequency {kw['wt_hz']} Hz must exceed wd_hz = {kw['wd_hz']} Hz",
-                        f"> {kw['wd_hz']}")
-    seq = parse_sequence(ct.get("sequence", 1))
-    for i, p in enumerate(seq):
-        if p not in ("lead", "lag", "reset"):
-            raise SpecError(f"controller.sequence[{i}]", f"unknown part {p!r} of a PI+CgLp", "lead, lag, reset")
-    if "lag" not in seq:
-        # kp lives in the PI ("lag") part: without it kp, tuned or given, would silently do nothing
-        raise SpecError("controller.sequence", f"{list(seq)} has no 'lag' part, which carries kp",
-                        "a sequence with 'lag' (or a custom controller)")
-    shaping = _bool(ct, "shaping", "controller", False)
-    if shaping and "reset" not in seq:
-        raise SpecError("controller.shaping", f"the sequence {list(seq)} has no reset element for the shaping filter "
-                        "to trigger", "false, or a sequence with 'reset'")
-    # the sign of Kp that gives negative feedback: the plant's DC gain (finite: the plant is stable)
-    dc = plant_ss.eval_s(0.0).real
-    sign = -1.0 if dc < 0 else 1.0
-    kp = ct.get("kp", "auto")
-    if kp == "auto":
-        # L_1 depends on which parts are built, not on their order (the reset element's DF sees a
-        # sinusoid wherever it sits), so the parts are tuned in sequence 1's order: the same Kp to
-        # the last bit for the four paper orderings, hence the same committed generated code
-        canonical = [p for p in SEQUENCES[1] if p in seq]
-        d0 = PiCgLpDesign(**kw, kp=sign)
-        kw["kp"] = sign * abs(kp_for_crossover(d0, plant_ss, sequence=canonical, shaping=shaping))
-    else:
-        kw["kp"] = float(_num(ct, "kp", "controller"))
-        if kw["kp"] == 0:
-            raise SpecError("controller.kp", "must be non-zero", "a non-zero number or \"auto\"")
-        if kw["kp"] * dc < 0:
-            raise SpecError("controller.kp", f"{kw['kp']:g} has the opposite sign of the plant's DC gain {dc:.3g}, "
-                            "so the loop has positive feedback", f"{'> 0' if sign > 0 else '< 0'} for this plant, or \"auto\"")
-    design = PiCgLpDesign(**kw)
-    controller = replace(design.controller(list(seq), shaping=shaping), name=name)
-    if kp != "auto":
-        try:
-            crossover_hz(controller, plant_ss, *WC_RANGE_HZ)
-        except SpecError:
-            raise SpecError("controller.kp", f"with kp = {kw['kp']:g} the DF open loop |L_1| does not cross 1 between "
-                            f"{WC_RANGE_HZ[0]:g} Hz and {WC_RANGE_HZ[1]:g} Hz", "a gain that puts the crossover inside "
-                            "that range, or \"auto\"") from None
-    return design, controller, shaping, kp == "auto"
-
-
-def _block(kind: str, name: str, t: dict, where: str) -> Block:
-    if kind == "lead":
-        return lead(_freq(t, "wd_hz", where), _freq(t, "wt_hz", where), name=name)
-    if kind == "pi":
-        return pi(_num(t, "kp", where), _freq(t, "wi_hz", where), name=name)
-    if kind == "lag":
-        return lag(_freq(t, "wi_hz", where), name=name)
-    if kind == "lowpass":
-        return lowpass(_freq(t, "wf_hz", where), name=name)
-    if kind == "gain":
-        return gain(_num(t, "k", where), name=name)
-    if kind == "shaping":
-        return shaping_filter(_freq(t, "wc_hz", where), _freq(t, "wf_hz", where),
-                              _num(t, "a", where, positive=True, lo=1e-6, hi=1e6), name=name)
-    if kind == "tf":
-        if "num" not in t or "den" not in t:
-            raise SpecError(f"{where}.{'num' if 'num' not in t else 'den'}", "is required", "a list of numbers")
-        return custom_tf(_num_list(t["num"], f"{where}.num"), _num_list(t["den"], f"{where}.den"), name=name)
-    gamma = _num(t, "gamma", where, 0.0, lo=-1, hi=1)
-    if kind == "fore":
-        return fore(_freq(t, "wr_hz", where), gamma, name=name)
-    if kind == "clegg":
-        return clegg(gamma, name=name, ki=float(_num(t, "ki", where, 1.0)))
-    for k in ("A", "B", "C"):
-        if k not in t:
-            raise SpecError(f"{where}.{k}", "is required for a general reset element", "matrices A, B, C and scalar D")
-    # shapes are checked here, on the TOML lists: numpy would silently flatten a 3-D A into n x n
-    A = matrix(t["A"], f"{where}.A", None, None)
-    n = len(A)
-    if len(A[0]) != n:
-        raise SpecError(f"{where}.A", f"is {n} x {len(A[0])}", "a square n x n matrix")
-    B = vector(t["B"], f"{where}.B", n)
-    C = vector(t["C"], f"{where}.C", n)
-    return reset_element(A, B, C, _num(t, "D", where, 0.0), gamma, name=name)
 
 
 def counts_controller(spec: Spec) -> Controller:
