@@ -32,16 +32,21 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
-from resetfx.emulation import emulate, loop
+from resetfx.emulation import emulate  # noqa: E402
+from resetfx.emulation.batch import FAST_ENV, Job, prepare_fast_kernels, run_batch  # noqa: E402
+from resetfx.emulation.config import LoopConfig, Scenario  # noqa: E402
+from resetfx.emulation.kernel_args import _split_zoh  # noqa: E402
+from resetfx.emulation.loop_blocks import N_SUMMARY, SUMMARY_INDEX  # noqa: E402
+from resetfx.emulation.signals import Signals, make_signals  # noqa: E402
 from resetfx.experiments import paper as experiments, reproduce  # noqa: E402
 from resetfx.codegen import c_lang  # noqa: E402
 from resetfx.core.templates import render  # noqa: E402
-from resetfx.emulation.loop import Job, Scenario  # noqa: E402
 
 I64P = ctypes.POINTER(ctypes.c_int64)
 F64P = ctypes.POINTER(ctypes.c_double)
@@ -75,8 +80,8 @@ def build_generated(ir, workdir: Path) -> ctypes.CDLL:
     return lib
 
 
-def _loop_args(ir, cfg: loop.LoopConfig, sig: loop.Signals):
-    z = loop._split_zoh(cfg.plant, cfg.period_s, cfg.split_s(ir.latency_cycles))
+def _loop_args(ir, cfg: LoopConfig, sig: Signals):
+    z = _split_zoh(cfg.plant, cfg.period_s, cfg.split_s(ir.latency_cycles))
     keep = dict(phi1=np.ascontiguousarray(z.phi1), gam1=np.ascontiguousarray(z.gam1),
                 phi2=np.ascontiguousarray(z.phi2), gam2=np.ascontiguousarray(z.gam2), c=np.ascontiguousarray(z.c),
                 ref=np.ascontiguousarray(sig.ref_counts, dtype=np.int64), noise=np.ascontiguousarray(sig.noise_m),
@@ -89,7 +94,7 @@ def run_generated(lib, ir, cfg, sig, record: bool):
     n = sig.ref_counts.shape[0]
     tr_dac = np.zeros(n, dtype=np.int64) if record else None
     tr_cnt = np.zeros(n, dtype=np.int64) if record else None
-    summ = np.zeros(loop.N_SUMMARY)
+    summ = np.zeros(N_SUMMARY)
     t0 = time.perf_counter()
     rc = lib.closed_loop(ctypes.c_int64(z.order), _p(a["phi1"], F64P), _p(a["gam1"], F64P), _p(a["phi2"], F64P),
                          _p(a["gam2"], F64P), _p(a["c"], F64P), ctypes.c_double(z.d),
@@ -117,7 +122,7 @@ def build_ref(workdir: Path) -> ctypes.CDLL:
     return lib
 
 
-def run_ref(lib, ir, cfg: loop.LoopConfig, sig: loop.Signals, record: bool):
+def run_ref(lib, ir, cfg: LoopConfig, sig: Signals, record: bool):
     f = emulate.flatten(ir)
     if (emulate.N_COLS, emulate.K_ZENO, emulate.KIND_RESET) != (14, 13, 1):
         raise RuntimeError("resetfx.emulation.emulate op table layout changed; update closed_loop_ref.c")
@@ -168,20 +173,20 @@ def main(argv=None) -> int:
     n = a.samples
     sc = Scenario(amplitude_m=10e-6, freq_hz=10.0, noise_level=0.01, noise_model="uniform", disturbance_level=0.1,
                   seed=0, duration_s=n / cfg.rate_hz, t_ss_s=0.5)
-    sig = loop.make_signals(sc, cfg)
+    sig = make_signals(sc, cfg)
     cached = emulate.fast_kernel_available(ir, "sim")
     t0 = time.perf_counter()
     fk = emulate.fast_kernel(ir, strict=True)
-    loop.prepare_fast_kernels([ir], cfg)
+    prepare_fast_kernels([ir], cfg)
     t_kernel = time.perf_counter() - t0
 
     def numba_run(fast, record=False):
-        return loop.run_batch([Job(ir, sc)], cfg, parallel=False, signals=[sig], record=record, fast=fast)
+        return run_batch([Job(ir, sc)], cfg, parallel=False, signals=[sig], record=record, fast=fast)
 
     # warm up (compile or load the numba caches)
     numba_run(True)
     numba_run(False)
-    loop.run_batch([Job(ir, sc)] * 2, cfg, parallel=True, signals=[sig] * 2, fast=False)
+    run_batch([Job(ir, sc)] * 2, cfg, parallel=True, signals=[sig] * 2, fast=False)
 
     with tempfile.TemporaryDirectory() as td:
         lib_gen = build_generated(ir, Path(td))
@@ -197,7 +202,7 @@ def main(argv=None) -> int:
     ns = {k: min(v) / n * 1e9 for k, v in times.items()}
     rec_f, rec_g = numba_run(True, True), numba_run(False, True)
     tf, tg = rec_f.traces[0], rec_g.traces[0]
-    F = loop._F
+    F = SUMMARY_INDEX
     same_numba = bool(np.array_equal(rec_f.summary, rec_g.summary)
                       and all(np.array_equal(getattr(tf, x), getattr(tg, x))
                               for x in ("position_m", "counts", "error_counts", "dac", "resets")))
@@ -213,13 +218,13 @@ def main(argv=None) -> int:
     m = max(n // 8, 100_000)
     sc_p = [Scenario(amplitude_m=10e-6, freq_hz=10.0, noise_level=0.01, disturbance_level=0.1, seed=s,
                      duration_s=m / cfg.rate_hz, t_ss_s=0.5) for s in range(n_par)]
-    sigs = [loop.make_signals(s, cfg) for s in sc_p]
+    sigs = [make_signals(s, cfg) for s in sc_p]
     jobs = [Job(setup.ir(1 + i % 4), s) for i, s in enumerate(sc_p)]
     batch = {}
     for fast in (True, False):
-        loop.run_batch(jobs, cfg, parallel=True, signals=sigs, fast=fast)       # warm up / compile
-        batch[fast] = (loop.run_batch(jobs, cfg, parallel=False, signals=sigs, fast=fast),
-                       loop.run_batch(jobs, cfg, parallel=True, signals=sigs, fast=fast))
+        run_batch(jobs, cfg, parallel=True, signals=sigs, fast=fast)       # warm up / compile
+        batch[fast] = (run_batch(jobs, cfg, parallel=False, signals=sigs, fast=fast),
+                       run_batch(jobs, cfg, parallel=True, signals=sigs, fast=fast))
     same_batch = all(np.array_equal(b.summary, batch[True][0].summary) for pair in batch.values() for b in pair)
 
     print(f"closed loop, PI+CgLp No.1, {n} samples (one simulation, one thread; best of {a.repeats}):")
@@ -235,7 +240,7 @@ def main(argv=None) -> int:
           f"{'yes' if same_c else 'NO'}, = C interpreter {'yes' if same_ref else 'NO'}")
     print(f"  specialised kernel: {'loaded from the disk cache' if cached else 'rendered and compiled'} in "
           f"{t_kernel:.2f} s ({fk.path})")
-    print(f"{n_par} simulations x {m} samples (4 sequences), {loop.numba.get_num_threads()} threads:")
+    print(f"{n_par} simulations x {m} samples (4 sequences), {numba.get_num_threads()} threads:")
     for fast in (True, False):
         ser, par = batch[fast]
         s_ns, p_ns = ser.wall_s / ser.samples * 1e9, par.wall_s / par.samples * 1e9
@@ -246,16 +251,16 @@ def main(argv=None) -> int:
         irs = [setup.ir(s, shaping) for s in (1, 2, 3, 4) for shaping in ((False, True) if s in (1, 4) else (False,))]
         cold = sum(not emulate.fast_kernel_available(x, "sim") for x in irs)
         t0 = time.perf_counter()
-        loop.prepare_fast_kernels(irs, cfg)            # the sweep's and tables' kernels, outside the timing
+        prepare_fast_kernels(irs, cfg)            # the sweep's and tables' kernels, outside the timing
         t_prep = time.perf_counter() - t0
         print(f"specialised kernels of the paper set: {len(irs)} IRs ({cold} compiled, {len(irs) - cold} loaded "
               f"from the disk cache) in {t_prep:.2f} s")
         sw, t_sweep, tabs, t_tab = _sweep_and_tables(setup)
-        os.environ[loop.FAST_ENV] = "0"
+        os.environ[FAST_ENV] = "0"
         try:
             sw_g, t_sweep_g, tabs_g, t_tab_g = _sweep_and_tables(setup)
         finally:
-            os.environ.pop(loop.FAST_ENV, None)
+            os.environ.pop(FAST_ENV, None)
         same_sweep = all(r1 == r2 for r1, r2 in zip(sw.rows, sw_g.rows)) and tabs.error_01um == tabs_g.error_01um
         print(f"paper sweep: 4 seq x 3 noise x {sw.freqs_hz.size} freq = {len(sw.rows)} simulations, "
               f"{sw.samples / 1e6:.1f} M samples: {t_sweep:.2f} s wall (kernel {sw.wall_s:.2f} s); "

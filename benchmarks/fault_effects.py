@@ -23,10 +23,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from resetfx.emulation import emulate, loop
+from resetfx.emulation import emulate  # noqa: E402
+from resetfx.emulation.batch import simulate  # noqa: E402
+from resetfx.emulation.config import Scenario  # noqa: E402
 from resetfx.experiments import paper as experiments  # noqa: E402
 from resetfx.emulation.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac  # noqa: E402
-from resetfx.emulation.loop import Scenario  # noqa: E402
 
 FS = 20_000
 
@@ -34,7 +35,7 @@ FS = 20_000
 def run(setup, sequence, faults=None, **kw):
     ir = setup.ir(sequence)
     sc = Scenario(**kw, faults=faults)
-    r = loop.simulate(ir, setup.cfg, sc, record=True)
+    r = simulate(ir, setup.cfg, sc, record=True)
     ct = emulate.run_controller(ir, r.trace.error_counts, record_states=True)
     if not np.array_equal(ct.dac, r.trace.dac_command):
         raise RuntimeError("controller replay differs from the loop")

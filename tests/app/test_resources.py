@@ -25,7 +25,8 @@ import pytest
 from resetfx.core import budget
 from resetfx.flow import compare
 from resetfx.verification import fuzz
-from resetfx.emulation import loop
+from resetfx.emulation.batch import Job, run_batch
+from resetfx.emulation.config import Scenario
 from resetfx.core.errors import SpecError
 
 SRC = Path(__file__).resolve().parents[2] / "src"
@@ -188,29 +189,29 @@ def test_budget_signals_capped_above_the_budget():
 
 
 def test_loop_run_longer_than_the_budget_is_refused_before_allocation():
-    sc = loop.Scenario(freq_hz=1e-6)           # 3 periods of settling = 3e6 s
+    sc = Scenario(freq_hz=1e-6)           # 3 periods of settling = 3e6 s
     with pytest.raises(SpecError) as ei:
         sc.n_samples(20_000.0)
     assert ei.value.field == "scenario.duration_s"
     assert str(budget.MAX_LOOP_SAMPLES) in str(ei.value)
-    assert loop.Scenario(freq_hz=10.0).n_samples(20_000.0) == 16_000   # 0.5 s settling + 0.3 s
+    assert Scenario(freq_hz=10.0).n_samples(20_000.0) == 16_000   # 0.5 s settling + 0.3 s
 
 
 def test_loop_batch_over_the_memory_budget_is_refused(monkeypatch):
     from resetfx.experiments.paper import PaperSetup
     setup = PaperSetup()
     ir = setup.ir(1)
-    jobs = [loop.Job(ir, loop.Scenario(reference="zero", duration_s=0.5, t_ss_s=0.0, seed=s)) for s in range(4)]
+    jobs = [Job(ir, Scenario(reference="zero", duration_s=0.5, t_ss_s=0.0, seed=s)) for s in range(4)]
     need = budget.loop_batch_bytes(sum(j.scenario.n_samples(setup.cfg.rate_hz) for j in jobs), False)
     monkeypatch.setattr(budget, "MEMORY_BUDGET_BYTES", need - 1)
     with pytest.raises(SpecError) as ei:
-        loop.run_batch(jobs, setup.cfg)
+        run_batch(jobs, setup.cfg)
     assert ei.value.field == "loop.rate_hz" and "memory budget" in str(ei.value)
     # run_jobs splits such a batch into chunks that fit, with the same results
     from resetfx.experiments.paper import run_jobs
     chunked = run_jobs(jobs, setup.cfg, quiet=True, parallel=False)
     monkeypatch.setattr(budget, "MEMORY_BUDGET_BYTES", 1 << 30)
-    whole = loop.run_batch(jobs, setup.cfg, parallel=False)
+    whole = run_batch(jobs, setup.cfg, parallel=False)
     np.testing.assert_array_equal(chunked.summary, whole.summary)
 
 

@@ -26,14 +26,15 @@ import numpy as np
 import pytest
 
 from resetfx.model import discretise, blocks as model
-from resetfx.emulation import emulate, loop
+from resetfx.emulation import emulate
+from resetfx.emulation.batch import FAST_ENV, Job, prepare_fast_kernels, run_batch, simulate
+from resetfx.emulation.config import Scenario
 from resetfx.verification import fuzz
 from resetfx.fixedpoint import quantise
 from resetfx.emulation import kernel_source as python_lang
 from resetfx.experiments.paper import PaperSetup
 from resetfx.emulation.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac
 from resetfx.fixedpoint.arithmetic import Overflow, Rounding
-from resetfx.emulation.loop import Job, Scenario
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 
@@ -165,8 +166,8 @@ def test_closed_loop_fast_equals_generic(setup, sequence, faults):
     sc = Scenario(amplitude_m=10e-6, freq_hz=20.0, noise_level=0.01, disturbance_level=0.1, seed=7,
                   duration_s=1.0, t_ss_s=0.3, faults=faults)
     ir = setup.ir(sequence)
-    a = loop.simulate(ir, setup.cfg, sc, record=True, fast=True)
-    b = loop.simulate(ir, setup.cfg, sc, record=True, fast=False)
+    a = simulate(ir, setup.cfg, sc, record=True, fast=True)
+    b = simulate(ir, setup.cfg, sc, record=True, fast=False)
     assert a.summary == b.summary
     for f in TRACE_FIELDS:
         np.testing.assert_array_equal(getattr(a.trace, f), getattr(b.trace, f), err_msg=f)
@@ -184,8 +185,8 @@ def test_batch_mixes_specialised_generic_and_float_jobs(setup):
                                                   disturbance_level=0.1, seed=seed, duration_s=0.8, t_ss_s=0.2,
                                                   faults=faults)))
     jobs.append(Job(setup.float_controller(1), jobs[1].scenario))
-    fast_par = loop.run_batch(jobs, setup.cfg, record=True, parallel=True, fast=True)
-    gen_ser = loop.run_batch(jobs[::-1], setup.cfg, record=True, parallel=False, fast=False)
+    fast_par = run_batch(jobs, setup.cfg, record=True, parallel=True, fast=True)
+    gen_ser = run_batch(jobs[::-1], setup.cfg, record=True, parallel=False, fast=False)
     for i in range(len(jobs)):
         np.testing.assert_array_equal(fast_par.summary[i], gen_ser.summary[len(jobs) - 1 - i])
         for f in TRACE_FIELDS:
@@ -195,7 +196,7 @@ def test_batch_mixes_specialised_generic_and_float_jobs(setup):
 def test_fast_flag_validation():
     from resetfx.core.errors import SpecError
     with pytest.raises(SpecError) as ei:
-        loop.run_batch([Job(gain_ir(), Scenario(duration_s=0.01, t_ss_s=0.0))], fast="sometimes")
+        run_batch([Job(gain_ir(), Scenario(duration_s=0.01, t_ss_s=0.0))], fast="sometimes")
     assert ei.value.field == "fast"
 
 
@@ -261,8 +262,8 @@ def test_falls_back_to_the_generic_interpreter_without_a_cache_folder(monkeypatc
     np.testing.assert_array_equal(tr.dac, emulate.reference_run(ir, e).dac)
     sc = Scenario(duration_s=0.05, t_ss_s=0.0)
     with pytest.warns(RuntimeWarning):
-        a = loop.simulate(ir, setup.cfg, sc, fast=True)
-    assert a.summary == loop.simulate(ir, setup.cfg, sc, fast=False).summary
+        a = simulate(ir, setup.cfg, sc, fast=True)
+    assert a.summary == simulate(ir, setup.cfg, sc, fast=False).summary
     assert not emulate.fast_kernel_available(ir)
 
 
@@ -271,14 +272,14 @@ def test_environment_switch_forces_the_generic_kernel(monkeypatch, setup):
     sc = Scenario(duration_s=0.05, t_ss_s=0.0)
     called = []
     monkeypatch.setattr(emulate, "fast_kernel", lambda *a, **k: called.append(1))
-    monkeypatch.setenv(loop.FAST_ENV, "0")
-    loop.simulate(ir, setup.cfg, sc, fast=True)
+    monkeypatch.setenv(FAST_ENV, "0")
+    simulate(ir, setup.cfg, sc, fast=True)
     assert not called
 
 
 def test_prepare_fast_kernels_compiles_ahead(setup):
     ir = setup.ir(2)
-    assert loop.prepare_fast_kernels([ir, setup.float_controller(1)], setup.cfg) == 1
+    assert prepare_fast_kernels([ir, setup.float_controller(1)], setup.cfg) == 1
     assert emulate.fast_kernel_available(ir, "sim")
     fk = emulate.fast_kernel(ir)
     assert fk.path.with_name(f"{fk.path.stem}.sim.ok").exists()

@@ -11,11 +11,13 @@ import math
 import numpy as np
 import pytest
 
-from resetfx.emulation import emulate, loop
+from resetfx.emulation import emulate
+from resetfx.emulation.batch import Job, run_batch, simulate
+from resetfx.emulation.config import LoopConfig, Scenario
+from resetfx.emulation.signals import make_signals
 from resetfx.core.errors import SpecError
 from resetfx.experiments.paper import PaperSetup
 from resetfx.emulation.faults import ActuatorSaturation, EncoderGlitch, Faults, StuckDac, check_reference
-from resetfx.emulation.loop import Job, Scenario
 
 FS = 20_000
 SINE = dict(amplitude_m=10e-6, freq_hz=1.0, duration_s=3.0, t_ss_s=2.0)
@@ -35,7 +37,7 @@ def ir(setup):
 
 
 def run(setup, ir, faults=None, **kw):
-    r = loop.simulate(ir, setup.cfg, Scenario(**kw, faults=faults), record=True)
+    r = simulate(ir, setup.cfg, Scenario(**kw, faults=faults), record=True)
     tr = r.trace
     replay = emulate.run_controller(ir, tr.error_counts, record_states=True)
     # the controller in the loop is the emulated controller fed the counts it saw, bit for bit
@@ -189,10 +191,10 @@ def test_faults_in_a_batch_are_per_job_and_order_free(setup, ir):
     fl = [None, Faults(stuck_dac=(StuckDac(3000, 5000),)), Faults(encoder_glitches=(EncoderGlitch(100, 1),)),
           Faults(saturation=(ActuatorSaturation(4000, 4050, 1),))]
     jobs = [Job(ir, Scenario(**base, faults=f)) for f in fl] + [Job(setup.float_controller(1), Scenario(**base, faults=fl[1]))]
-    a = loop.run_batch(jobs, setup.cfg, record=True, parallel=True)
-    b = loop.run_batch(jobs[::-1], setup.cfg, record=True, parallel=False)
+    a = run_batch(jobs, setup.cfg, record=True, parallel=True)
+    b = run_batch(jobs[::-1], setup.cfg, record=True, parallel=False)
     for i, j in enumerate(jobs):
-        s = loop.simulate(j.controller, setup.cfg, j.scenario, record=True)
+        s = simulate(j.controller, setup.cfg, j.scenario, record=True)
         np.testing.assert_array_equal(a.summary[i], b.summary[len(jobs) - 1 - i])
         np.testing.assert_array_equal(a.traces[i].dac, s.trace.dac)
     np.testing.assert_array_equal(a.traces[0].dac, a.traces[0].dac_command)      # no fault: the same
@@ -202,8 +204,8 @@ def test_faults_in_a_batch_are_per_job_and_order_free(setup, ir):
 def test_no_faults_is_the_same_as_none(setup, ir):
     sc = dict(SINE, duration_s=0.2, t_ss_s=0.0)
     assert Scenario(**sc, faults=Faults()) == Scenario(**sc)
-    assert loop.simulate(ir, setup.cfg, Scenario(**sc, faults=Faults())).summary == \
-        loop.simulate(ir, setup.cfg, Scenario(**sc)).summary
+    assert simulate(ir, setup.cfg, Scenario(**sc, faults=Faults())).summary == \
+        simulate(ir, setup.cfg, Scenario(**sc)).summary
 
 
 # ---------------------------------------------------------------------------------------------
@@ -224,10 +226,10 @@ def test_user_reference_runs(setup, ir):
     ref = 5e-6 * np.sin(2 * np.pi * 3.0 * np.arange(8000) / FS)
     sc = Scenario(reference_m=ref, t_ss_s=0.1)
     assert sc.reference == "user" and sc.n_samples(FS) == 8000 and hash(sc) == hash(Scenario(reference_m=ref, t_ss_s=0.1))
-    r = loop.simulate(ir, setup.cfg, sc, record=True)
+    r = simulate(ir, setup.cfg, sc, record=True)
     np.testing.assert_array_equal(r.trace.ref_counts, np.floor(ref / 1e-7 + 0.5).astype(np.int64))
     assert r.summary["max_abs_e_counts"] < 20
-    assert loop.make_signals(Scenario(reference_m=ref, t_ss_s=0.1, duration_s=0.2), setup.cfg).ref_counts.size == 4000
+    assert make_signals(Scenario(reference_m=ref, t_ss_s=0.1, duration_s=0.2), setup.cfg).ref_counts.size == 4000
 
 
 @pytest.mark.parametrize("make, field", [
@@ -236,9 +238,9 @@ def test_user_reference_runs(setup, ir):
     (lambda: Scenario(reference_m=[]), "scenario.reference_m"),
     (lambda: Scenario(reference_m=["a", "b"]), "scenario.reference_m"),
     (lambda: check_reference([[1.0, 2.0]]), "scenario.reference_m"),
-    (lambda: loop.make_signals(Scenario(reference_m=[1.0, 2.0e300], t_ss_s=0.0), loop.LoopConfig()),
+    (lambda: make_signals(Scenario(reference_m=[1.0, 2.0e300], t_ss_s=0.0), LoopConfig()),
      "scenario.reference_m[1]"),
-    (lambda: loop.make_signals(Scenario(reference_m=[0.0] * 10, t_ss_s=1.0), loop.LoopConfig()), "scenario.t_ss_s"),
+    (lambda: make_signals(Scenario(reference_m=[0.0] * 10, t_ss_s=1.0), LoopConfig()), "scenario.t_ss_s"),
     (lambda: EncoderGlitch(10, 0), "faults.encoder_glitches.counts"),
     (lambda: EncoderGlitch(-1), "faults.encoder_glitches.sample"),
     (lambda: StuckDac(10, 5), "faults.stuck_dac.stop"),
@@ -248,10 +250,10 @@ def test_user_reference_runs(setup, ir):
     (lambda: Faults(stuck_dac=[StuckDac(10, None), StuckDac(50, 60)]), "faults.stuck_dac[1]"),
     (lambda: Faults(stuck_dac=["x"]), "faults.stuck_dac[0]"),
     (lambda: Scenario(faults="glitch"), "scenario.faults"),
-    (lambda: loop.run_batch([Job(PaperSetup().ir(1), Scenario(duration_s=0.01, t_ss_s=0.0,
+    (lambda: run_batch([Job(PaperSetup().ir(1), Scenario(duration_s=0.01, t_ss_s=0.0,
                                                              faults=Faults(stuck_dac=(StuckDac(500, 600),))))]),
      "scenario.faults.stuck_dac[0].start"),
-    (lambda: loop.run_batch([Job(PaperSetup().ir(1), Scenario(duration_s=0.01, t_ss_s=0.0,
+    (lambda: run_batch([Job(PaperSetup().ir(1), Scenario(duration_s=0.01, t_ss_s=0.0,
                                                              faults=Faults(encoder_glitches=(EncoderGlitch(200),))))]),
      "scenario.faults.encoder_glitches[0].sample"),
 ])

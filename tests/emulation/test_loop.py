@@ -1,9 +1,10 @@
-"""Tests of resetfx.model.plant and resetfx.emulation.loop against independent truths.
+"""Tests of resetfx.model.plant and the loop emulator (resetfx.emulation.batch and the modules it runs:
+config, signals, loop_blocks, kernel, loop_gain; resetfx.flow.loop_setup) against independent truths.
 
 * the exact sub-sample ZOH: the plant's response to a DAC step written at tick L matches the
   analytic continuous step response delayed by L clock ticks (scipy.signal.step);
 * the fixed-point closed loop against a plain-Python loop written from the timeline in the
-  module docstring (encoder latch, integer error, one IR sample per period via
+  docstring of resetfx.emulation.loop_blocks (encoder latch, integer error, one IR sample per period via
   ``emulate.run_controller`` with carried registers, ``SplitZoh.step``): bit for bit;
 * the float64 controller inside the kernel against ``discretise.FloatController``;
 * with a very wide word-length policy, the fixed-point loop against the float64 discrete loop;
@@ -23,11 +24,18 @@ import pytest
 from scipy import signal
 
 from resetfx.model import discretise, blocks as model
-from resetfx.emulation import emulate, loop
+from resetfx.emulation import emulate
+from resetfx.emulation.batch import Job, run_batch, simulate
+from resetfx.emulation.config import LoopConfig, Scenario
+from resetfx.emulation.float_controller import FloatLoopController
+from resetfx.emulation.loop_blocks import SUMMARY_FIELDS, SUMMARY_INDEX
+from resetfx.emulation.loop_gain import discrete_loop_gain
+from resetfx.emulation.signals import make_signals, Signals
+from resetfx.flow.loop_setup import closed_loop_error_trace
+from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.fixedpoint import quantise
 from resetfx.core.errors import SpecError
 from resetfx.experiments.paper import PaperSetup
-from resetfx.emulation.loop import Job, LoopConfig, Scenario
 from resetfx.model.plant import PlantSpec, SplitZoh, encoder_counts, zoh_matrices
 
 KP_100HZ = 43.482688248490035
@@ -87,7 +95,7 @@ def test_dac_step_at_tick_L_matches_delayed_continuous_step(latency_ticks):
     cfg = LoopConfig(latency_ticks=latency_ticks)
     code = 1000
     sc = Scenario(reference="step", amplitude_m=code * 1e-7, duration_s=0.05, t_ss_s=0.0)
-    tr = loop.simulate(gain_ir(), cfg, sc, record=True, feedback=False).trace
+    tr = simulate(gain_ir(), cfg, sc, record=True, feedback=False).trace
     assert np.all(tr.dac == code)
     tau = latency_ticks / cfg.clock_hz
     expected_m = code * second_order_step(tr.t_s - tau, *cfg.plant.den) * 1e-7   # 100 nm counts -> m
@@ -106,7 +114,7 @@ def test_split_zoh_freq_response_matches_simulated_sinusoid():
     f = 200.0
     amp = 3000
     sc = Scenario(amplitude_m=amp * 1e-7, freq_hz=f, duration_s=0.3, t_ss_s=0.2)
-    tr = loop.simulate(gain_ir(), cfg, sc, record=True, feedback=False).trace
+    tr = simulate(gain_ir(), cfg, sc, record=True, feedback=False).trace
     k = np.arange(tr.t_s.size)
     w = 2 * np.pi * f
     pd = SplitZoh.from_plant(cfg.plant, cfg.period_s, cfg.split_s(1500)).freq_response(w)[0]
@@ -123,9 +131,9 @@ def test_split_zoh_freq_response_matches_simulated_sinusoid():
 
 def test_units_conversions():
     p = PlantSpec(input_unit="V", output_unit="m")
-    assert p.gain_to_counts_codes(KP_100HZ, loop.DAC_LSB_20V) == pytest.approx(KP_100HZ * 1e-7 * 2 ** 16 / 20)
+    assert p.gain_to_counts_codes(KP_100HZ, DAC_LSB_20V) == pytest.approx(KP_100HZ * 1e-7 * 2 ** 16 / 20)
     q = PlantSpec()                                  # dac_code -> counts: the FPGA's own units
-    assert q.gain_to_counts_codes(KP_100HZ, loop.DAC_LSB_NI9263) == pytest.approx(KP_100HZ)
+    assert q.gain_to_counts_codes(KP_100HZ, DAC_LSB_NI9263) == pytest.approx(KP_100HZ)
     assert PlantSpec(output_unit="um").gain_to_counts_codes(1.0, 1.0) == pytest.approx(0.1)
     assert q.output_to_counts(100e-9) == 1.0 and q.output_to_counts(1e-9) == pytest.approx(100.0)
     assert encoder_counts([-1e-9, 0.0, 149e-9, 151e-9], rounding="round").tolist() == [0, 0, 1, 2]
@@ -136,7 +144,7 @@ def test_units_conversions():
 # the loop timeline, bit for bit, against a plain-Python loop
 # ---------------------------------------------------------------------------------------------
 
-def python_loop(ir, cfg: LoopConfig, sig: loop.Signals):
+def python_loop(ir, cfg: LoopConfig, sig: Signals):
     """The closed loop written out per sample in Python (slow, obvious)."""
     z = SplitZoh.from_plant(cfg.plant, cfg.period_s, cfg.split_s(ir.latency_cycles))
     regs = emulate.initial_registers(ir)
@@ -164,8 +172,8 @@ def test_fixed_loop_matches_python_loop_bit_for_bit(setup, sequence, fast):
     ir = setup.ir(sequence)
     sc = Scenario(amplitude_m=10e-6, freq_hz=50.0, noise_level=0.01, noise_model="uniform",
                   disturbance_level=0.1, seed=3, duration_s=0.06, t_ss_s=0.0)
-    sig = loop.make_signals(sc, cfg)
-    tr = loop.simulate(ir, cfg, sc, record=True, fast=fast).trace
+    sig = make_signals(sc, cfg)
+    tr = simulate(ir, cfg, sc, record=True, fast=fast).trace
     pos, cnt, dac = python_loop(ir, cfg, sig)
     np.testing.assert_array_equal(tr.counts, cnt)
     np.testing.assert_array_equal(tr.dac, dac)
@@ -177,9 +185,9 @@ def test_fixed_loop_matches_python_loop_bit_for_bit(setup, sequence, fast):
 def test_float_kernel_matches_floatcontroller(setup):
     """The kernel's float64 controller (open loop, unrounded DAC) against FloatController.run."""
     dc = setup.discrete(1, shaping=True)
-    fc = loop.FloatLoopController(dc, dac_rounding="none", input_bits=16)
+    fc = FloatLoopController(dc, dac_rounding="none", input_bits=16)
     sc = Scenario(amplitude_m=3e-6, freq_hz=7.0, duration_s=0.3, t_ss_s=0.0)
-    tr = loop.simulate(fc, LoopConfig(), sc, record=True, feedback=False).trace
+    tr = simulate(fc, LoopConfig(), sc, record=True, feedback=False).trace
     ref, resets = discretise.FloatController(dc).run(tr.ref_counts.astype(float))
     np.testing.assert_allclose(tr.dac, np.clip(ref, -32768, 32767), rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(tr.resets, resets.sum(axis=1))
@@ -206,7 +214,7 @@ def test_very_wide_policy_matches_float_closed_loop(sequence):
     st = PaperSetup(FINE_CFG, policy=replace(VERY_WIDE, input_bits=28, dac_bits=31))
     sc = Scenario(amplitude_m=10e-6, freq_hz=10.0, noise_level=0.01, noise_model="uniform",
                   disturbance_level=0.1, seed=0, duration_s=0.5, t_ss_s=0.25)
-    br = loop.run_batch([Job(st.ir(sequence), sc), Job(st.float_controller(sequence), sc)], FINE_CFG, record=True)
+    br = run_batch([Job(st.ir(sequence), sc), Job(st.float_controller(sequence), sc)], FINE_CFG, record=True)
     fx, fl = br.traces
     amp_counts = 10e-6 / 1e-12
     assert np.max(np.abs(fx.position_m - fl.position_m)) < 1e-4 * 10e-6
@@ -214,7 +222,7 @@ def test_very_wide_policy_matches_float_closed_loop(sequence):
     assert np.max(np.abs(fx.dac - fl.dac)) < 1e-4 * np.max(np.abs(fl.dac))
     np.testing.assert_array_equal(fx.resets, fl.resets)
     assert fx.resets.sum() > 50
-    assert br.summary[0, loop._F["overflow_events"]] == 0 and br.summary[0, loop._F["dac_saturated"]] == 0
+    assert br.summary[0, SUMMARY_INDEX["overflow_events"]] == 0 and br.summary[0, SUMMARY_INDEX["dac_saturated"]] == 0
     assert br.summary[0, 0] == pytest.approx(br.summary[1, 0], rel=1e-4)
 
 
@@ -224,7 +232,7 @@ def test_controller_replay_of_hardware_loop_matches_float(setup):
     for sequence in (1, 2, 3, 4):
         sc = Scenario(amplitude_m=10e-6, freq_hz=100.0, noise_level=0.01, disturbance_level=0.1, seed=4,
                       duration_s=0.3, t_ss_s=0.1)
-        tr = loop.simulate(setup.ir(sequence), setup.cfg, sc, record=True).trace
+        tr = simulate(setup.ir(sequence), setup.cfg, sc, record=True).trace
         u, rs = discretise.FloatController(setup.discrete(sequence)).run(tr.error_counts.astype(float))
         assert np.max(np.abs(tr.dac - np.clip(u, -32768, 32767))) < 1.0
         np.testing.assert_array_equal(tr.resets, rs.sum(axis=1))
@@ -234,8 +242,8 @@ def test_controller_replay_of_hardware_loop_matches_float(setup):
 def test_hardware_loop_statistics_fixed_vs_float(setup, sequence):
     sc = Scenario(amplitude_m=10e-6, freq_hz=10.0, noise_level=0.01, noise_model="uniform", disturbance_level=0.1,
                   seed=1, settle_periods=3, measure_periods=5)
-    br = loop.run_batch([Job(setup.ir(sequence), sc), Job(setup.float_controller(sequence), sc)], setup.cfg)
-    F = loop._F
+    br = run_batch([Job(setup.ir(sequence), sc), Job(setup.float_controller(sequence), sc)], setup.cfg)
+    F = SUMMARY_INDEX
     assert br.summary[0, F["max_abs_e_counts"]] == pytest.approx(br.summary[1, F["max_abs_e_counts"]], rel=0.15)
     assert br.summary[0, F["max_abs_dac"]] == pytest.approx(br.summary[1, F["max_abs_dac"]], rel=0.15)
 
@@ -254,7 +262,7 @@ def test_linear_design_sensitivity_matches_discrete_loop():
     dc = discretise.discretise(model.build_controller(parts, ["lead", "lag"], "pi_lead"), cfg.rate_hz)
     ir = quantise.build_ir(dc, quantise.POLICIES["default"])
     freqs = np.array([10.0, 30.0, 100.0, 300.0])
-    L = loop.discrete_loop_gain(dc, cfg, freqs, ir.latency_cycles)
+    L = discrete_loop_gain(dc, cfg, freqs, ir.latency_cycles)
     S = 1.0 / np.abs(1.0 + L)
     Cz = np.ones(freqs.shape, dtype=complex)
     for b in dc.blocks:
@@ -266,11 +274,11 @@ def test_linear_design_sensitivity_matches_discrete_loop():
         amp = min(600.0 / s, 20000.0 / cs, 0.6 * e_in / s, 6000.0)      # counts: big error, no saturation
         jobs.append(Job(ir, Scenario(amplitude_m=round(amp) * 1e-7, freq_hz=float(f), settle_periods=20,
                                      settle_min_s=0.4, measure_periods=10, measure_min_s=0.1)))
-    br = loop.run_batch(jobs, cfg)
+    br = run_batch(jobs, cfg)
     for j, (f, s) in enumerate(zip(freqs, S)):
         amp_counts = jobs[j].scenario.amplitude_m / 1e-7
         measured = br.summary[j, 0] / amp_counts
-        assert br.summary[j, loop._F["dac_saturated"]] == 0
+        assert br.summary[j, SUMMARY_INDEX["dac_saturated"]] == 0
         assert measured == pytest.approx(s, rel=0.01), f"{f} Hz: measured {measured:.5f}, 1/|1+L| = {s:.5f}"
 
 
@@ -285,29 +293,29 @@ def test_batch_parallel_bit_identical_to_single_runs(setup):
             jobs.append(Job(setup.ir(s), Scenario(amplitude_m=10e-6, freq_hz=f, noise_level=0.01, disturbance_level=0.1,
                                                   seed=seed, duration_s=0.3, t_ss_s=0.1)))
     jobs.append(Job(setup.float_controller(1), jobs[0].scenario))
-    par = loop.run_batch(jobs, setup.cfg, record=True, parallel=True)
-    ser = loop.run_batch(jobs[::-1], setup.cfg, record=True, parallel=False)
+    par = run_batch(jobs, setup.cfg, record=True, parallel=True)
+    ser = run_batch(jobs[::-1], setup.cfg, record=True, parallel=False)
     for i, j in enumerate(jobs):
-        single = loop.simulate(j.controller, setup.cfg, j.scenario, record=True)
-        np.testing.assert_array_equal(par.summary[i], np.array([single.summary[k] for k in loop.SUMMARY_FIELDS]))
+        single = simulate(j.controller, setup.cfg, j.scenario, record=True)
+        np.testing.assert_array_equal(par.summary[i], np.array([single.summary[k] for k in SUMMARY_FIELDS]))
         np.testing.assert_array_equal(ser.summary[len(jobs) - 1 - i], par.summary[i])
         for a in ("position_m", "counts", "dac", "resets", "error_counts"):
             np.testing.assert_array_equal(getattr(par.traces[i], a), getattr(single.trace, a))
     # the same seed gives the same signals; another seed does not
-    a = loop.make_signals(jobs[0].scenario, setup.cfg)
-    b = loop.make_signals(jobs[0].scenario, setup.cfg)
+    a = make_signals(jobs[0].scenario, setup.cfg)
+    b = make_signals(jobs[0].scenario, setup.cfg)
     np.testing.assert_array_equal(a.noise_m, b.noise_m)
     np.testing.assert_array_equal(a.dist_in, b.dist_in)
-    c = loop.make_signals(jobs[1].scenario, setup.cfg)
+    c = make_signals(jobs[1].scenario, setup.cfg)
     assert not np.array_equal(a.noise_m[:100], c.noise_m[:100])
 
 
 def test_disturbance_is_sized_to_ten_percent_open_loop_deviation(setup):
     sc = Scenario(amplitude_m=10e-6, freq_hz=1.0, disturbance_level=0.1, seed=2, duration_s=2.0, t_ss_s=0.5)
-    sig = loop.make_signals(sc, setup.cfg)
+    sig = make_signals(sc, setup.cfg)
     # open loop: P driven by the disturbance alone (controller output 0) through the same kernel
-    only_d = loop.Signals(np.zeros_like(sig.ref_counts), np.zeros(sig.noise_m.size), sig.dist_in, sig.k_ss)
-    tr2 = loop.run_batch([Job(gain_ir(0.0), sc, feedback=False)], setup.cfg, record=True, signals=[only_d]).traces[0]
+    only_d = Signals(np.zeros_like(sig.ref_counts), np.zeros(sig.noise_m.size), sig.dist_in, sig.k_ss)
+    tr2 = run_batch([Job(gain_ir(0.0), sc, feedback=False)], setup.cfg, record=True, signals=[only_d]).traces[0]
     peak = np.max(np.abs(tr2.position_m[sig.k_ss:]))
     assert 0.07 * 10e-6 < peak <= 0.101 * 10e-6
     spec = np.abs(np.fft.rfft(sig.dist_in))
@@ -319,7 +327,7 @@ def test_closed_loop_error_trace_for_spec():
     from resetfx.flow import pipeline, spec
     s = spec.default_spec()
     ir = quantise.build_ir(pipeline.discrete_controller(s), s.fixed_point.policy)
-    e = loop.closed_loop_error_trace(s, ir, 5000)
+    e = closed_loop_error_trace(s, ir, 5000)
     assert e.dtype == np.int64 and e.shape == (5000,)
     assert np.sum(np.diff(np.sign(e)) != 0) > 20
 
@@ -339,7 +347,7 @@ def test_closed_loop_error_trace_for_spec():
     (lambda: Scenario(freq_hz=0.0), "scenario.freq_hz"),
     (lambda: Scenario(seed=-1), "scenario.seed"),
     (lambda: Scenario(duration_s=0.1, t_ss_s=0.2), "scenario.duration_s"),
-    (lambda: loop.run_batch([Job("not a controller", Scenario())]), "controller"),
+    (lambda: run_batch([Job("not a controller", Scenario())]), "controller"),
 ])
 def test_validation_names_the_field(make, field):
     with pytest.raises(SpecError) as ei:
@@ -352,7 +360,6 @@ def test_noise_entry_point_is_configurable():
     the plant; both are seeded and reproducible."""
     from resetfx.model import discretise, blocks as model
     from resetfx.fixedpoint import quantise
-    from resetfx.emulation.loop import LoopConfig, Scenario, simulate
     ir = quantise.build_ir(discretise.discretise(model.PiCgLpDesign(kp=43.48).controller(1), 20000))
     runs = {}
     for at in ("sensor", "plant_input"):

@@ -59,7 +59,10 @@ def _irs():
 
 def fingerprint() -> dict:
     """Hashes of everything the determinism tests compare (run in a subprocess per configuration)."""
-    from resetfx.emulation import emulate, loop
+    from resetfx.emulation import emulate
+    from resetfx.emulation.batch import Job, run_batch
+    from resetfx.emulation.config import Scenario
+    from resetfx.emulation.float_controller import FloatLoopController
     from resetfx.verification import fuzz, vectors
     from resetfx.fixedpoint import ir as irmod
     from resetfx.codegen import c_lang
@@ -82,12 +85,12 @@ def fingerprint() -> dict:
         entry["emulator"] = [_h(tr.dac), _h(tr.states), _h(tr.resets), json.dumps(tr.overflow_events, sort_keys=True)]
         fp[name] = entry
     # closed loop: many jobs over the numba thread pool (prange) vs serially
-    ctrls = [irs["paper_seq1"], irs["paper_seq2"], loop.FloatLoopController(_irs_dc())]
-    jobs = [loop.Job(c, loop.Scenario(freq_hz=f, noise_level=0.01, disturbance_level=0.1, seed=s, settle_min_s=0.1,
+    ctrls = [irs["paper_seq1"], irs["paper_seq2"], FloatLoopController(_irs_dc())]
+    jobs = [Job(c, Scenario(freq_hz=f, noise_level=0.01, disturbance_level=0.1, seed=s, settle_min_s=0.1,
                                       measure_min_s=0.1))
             for c in ctrls for f, s in ((5.0, 1), (40.0, 2))]
-    par = loop.run_batch(jobs, record=True, parallel=True)
-    ser = loop.run_batch(jobs, record=True, parallel=False)
+    par = run_batch(jobs, record=True, parallel=True)
+    ser = run_batch(jobs, record=True, parallel=False)
     fp["loop_parallel"] = [_h(par.summary)] + [_h(t.dac) + _h(t.position_m) for t in par.traces]
     fp["loop_serial"] = [_h(ser.summary)] + [_h(t.dac) + _h(t.position_m) for t in ser.traces]
     return fp

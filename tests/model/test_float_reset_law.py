@@ -4,7 +4,7 @@ Truth is the bit-true integer emulator (``emulate.run_controller``) running an I
 same switches: on inputs whose sign float and integers see identically (the reset element is the
 first block, so its trigger is the error itself), every reset instant must agree.  Then the three
 float implementations of the law (``FloatController``, the loop's float kernel called directly and
-through ``loop.simulate``) must agree with each other, and ``compare``/the word-length sweep must
+through ``batch.simulate``) must agree with each other, and ``compare``/the word-length sweep must
 report no differing reset instants where the old hard-coded guard produced many.
 """
 from dataclasses import replace
@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 from resetfx.flow import compare
-from resetfx.emulation import loop
+from resetfx.emulation.batch import simulate
+from resetfx.emulation.config import LoopConfig, Scenario
+from resetfx.emulation.float_controller import _flatten_float, _float_ctrl_step, FloatLoopController
 from resetfx.model import blocks as model
 from resetfx.fixedpoint import quantise
 from resetfx.model.discretise import FloatController, discretise, reset_fires
@@ -45,13 +47,13 @@ def _ir(dc, zero_test: bool, zeno_guard: bool):
 
 def _kernel_resets(dc, e, zero_test, zeno_guard):
     """The loop's compiled float controller, one sample at a time."""
-    fi, fc = loop._flatten_float(dc, zero_test, zeno_guard)
+    fi, fc = _flatten_float(dc, zero_test, zeno_guard)
     x, xs = np.zeros(max(fi[1], 1)), np.zeros(max(fi[2], 1))
     ps, pr = np.zeros(max(fi[0], 1), dtype=np.int64), np.zeros(max(fi[0], 1), dtype=np.int64)
     tmp = np.zeros(max(fi[1], fi[2], 1) + 1)
     out = np.zeros((len(e), 2))
     for k, ek in enumerate(e):
-        out[k] = loop._float_ctrl_step(float(ek), fi, fc, x, xs, ps, pr, tmp)
+        out[k] = _float_ctrl_step(float(ek), fi, fc, x, xs, ps, pr, tmp)
     return out[:, 0], out[:, 1].astype(np.int64)
 
 
@@ -95,13 +97,13 @@ def test_reset_fires_truth_table():
 @pytest.mark.parametrize("zero_test,zeno_guard", LAWS)
 def test_loop_float_controller_takes_the_law(dc, zero_test, zeno_guard):
     """Through run_batch (open loop, error = reference counts): float kernel resets = IR kernel resets."""
-    cfg = loop.LoopConfig()
+    cfg = LoopConfig()
     e = np.concatenate([ALT, RANDOM])
-    sc = loop.Scenario(reference_m=tuple(e * cfg.encoder_resolution_m), t_ss_s=0.0)
+    sc = Scenario(reference_m=tuple(e * cfg.encoder_resolution_m), t_ss_s=0.0)
     ir = _ir(dc, zero_test, zeno_guard)
-    fl = loop.FloatLoopController(dc, "none", 16, ir.latency_cycles, *ir.reset_law)
-    tf = loop.simulate(fl, cfg, sc, record=True, feedback=False).trace
-    ti = loop.simulate(ir, cfg, sc, record=True, feedback=False, fast=False).trace
+    fl = FloatLoopController(dc, "none", 16, ir.latency_cycles, *ir.reset_law)
+    tf = simulate(fl, cfg, sc, record=True, feedback=False).trace
+    ti = simulate(ir, cfg, sc, record=True, feedback=False, fast=False).trace
     np.testing.assert_array_equal(tf.error_counts, e)
     np.testing.assert_array_equal(tf.resets, ti.resets)
     np.testing.assert_array_equal(tf.resets, run_controller(ir, e).resets[:, 0])
@@ -125,7 +127,7 @@ def test_bad_switches_and_mixed_laws_are_refused(dc):
     with pytest.raises(SpecError, match="zeno_guard"):
         FloatController(dc, True, 1)
     with pytest.raises(SpecError, match="zero_test"):
-        loop.FloatLoopController(dc, zero_test="yes")
+        FloatLoopController(dc, zero_test="yes")
     two = discretise(model.Controller("two", (model.fore(15.43, 0.0, name="r1"), model.fore(30.0, 0.0, name="r2"))), FS)
     ir = quantise.build_ir(two, quantise.POLICIES["default"])
     first = True

@@ -1,7 +1,7 @@
 """The closed-loop parts of ``resetfx build``: step responses, float vs fixed in the loop, sweeps and
 the paper's tables, for the spec's own design on the spec's own stage.
 
-Owns the bridge from a :class:`resetfx.flow.spec.Spec` to the loop emulator (:mod:`resetfx.emulation.loop`) and the
+Owns the bridge from a :class:`resetfx.flow.spec.Spec` to the loop emulator (:mod:`resetfx.emulation.batch`) and the
 experiments (:mod:`resetfx.experiments.paper`, :mod:`resetfx.experiments.reproduce`): the spec's loop hardware, plant
 units, controller gain and word-length policy become a :class:`~resetfx.experiments.paper.PaperSetup`.
 """
@@ -14,10 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from resetfx.experiments import paper as experiments
-from resetfx.emulation import loop
+from resetfx.emulation.batch import Job, run_batch
+from resetfx.emulation.config import LoopConfig, Scenario
+from resetfx.emulation.float_controller import FloatLoopController
+from resetfx.flow.loop_setup import loop_config_from_spec
 from resetfx.model import blocks as model
 from resetfx.experiments.paper import PaperSetup
-from resetfx.emulation.loop import Job, Scenario, loop_config_from_spec
 
 
 def setup_from_spec(spec, design=None) -> PaperSetup | None:
@@ -39,11 +41,11 @@ def _plt():
 def own_step_response(spec, design, out, amplitude_m: float = 10e-6, duration_s: float = 1.0) -> dict:
     """Step response of the spec's controller, fixed point (IR) and float64, in the spec's loop."""
     cfg = replace(loop_config_from_spec(spec), latency_ticks=design.ir.latency_cycles) \
-        if "latency_ticks" in loop.LoopConfig.__dataclass_fields__ else loop_config_from_spec(spec)
+        if "latency_ticks" in LoopConfig.__dataclass_fields__ else loop_config_from_spec(spec)
     sc = Scenario(reference="step", amplitude_m=amplitude_m, duration_s=duration_s, t_ss_s=duration_s / 2)
-    fl = loop.FloatLoopController(design.dc, "half_up", design.policy.input_bits, design.ir.latency_cycles,
-                                  *design.ir.reset_law)
-    br = loop.run_batch([Job(design.ir, sc), Job(fl, sc)], cfg, record=True, parallel=False)
+    fl = FloatLoopController(design.dc, "half_up", design.policy.input_bits, design.ir.latency_cycles,
+                             *design.ir.reset_law)
+    br = run_batch([Job(design.ir, sc), Job(fl, sc)], cfg, record=True, parallel=False)
     rows = []
     for label, tr in zip(("fixed point (IR)", "float64"), br.traces):
         m = experiments.step_metrics(tr.t_s, tr.position_m, amplitude_m)

@@ -116,7 +116,7 @@ def cmd_verify(args) -> int:
 def _closed_loop_trace(spec, design, n: int = 40_000):
     """Error counts seen by the controller in a closed-loop run (many resets): vectors for verify."""
     try:
-        from resetfx.emulation.loop import closed_loop_error_trace
+        from resetfx.flow.loop_setup import closed_loop_error_trace
     except ImportError:
         return None
     return closed_loop_error_trace(spec, design.ir, n)

@@ -16,7 +16,7 @@ Verilog back-ends execute it.  Three executors of the same IR exist:
 
 None of them decides any arithmetic: coefficients, shifts, rounding and overflow modes, the
 reset law and the schedule all come from the IR.  The closed loop (plant, encoder, DAC) lives in
-:mod:`resetfx.emulation.loop`.
+:mod:`resetfx.emulation.batch`.
 """
 from __future__ import annotations
 
@@ -232,7 +232,7 @@ def _overflow_dict(ir: ControllerIR, counts) -> dict[str, int]:
 # Fast path: a kernel module specialised per IR, rendered from it (resetfx.emulation.kernel_source,
 # templates/python/kernel.py.j2) and compiled by numba: the schedule straight-line on one local
 # variable per register, inside the sample loop (run) and inside the closed loop (sim, used by
-# resetfx.emulation.loop).  Same arithmetic functions, same schedule semantics: tests hold it bit-exact
+# resetfx.emulation.kernel).  Same arithmetic functions, same schedule semantics: tests hold it bit-exact
 # against reference_run and the generic kernel.
 # ---------------------------------------------------------------------------------------------
 
@@ -261,7 +261,7 @@ class FastKernel:
 
     @property
     def sim(self):
-        """The closed loop with this controller inlined (see :mod:`resetfx.emulation.loop`)."""
+        """The closed loop with this controller inlined (see :mod:`resetfx.emulation.kernel`)."""
         return self.module.sim
 
 

@@ -1,9 +1,9 @@
 """Faults a real positioning stage sees, injected into the cycle-accurate closed loop.
 
 This module owns *what a fault is* (plain frozen data, validated) and its encoding into the small
-integer tables the loop kernel (:mod:`resetfx.emulation.loop`) reads.  The faults act inside the compiled
-loop, sample by sample, with no per-sample Python.  Samples are loop periods ``k`` (``t = k / rate``)
-of the run, counted from 0.
+integer tables the loop kernel's building blocks (:mod:`resetfx.emulation.loop_blocks`) read.  The
+faults act inside the compiled loop, sample by sample, with no per-sample Python.  Samples are loop
+periods ``k`` (``t = k / rate``) of the run, counted from 0.
 
 =====================  =======================================================================
 :class:`EncoderGlitch`  a lost or extra quadrature edge: from sample ``sample`` on, the latched

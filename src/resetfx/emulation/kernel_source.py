@@ -16,9 +16,11 @@ The generated module defines
   assignment), writes the registers back and counts overflow events per op in ``ovf``;
 * ``run(...)``: the controller over a sequence of error counts with the registers held in locals
   across samples (what :func:`resetfx.emulation.emulate.run_controller` calls with ``fast=True``);
-* ``sim(...)``: one closed-loop simulation with the controller inlined, built from the loop's
-  building blocks in :mod:`resetfx.emulation.loop` (encoder latch, faults, DAC, plant, statistics), the same
-  calls in the same order as the generic ``resetfx.emulation.loop._sim_one``.
+* ``sim(regs, plant, hw, job, tr)``: one closed-loop simulation with the controller inlined, built
+  from the loop's building blocks in :mod:`resetfx.emulation.loop_blocks` (encoder latch, faults, DAC,
+  plant, statistics), the same calls in the same order as the generic
+  ``resetfx.emulation.kernel._sim_one``, on the same argument views
+  (:mod:`resetfx.emulation.kernel_args`).
 
 The straight-line controller is one Jinja macro rendered into the three functions.
 
@@ -40,8 +42,9 @@ from resetfx.core.templates import render
 
 #: Template of the generated kernel module.
 KERNEL_TEMPLATE = "python/kernel.py.j2"
-#: Bumped when the generated module's interface changes (part of the cache key).
-KERNEL_ABI = 1
+#: Bumped when the generated module's interface changes (part of the cache key).  2: ``sim`` takes
+#: the argument views of resetfx.emulation.kernel_args instead of thirty flat arguments.
+KERNEL_ABI = 2
 
 
 def comment_text(text) -> str:
@@ -67,9 +70,10 @@ def int_literal(value: int) -> str:
 
 #: Modules whose compiled code ends up inside a generated kernel (numba inlines them): their
 #: content is part of the generated source, so editing them gives new kernels, never stale ones
-#: loaded from numba's cache (which does not track callees).
-_DEPENDENCIES = ("fixedpoint/arithmetic.py", "emulation/emulate.py", "emulation/loop.py", "model/plant.py",
-                 "model/discretise.py")
+#: loaded from numba's cache (which does not track callees).  ``emulation/kernel_args.py`` holds no
+#: code the kernel calls, but the layout of the named tuples ``sim`` receives, which is compiled in.
+_DEPENDENCIES = ("fixedpoint/arithmetic.py", "emulation/emulate.py", "emulation/loop_blocks.py",
+                 "emulation/kernel_args.py", "model/plant.py", "model/discretise.py")
 
 
 @lru_cache(maxsize=1)

@@ -139,7 +139,9 @@ def rank_by_simulation(spec, parts: dict[str, model.Block], freqs_hz=(1.0, 5.0, 
     from dataclasses import replace as _replace
     from resetfx.flow.compare import uniform_policy
     from resetfx.model.discretise import discretise
-    from resetfx.emulation.loop import Job, Scenario, loop_config_from_spec, run_batch
+    from resetfx.emulation.batch import Job, run_batch
+    from resetfx.emulation.config import Scenario
+    from resetfx.flow.loop_setup import loop_config_from_spec
     from resetfx.fixedpoint.quantise import build_ir
     from resetfx.flow.spec import counts_controller
 

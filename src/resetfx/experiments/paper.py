@@ -1,7 +1,7 @@
 """Closed-loop experiments of the paper on the cycle-accurate loop: sweeps, step responses, float vs fixed.
 
 This module owns *which simulations the paper's figures need and how their results are written*.
-Every function runs its simulations through :func:`resetfx.emulation.loop.run_batch` (compiled, both cores)
+Every function runs its simulations through :func:`resetfx.emulation.batch.run_batch` (compiled, both cores)
 and writes CSV + JSON + PNG (matplotlib, Agg back-end) into the folder it is given, a
 :class:`resetfx.reports.outputs.OutputDir` or a path opened as one (atomic writes, PNGs with fixed
 metadata, the README's folder rules):
@@ -22,7 +22,7 @@ error ``r - y`` is recorded as well (``max_abs_err_m``).
 
 Steady state: ``t_ss = max(settle_periods / f, settle_min_s)`` and the statistics window is
 ``max(measure_periods / f, measure_min_s)`` long (defaults 3 periods / 0.5 s and 3 periods /
-0.25 s, see :class:`resetfx.emulation.loop.Scenario`).
+0.25 s, see :class:`resetfx.emulation.config.Scenario`).
 
 :class:`PaperSetup` bundles the loop configuration, the proportional gain in counts -> codes and
 the word-length policy, and builds (and caches) the IRs of the four sequences.
@@ -44,13 +44,15 @@ import numpy as np
 from resetfx.analysis import hosidf as analysis
 from resetfx.core import budget
 from resetfx.model import discretise, blocks as model
-from resetfx.emulation import loop
+from resetfx.emulation.batch import BatchResult, Job, run_batch
+from resetfx.emulation.config import LoopConfig, Scenario
+from resetfx.emulation.float_controller import FloatLoopController
+from resetfx.emulation.loop_blocks import N_SUMMARY, SUMMARY_INDEX
 from resetfx.fixedpoint import quantise
 from resetfx.core.errors import SpecError
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.reports.outputs import OutputDir
 from resetfx.core.progress import Progress
-from resetfx.emulation.loop import Job, LoopConfig, Scenario
 
 PAPER_SEQUENCES = (1, 2, 3, 4)
 PAPER_NOISE_LEVELS = (0.001, 0.01, 0.03)
@@ -128,12 +130,12 @@ class PaperSetup:
             self._cache[key] = quantise.build_ir(self.discrete(sequence, shaping), self.policy)
         return self._cache[key]
 
-    def float_controller(self, sequence: int, shaping: bool = False) -> loop.FloatLoopController:
+    def float_controller(self, sequence: int, shaping: bool = False) -> FloatLoopController:
         key = ("fl", sequence, shaping)
         if key not in self._cache:
             ir = self.ir(sequence, shaping)
-            self._cache[key] = loop.FloatLoopController(self.discrete(sequence, shaping), "half_up",
-                                                        self.policy.input_bits, ir.latency_cycles, *ir.reset_law)
+            self._cache[key] = FloatLoopController(self.discrete(sequence, shaping), "half_up",
+                                                   self.policy.input_bits, ir.latency_cycles, *ir.reset_law)
         return self._cache[key]
 
     def describe(self) -> dict:
@@ -149,12 +151,12 @@ class PaperSetup:
 # ---------------------------------------------------------------------------------------------
 
 def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: bool = False, record: bool = False,
-             parallel: bool = True, chunks: int = 8) -> loop.BatchResult:
-    """:func:`resetfx.emulation.loop.run_batch` in a few chunks, to show progress; results identical."""
+             parallel: bool = True, chunks: int = 8) -> BatchResult:
+    """:func:`resetfx.emulation.batch.run_batch` in a few chunks, to show progress; results identical."""
     jobs = list(jobs)
     prog = Progress(label, len(jobs), quiet)
     if not jobs:
-        return loop.run_batch(jobs, cfg, record, parallel)
+        return run_batch(jobs, cfg, record, parallel)
     n_chunks = max(1, min(int(chunks), len(jobs) // 4 or 1))
     # more chunks when the jobs are long (a high loop rate): each batch's arrays then stay within
     # half the memory budget, which run_batch checks (the interleaving keeps chunks alike)
@@ -164,11 +166,11 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
     # interleave so every chunk has a similar mix of long (low-frequency) and short runs
     idx = np.arange(len(jobs))
     parts = [idx[i::n_chunks] for i in range(n_chunks)]
-    summary = np.zeros((len(jobs), loop.N_SUMMARY))
+    summary = np.zeros((len(jobs), N_SUMMARY))
     traces = [None] * len(jobs) if record else None
     wall, samples = 0.0, 0
     for p in parts:
-        br = loop.run_batch([jobs[i] for i in p], cfg, record, parallel)
+        br = run_batch([jobs[i] for i in p], cfg, record, parallel)
         summary[p] = br.summary
         if record:
             for k, i in enumerate(p):
@@ -177,7 +179,7 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
         samples += br.samples
         prog.step("simulations", len(p))
     prog.done()
-    return loop.BatchResult(tuple(jobs), summary, traces, wall, samples)
+    return BatchResult(tuple(jobs), summary, traces, wall, samples)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -292,7 +294,7 @@ def sensitivity_sweep(outdir, setup: PaperSetup | None = None, freqs_hz=None, se
         for lvl in noise_levels:
             for i, f in enumerate(freqs):
                 a = np.array(acc[(s, float(lvl), float(f))])
-                F = loop._F
+                F = SUMMARY_INDEX
                 rows.append({
                     "sequence": s, "shaping": int(shaping), "noise_level": float(lvl), "freq_hz": float(f),
                     "amplitude_m": amplitude_m, "s_pseudo": float(np.mean(a[:, F["max_abs_e_counts"]]) / amp_counts),
@@ -451,7 +453,7 @@ def float_vs_fixed(outdir, setup: PaperSetup | None = None, freqs_hz=(1.0, 10.0,
             jobs.append(Job(setup.float_controller(s), sc, tag=(s, float(f), "float")))
     br = run_jobs(jobs, setup.cfg, "float-vs-fixed", quiet, record=True)
     rows = []
-    F = loop._F
+    F = SUMMARY_INDEX
     for i in range(0, len(jobs), 2):
         s, f, _ = jobs[i].tag
         a, b = br.summary[i], br.summary[i + 1]

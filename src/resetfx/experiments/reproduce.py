@@ -6,7 +6,7 @@ This module owns *the paper's published numbers (as data) and the comparison wit
   (maximum steady-state error, 0.1 um), TABLE ``2experiment`` (maximum steady-state DAC counts)
   and TABLE ``3experiment`` (shaping filter at 1 Hz) are kept verbatim below;
 * :func:`reproduce` runs the same experiments on the cycle-accurate compactRIO loop
-  (:mod:`resetfx.emulation.loop`) with the fixed-point IR of each sequence, writes a markdown report with
+  (:mod:`resetfx.emulation.batch`) with the fixed-point IR of each sequence, writes a markdown report with
   simulated / paper / ratio per cell, and evaluates the paper's qualitative claims (experiments,
   simulation sweeps, step responses), each marked as reproduced or not with its evidence;
 * :func:`units_study` tries the readings of the plant's unstated units (docs/units.md) and ranks
@@ -32,11 +32,13 @@ import numpy as np
 
 from resetfx.analysis import hosidf as analysis
 from resetfx.experiments import paper as experiments
-from resetfx.emulation import loop
+from resetfx.emulation.batch import Job
+from resetfx.emulation.config import LoopConfig, Scenario
+from resetfx.emulation.loop_blocks import SUMMARY_INDEX
+from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.model import blocks as model
 from resetfx.core.errors import OutputDirError, SpecError
 from resetfx.experiments.paper import PaperSetup, run_jobs
-from resetfx.emulation.loop import Job, LoopConfig, Scenario
 from resetfx.reports.outputs import OutputDir
 from resetfx.model.plant import PlantSpec
 
@@ -130,7 +132,7 @@ def run_tables(setup: PaperSetup, settings: ReproSettings = ReproSettings(), qui
                     sc = settings.scenario(10e-6, 1.0, lvl * 10e-6, sd)
                     jobs.append(Job(setup.ir(s, shaping=(cfgname == "with")), sc, tag=("t3", (cfgname, lvl), s)))
     br = run_jobs(jobs, setup.cfg, "tables", quiet)
-    F = loop._F
+    F = SUMMARY_INDEX
     acc: dict = {}
     for j, row in zip(jobs, br.summary):
         acc.setdefault(j.tag, []).append((row[F["max_abs_e_counts"]] * to_01um, row[F["max_abs_dac"]]))
@@ -435,7 +437,7 @@ def units_study(outdir, settings: ReproSettings | None = None, quiet: bool = Fal
     kps = kp_readings if kp_readings is not None else kp_candidates()
     rows = []
     for (iu, ou) in readings:
-        lsbs = (loop.DAC_LSB_20V, loop.DAC_LSB_NI9263) if iu == "V" else (loop.DAC_LSB_20V,)
+        lsbs = (DAC_LSB_20V, DAC_LSB_NI9263) if iu == "V" else (DAC_LSB_20V,)
         for kname, kv in kps.items():
             try:
                 fc = analysis.crossover_hz(model.PiCgLpDesign(kp=kv).controller(1), model.paper_plant_ss())

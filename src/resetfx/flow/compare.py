@@ -24,8 +24,7 @@ from resetfx.emulation.emulate import run_controller
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.ir import ControllerIR, Node
 from resetfx.fixedpoint.quantise import WordLengthPolicy, build_ir
-
-DEFAULT_DAC_LSB_V = 20.0 / 65536
+from resetfx.model.hardware import DAC_LSB_20V
 
 
 # ---------------------------------------------------------------------------------------------
@@ -180,7 +179,7 @@ def float_runs(dc: DiscreteController, signals: dict[str, np.ndarray], reset_law
 
 
 def compare(dc: DiscreteController, ir: ControllerIR, signals: dict[str, np.ndarray] | None = None,
-            dac_lsb_v: float = DEFAULT_DAC_LSB_V, floats: dict | None = None) -> ComparisonReport:
+            dac_lsb_v: float = DAC_LSB_20V, floats: dict | None = None) -> ComparisonReport:
     """Fixed (``ir``) vs float (``dc``) on ``signals`` (default :func:`budget_signals`).  ``floats``
     (from :func:`float_runs`) must have been run with ``ir.reset_law``."""
     signals = signals if signals is not None else budget_signals(dc.fs_hz)

@@ -20,6 +20,7 @@ from resetfx.core.errors import SpecError, SpecTypeError
 from resetfx.core.identifiers import check_identifier
 from resetfx.fixedpoint.arithmetic import parse_overflow, parse_rounding
 from resetfx.fixedpoint.quantise import POLICIES, WordLengthPolicy
+from resetfx.model.hardware import NI9263_RAW_SPAN_V
 from resetfx.core.spec_values import (boolean as _bool, freq as _freq, key_path, matrix, num as _num, num_list
                                       as _num_list, read_toml, string as _str, table_of as _table,
                                       unknown_keys as _unknown_keys, vector)
@@ -48,7 +49,10 @@ class PlantConfig:
 
 
 @dataclass(frozen=True)
-class LoopConfig:
+class LoopSection:
+    """The spec's loop, sensor and actuator sections (the emulator's loop is built from them by
+    :func:`resetfx.flow.loop_setup.loop_config_from_spec`)."""
+
     clock_hz: float = 40e6
     rate_hz: float = 20_000.0
     latency_budget_cycles: int | None = None
@@ -56,7 +60,7 @@ class LoopConfig:
     encoder_quantiser: str = "floor"
     dac_bits: int = 16
     dac_range_v: float = 10.0
-    dac_lsb: str = "ideal"          # "ideal" = 2*range/2^bits, "ni9263" = 21.4 V / 2^16
+    dac_lsb: str = "ideal"          # "ideal" = 2*range/2^bits, "ni9263" = the NI 9263's raw span / 2^bits
 
     @property
     def ticks_per_period(self) -> int:
@@ -65,7 +69,7 @@ class LoopConfig:
     @property
     def dac_lsb_v(self) -> float:
         if self.dac_lsb == "ni9263":
-            return 21.4 / 2 ** self.dac_bits
+            return NI9263_RAW_SPAN_V / 2 ** self.dac_bits
         return 2 * self.dac_range_v / 2 ** self.dac_bits
 
 
@@ -97,7 +101,7 @@ class Spec:
     plant: PlantConfig
     method: str
     prewarp_hz: float | None
-    loop: LoopConfig
+    loop: LoopSection
     fixed_point: FixedPointConfig
     experiments: ExperimentConfig
     kp_auto: bool
@@ -117,11 +121,11 @@ INPUT_UNITS = ("dac_code", "V")
 OUTPUT_UNITS = ("counts", "m", "mm", "um")
 
 
-def _codes_per_input_unit(unit: str, loop: LoopConfig) -> float:
+def _codes_per_input_unit(unit: str, loop: LoopSection) -> float:
     return 1.0 if unit == "dac_code" else 1.0 / loop.dac_lsb_v
 
 
-def _output_units_per_count(unit: str, loop: LoopConfig) -> float:
+def _output_units_per_count(unit: str, loop: LoopSection) -> float:
     scale = {"counts": None, "m": 1.0, "mm": 1e3, "um": 1e6}[unit]
     return 1.0 if scale is None else loop.encoder_resolution_m * scale
 
@@ -251,7 +255,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     lat_budget = lt.get("latency_budget_cycles")
     if lat_budget is not None:
         lat_budget = int(_num(lt, "latency_budget_cycles", "loop", integer=True, lo=1, hi=int(round(ticks)) - 1))
-    loop = LoopConfig(
+    loop = LoopSection(
         clock, rate, lat_budget,
         float(_num(st, "resolution_m", "sensor", 100e-9, lo=1e-12, hi=1e-2)),
         _str(st, "quantiser", "sensor", "floor", ("floor", "round")),

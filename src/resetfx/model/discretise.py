@@ -12,8 +12,8 @@ reset at k-1 (the paper's Zeno guard: no two consecutive resets).  A_rho = gamma
 any change of state coordinates, so the realisation chosen here does not change the reset law.
 The zero test and the Zeno guard are switches of the IR's reset test (``ir.ResetTest``; the guard
 comes from ``WordLengthPolicy.zeno_guard``): :func:`reset_fires` is the one definition of the
-decision in float64, called by :class:`FloatController` and compiled by :mod:`resetfx.emulation.loop` for its
-float kernel, so a float reference built for an IR resets by the same law as the integers.
+decision in float64, called by :class:`FloatController` and compiled by
+:mod:`resetfx.emulation.float_controller` for its float kernel, so a float reference built for an IR resets by the same law as the integers.
 """
 from __future__ import annotations
 
@@ -209,8 +209,8 @@ def reset_fires(sign: int, prev_sign: int, fired_last: bool, zero_test: bool, ze
     an exactly zero trigger when ``zero_test``; never right after a reset when ``zeno_guard``.
 
     Plain Python on ints and bools so that :class:`FloatController` calls it directly and
-    :mod:`resetfx.emulation.loop` compiles the very same function with numba (as ``fixedpoint.shift_round``
-    is shared by the emulators).
+    :mod:`resetfx.emulation.float_controller` compiles the very same function with numba (as
+    ``fixedpoint.shift_round`` is shared by the emulators).
     """
     if zeno_guard and fired_last:
         return False

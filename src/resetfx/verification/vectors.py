@@ -3,7 +3,8 @@ driven with (emulator, compiled C, Verilator).
 
 Owns the vector families named in the verification issue: long random inputs over the full input
 range, edge cases (zeros, format limits, full-scale steps, a sign flip every sample to exercise the
-Zeno guard, inputs that saturate the DAC), and closed-loop traces (added by :mod:`resetfx.emulation.loop`).
+Zeno guard, inputs that saturate the DAC), and closed-loop traces (added by
+:mod:`resetfx.flow.loop_setup`).
 All are deterministic functions of their seed.
 """
 from __future__ import annotations

@@ -1,0 +1,281 @@
+"""The Python API of the loop emulator: run many closed-loop simulations and collect the results.
+
+Owns :class:`Job` (a controller in the loop with a scenario), :class:`Trace`, :class:`BatchResult`,
+:func:`run_batch`, :func:`simulate` and :func:`prepare_fast_kernels`, and the choice of kernel per
+controller.  The loop runs in compiled numba code (no per-sample Python) in two kernels that are
+bit-identical (:mod:`resetfx.emulation.kernel`):
+
+* the generic kernel: any controller, the IR through the flat-array interpreter or a float64
+  controller (:class:`resetfx.emulation.float_controller.FloatLoopController`, the arithmetic of
+  :class:`resetfx.model.discretise.FloatController`), for float-versus-fixed comparisons;
+* the kernel specialised per IR (:func:`resetfx.emulation.emulate.fast_kernel`): the same loop with
+  the IR's schedule inlined, 3-4 times faster and within 1.1x of a gcc -O2 build of the same loop
+  around the generated C (``benchmarks/bench_loop.py``).
+
+:func:`run_batch` picks per controller (``fast``) and returns summary statistics
+(:data:`resetfx.emulation.loop_blocks.SUMMARY_FIELDS`), optionally the full traces.  The loop's
+timeline is in :mod:`resetfx.emulation.loop_blocks`, its configuration in
+:mod:`resetfx.emulation.config`, its signals in :mod:`resetfx.emulation.signals`.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from resetfx.core import budget
+from resetfx.core.errors import SpecError
+from resetfx.emulation import emulate
+from resetfx.emulation.config import LoopConfig, Scenario
+from resetfx.emulation.float_controller import Controllerish, _as_controller
+from resetfx.emulation.kernel import run_fast, run_generic
+from resetfx.emulation.kernel_args import (BatchArgs, _trace_view, controller_tables, job_tables, loop_constants,
+                                           trace_tables)
+from resetfx.emulation.loop_blocks import N_SUMMARY, SUMMARY_FIELDS, SUMMARY_INDEX
+from resetfx.emulation.signals import Signals, make_signals
+from resetfx.fixedpoint.ir import ControllerIR
+
+
+@dataclass(frozen=True)
+class Job:
+    """One simulation: a controller (fixed IR or float) in the loop with a scenario.
+    ``feedback=False`` opens the loop (the error input is the reference itself)."""
+
+    controller: Controllerish
+    scenario: Scenario
+    feedback: bool = True
+    tag: tuple = ()
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Full time series of one simulation (loop period k at ``t_s[k] = k T``)."""
+
+    t_s: np.ndarray
+    ref_counts: np.ndarray
+    position_m: np.ndarray      # y(kT) in metres (before noise)
+    counts: np.ndarray          # latched encoder count
+    error_counts: np.ndarray    # e_k = ref - count
+    dac: np.ndarray             # code the DAC put out at tick L of period k (int for fixed point)
+    resets: np.ndarray          # resets fired in period k
+    noise_m: np.ndarray
+    dist_in: np.ndarray
+    k_ss: int
+    dac_command: np.ndarray | None = None   # code the controller wrote (== dac unless a DAC fault)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Summary statistics of every job of a batch (one row each), optionally their traces."""
+
+    jobs: tuple[Job, ...]
+    summary: np.ndarray                 # (n_jobs, N_SUMMARY)
+    traces: list[Trace] | None
+    wall_s: float = 0.0                 # kernel wall time, seconds
+    samples: int = 0                    # loop samples simulated
+
+    def field(self, name: str) -> np.ndarray:
+        """Column ``name`` (one of :data:`SUMMARY_FIELDS`) of the summary, one value per job."""
+        if name not in SUMMARY_INDEX:
+            raise SpecError("summary field", f"unknown {name!r}", ", ".join(SUMMARY_FIELDS))
+        return self.summary[:, SUMMARY_INDEX[name]]
+
+    def row(self, i: int) -> dict[str, float]:
+        """The summary of job ``i`` by field name."""
+        return {k: float(self.summary[i, j]) for k, j in SUMMARY_INDEX.items()}
+
+
+#: ``run_batch(fast="auto")`` compiles the specialised kernel of an IR (about 2-3 s, once per
+#: machine: it is cached on disk) when one batch simulates at least this many samples with it
+#: (about 0.2 s of generic kernel time); an IR whose kernel is already compiled in this process or
+#: cached on disk always uses it.  Call :func:`resetfx.emulation.emulate.fast_kernel` to compile ahead.
+FAST_MIN_SAMPLES = 1_000_000
+#: Environment variable overriding ``fast``: ``0``/``off`` generic kernel only, ``1``/``on``
+#: specialised kernels always (compiling as needed).
+FAST_ENV = "RESETFX_FAST_KERNEL"
+
+
+def _fast_mode(fast) -> str:
+    env = os.environ.get(FAST_ENV, "").strip().lower()
+    if env in ("0", "false", "no", "off"):
+        return "off"
+    if env in ("1", "true", "yes", "on"):
+        return "on"
+    if fast is True:
+        return "on"
+    if fast is False:
+        return "off"
+    if fast == "auto":
+        return "auto"
+    raise SpecError("fast", f"unknown value {fast!r}", "True, False, 'auto'")
+
+
+def _fast_kernels(ctrls, cidx: np.ndarray, lens: np.ndarray, mode: str) -> dict[int, emulate.FastKernel]:
+    """The IR controllers (by row) that run in their specialised kernel, and those kernels."""
+    kernels: dict[int, emulate.FastKernel] = {}
+    if mode == "off":
+        return kernels
+    per_ctrl = np.bincount(cidx, weights=lens, minlength=len(ctrls))
+    for ci, c in enumerate(ctrls):
+        if isinstance(c, ControllerIR) and (mode == "on" or per_ctrl[ci] >= FAST_MIN_SAMPLES
+                                            or emulate.fast_kernel_available(c, "sim")):
+            fk = emulate.fast_kernel(c)
+            if fk is not None:
+                kernels[ci] = fk
+    return kernels
+
+
+def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool = False, parallel: bool = True,
+              signals: Sequence[Signals] | None = None, fast: bool | str = "auto") -> BatchResult:
+    """Run many closed-loop simulations in compiled code, over all cores when ``parallel``.
+
+    Fixed-point controllers run in the kernel specialised for their IR (the closed loop with the
+    controller's schedule inlined, :func:`resetfx.emulation.emulate.fast_kernel`; jobs spread over threads)
+    when ``fast`` is True, or with ``"auto"`` when it is already compiled or the batch is long
+    enough to pay for compiling it (:data:`FAST_MIN_SAMPLES`); every other job runs in the generic
+    kernel (``prange`` over jobs).  Both kernels are bit-identical.
+
+    Results do not depend on ``parallel``, ``fast`` or the order of ``jobs``: every job is a
+    deterministic function of its controller, scenario (seed, faults) and ``cfg``.
+
+    Parameters
+    ----------
+    jobs : sequence of Job
+        The simulations.
+    cfg : LoopConfig
+        The loop hardware, shared by every job.
+    record : bool
+        Keep the full traces (:class:`Trace`, one per job).
+    parallel : bool
+        Spread the jobs over numba's threads.
+    signals : sequence of Signals, optional
+        The reference/noise/disturbance arrays of each job instead of :func:`make_signals`.
+    fast : bool or "auto"
+        Use the specialised kernels (overridden by the environment variable :data:`FAST_ENV`).
+
+    Returns
+    -------
+    BatchResult
+        One summary row per job (in the order of ``jobs``), the traces when ``record``.
+    """
+    if not isinstance(cfg, LoopConfig):
+        raise SpecError("loop", f"expected a LoopConfig, got {type(cfg).__name__}", "a LoopConfig")
+    mode = _fast_mode(fast)
+    jobs = tuple(jobs)
+    if not jobs:
+        return BatchResult(jobs, np.zeros((0, N_SUMMARY)), [] if record else None)
+    ctrls, index, cidx = [], {}, []
+    for j in jobs:
+        if not isinstance(j, Job):
+            raise SpecError("jobs", f"expected Job, got {type(j).__name__}", "resetfx.emulation.batch.Job")
+        c = _as_controller(j.controller)
+        key = id(j.controller)
+        if key not in index:
+            index[key] = len(ctrls)
+            ctrls.append(c)
+        cidx.append(index[key])
+    ctrl = controller_tables(ctrls, cfg)
+    if signals is None:
+        # the batch's arrays are estimated (and refused over the budget) before any is made
+        total_n = sum(j.scenario.n_samples(cfg.rate_hz) for j in jobs)
+        budget.check_memory("loop.rate_hz", budget.loop_batch_bytes(total_n, record),
+                            f"a batch of {len(jobs)} closed-loop runs ({total_n} samples)",
+                            "fewer or shorter runs per batch, or a lower loop.rate_hz")
+        signals = [make_signals(j.scenario, cfg) for j in jobs]
+    elif len(signals) != len(jobs):
+        raise SpecError("signals", f"{len(signals)} signal sets for {len(jobs)} jobs", "one per job")
+    jt = job_tables(jobs, signals, cidx)
+    total = int(jt.sig_off[-1])
+    args = BatchArgs(ctrl, loop_constants(cfg), jt, trace_tables(total, len(jobs), record))
+    lens = np.diff(jt.sig_off)
+    order = np.argsort(-lens, kind="stable").astype(np.int64)     # longest first: good load balance
+    kernels = _fast_kernels(ctrls, jt.cidx, lens, mode)
+    is_fast = np.array([cidx[s] in kernels for s in range(len(jobs))], dtype=bool)
+    order_g = order[~is_fast[order]]
+    order_f = order[is_fast[order]]
+
+    t0 = time.perf_counter()
+    if order_g.shape[0]:
+        run_generic(order_g, args, parallel)
+    if order_f.shape[0]:
+        run_fast(order_f, args, kernels, parallel)
+        for fk in kernels.values():
+            emulate.mark_compiled(fk, "sim")
+    wall = time.perf_counter() - t0
+    traces = None
+    if record:
+        traces = []
+        for i, s in enumerate(signals):
+            v = _trace_view(i, jt, args.out)
+            dac, cmd = v.tr_dac.copy(), v.tr_cmd.copy()
+            if isinstance(ctrls[cidx[i]], ControllerIR) or ctrls[cidx[i]].dac_rounding == "half_up":
+                dac, cmd = dac.astype(np.int64), cmd.astype(np.int64)
+            traces.append(Trace(np.arange(v.tr_y.shape[0]) / cfg.rate_hz, s.ref_counts, v.tr_y.copy(),
+                                v.tr_cnt.copy(), v.tr_e.copy(), dac, v.tr_res.copy(), s.noise_m, s.dist_in, s.k_ss,
+                                cmd))
+    return BatchResult(jobs, args.out.summ, traces, wall, total)
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """One simulation: its summary by field name, its trace (when recorded) and its scenario."""
+
+    summary: dict[str, float]
+    trace: Trace | None
+    scenario: Scenario
+
+
+def simulate(controller: Controllerish, cfg: LoopConfig = LoopConfig(), scenario: Scenario = Scenario(),
+             record: bool = False, feedback: bool = True, fast: bool | str = "auto") -> LoopResult:
+    """One closed-loop simulation (single thread).  See :func:`run_batch` for many (and ``fast``).
+
+    Parameters
+    ----------
+    controller : ControllerIR, FloatLoopController or DiscreteController
+        The controller in the loop (a DiscreteController runs as a default FloatLoopController).
+    cfg : LoopConfig
+        The loop hardware.
+    scenario : Scenario
+        The experiment.
+    record : bool
+        Keep the full trace.
+    feedback : bool
+        False opens the loop (the error input is the reference itself).
+    fast : bool or "auto"
+        As for :func:`run_batch`.
+
+    Returns
+    -------
+    LoopResult
+    """
+    br = run_batch([Job(controller, scenario, feedback)], cfg, record=record, parallel=False, fast=fast)
+    return LoopResult(br.row(0), br.traces[0] if record else None, scenario)
+
+
+def prepare_fast_kernels(controllers: Sequence[ControllerIR], cfg: LoopConfig = LoopConfig()) -> int:
+    """Compile (or load from the on-disk cache) the specialised closed-loop kernels of
+    ``controllers`` ahead of time, so that later :func:`run_batch` calls use them whatever their
+    size (``fast="auto"``) and no compile lands inside a timed run.
+
+    Parameters
+    ----------
+    controllers : sequence of ControllerIR
+        The IRs (other controllers are skipped).
+    cfg : LoopConfig
+        The loop the kernels will run in.
+
+    Returns
+    -------
+    int
+        How many kernels are ready.
+    """
+    n = 0
+    for c in controllers:
+        if isinstance(c, ControllerIR):
+            sc = Scenario(reference="zero", duration_s=2.0 / cfg.rate_hz, t_ss_s=0.0)
+            run_batch([Job(c, sc)], cfg, parallel=False, fast=True)
+            n += int(emulate.fast_kernel_available(c, "sim"))
+    return n

@@ -1,0 +1,166 @@
+"""The float64 controller in the loop: the adapter that lets the loop kernel run a
+:class:`resetfx.model.discretise.DiscreteController` with the arithmetic of
+:class:`resetfx.model.discretise.FloatController`, for float-versus-fixed comparisons.
+
+Owns :class:`FloatLoopController` (its DAC rounding, input saturation, latency and reset law),
+:func:`_as_controller` (what the kernel accepts as a controller), the flat-array layout of a float
+controller (:func:`_flatten_float`) and its compiled sample (:func:`_float_ctrl_step`), which the
+generic kernel (:mod:`resetfx.emulation.kernel`) calls.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Union
+
+import numpy as np
+from numba import njit
+
+from resetfx.core.errors import SpecError
+from resetfx.fixedpoint.ir import ControllerIR
+from resetfx.model import discretise
+from resetfx.model.discretise import DiscreteController
+
+
+@dataclass(frozen=True)
+class FloatLoopController:
+    """A float64 discrete controller in the loop (the arithmetic of ``discretise.FloatController``).
+
+    ``dac_rounding``: ``"half_up"`` rounds the output to an integer code like the IR's DAC node,
+    ``"none"`` keeps it real (only saturated).  ``input_bits`` saturates the error like the IR's
+    input node.  ``latency_ticks`` None = what the IR builder would give this controller.
+    ``zero_test``/``zeno_guard``: the reset law (``discretise.reset_fires``); set them to the IR's
+    (``compare.reset_law``) when this controller is the float reference of an IR.
+    """
+
+    dc: DiscreteController
+    dac_rounding: str = "half_up"
+    input_bits: int = 16
+    latency_ticks: int | None = None
+    zero_test: bool = True
+    zeno_guard: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.dc, DiscreteController):
+            raise SpecError("controller", f"expected a DiscreteController, got {type(self.dc).__name__}",
+                            "a resetfx.model.discretise.DiscreteController")
+        if self.dac_rounding not in ("half_up", "none"):
+            raise SpecError("controller.dac_rounding", f"unknown {self.dac_rounding!r}", "half_up, none")
+        for name in ("zero_test", "zeno_guard"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise SpecError(f"controller.{name}", f"{getattr(self, name)!r} is not a boolean", "true or false")
+
+    @property
+    def latency_cycles(self) -> int:
+        if self.latency_ticks is not None:
+            return int(self.latency_ticks)
+        n = 2  # input + DAC
+        for b in self.dc.blocks:
+            n += 1
+            if b.is_reset:
+                n += 1 + (1 if b.gamma != 1.0 and b.ss.order else 0) + (1 if b.shaping is not None else 0)
+        return n
+
+
+Controllerish = Union[ControllerIR, FloatLoopController, DiscreteController]
+
+
+def _as_controller(c) -> ControllerIR | FloatLoopController:
+    if isinstance(c, (ControllerIR, FloatLoopController)):
+        return c
+    if isinstance(c, DiscreteController):
+        return FloatLoopController(c)
+    raise SpecError("controller", f"expected a ControllerIR, FloatLoopController or DiscreteController, got "
+                    f"{type(c).__name__}", "ControllerIR (fixed point) or DiscreteController (float64)")
+
+
+_FI_HEAD = 3
+_FI_STRIDE = 10
+
+
+def _flatten_float(dc: DiscreteController, zero_test: bool = True, zeno_guard: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Float controller as (int layout, float coefficients) for the kernel.
+
+    fi = [n_blocks, total states, total shaping states, then per block:
+          n, x_off, coef_off, is_reset, has_shaping, s_n, xs_off, s_coef_off, zero_test, zeno_guard]
+    per block coefficients: A (n*n, row major), B (n), C (n), D, gamma; shaping: A, B, C, D.
+    The reset-law switches are per block, like the IR's reset tests.
+    """
+    fi = [len(dc.blocks), 0, 0]
+    fc: list[float] = []
+    x_off = xs_off = 0
+    for b in dc.blocks:
+        A, B, C, D = b.ss.matrices()
+        n = b.ss.order
+        co = len(fc)
+        fc += list(A.reshape(-1)) + list(B.reshape(-1)) + list(C.reshape(-1)) + [float(D[0, 0]), float(b.gamma)]
+        has_s, sn, sco = 0, 0, 0
+        if b.is_reset and b.shaping is not None:
+            As, Bs, Cs, Ds = b.shaping.matrices()
+            has_s, sn, sco = 1, b.shaping.order, len(fc)
+            fc += list(As.reshape(-1)) + list(Bs.reshape(-1)) + list(Cs.reshape(-1)) + [float(Ds[0, 0])]
+        fi += [n, x_off, co, int(b.is_reset), has_s, sn, xs_off, sco, int(zero_test), int(zeno_guard)]
+        x_off += n
+        xs_off += sn
+    fi[1], fi[2] = x_off, xs_off
+    return np.array(fi, dtype=np.int64), np.array(fc, dtype=np.float64)
+
+
+# The float reset law, compiled from its single definition in resetfx.model.discretise (module globals,
+# not closures, for numba's on-disk cache; see resetfx.emulation.emulate).
+_trigger_sign_nb = njit(cache=True, inline="always")(discretise.trigger_sign)
+_reset_fires_nb = njit(cache=True, inline="always")(discretise.reset_fires)
+
+
+@njit(cache=True)
+def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
+    """One sample of the float64 controller; returns (output, resets fired)."""
+    nb = fi[0]
+    u = e
+    fired_n = 0
+    for b in range(nb):
+        base = _FI_HEAD + _FI_STRIDE * b
+        n = fi[base]
+        xo = fi[base + 1]
+        co = fi[base + 2]
+        if fi[base + 3] == 1:
+            trig = u
+            if fi[base + 4] == 1:
+                sn = fi[base + 5]
+                so = fi[base + 6]
+                sc = fi[base + 7]
+                t = 0.0
+                for j in range(sn):
+                    t += fc[sc + sn * sn + sn + j] * xs[so + j]
+                t += fc[sc + sn * sn + 2 * sn] * u
+                for j in range(sn):
+                    acc = 0.0
+                    for m in range(sn):
+                        acc += fc[sc + j * sn + m] * xs[so + m]
+                    tmp[j] = acc + fc[sc + sn * sn + j] * u
+                for j in range(sn):
+                    xs[so + j] = tmp[j]
+                trig = t
+            sgn = _trigger_sign_nb(trig)
+            fired = _reset_fires_nb(sgn, psign[b], preset[b] != 0, fi[base + 8] == 1, fi[base + 9] == 1)
+            psign[b] = sgn
+            preset[b] = 1 if fired else 0
+            if fired:
+                g = fc[co + n * n + 2 * n + 1]
+                for j in range(n):
+                    x[xo + j] = g * x[xo + j]
+                fired_n += 1
+        y = 0.0
+        for j in range(n):
+            y += fc[co + n * n + n + j] * x[xo + j]
+        y += fc[co + n * n + 2 * n] * u
+        for j in range(n):
+            acc = 0.0
+            for m in range(n):
+                acc += fc[co + j * n + m] * x[xo + m]
+            tmp[j] = acc + fc[co + n * n + j] * u
+        for j in range(n):
+            x[xo + j] = tmp[j]
+        u = y
+    return u, fired_n
+

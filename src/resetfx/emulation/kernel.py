@@ -1,0 +1,173 @@
+"""The generic closed-loop kernel and the drivers of both kernels over a batch.
+
+Owns:
+
+* :func:`_sim_one`, one closed-loop simulation with any controller: the fixed-point IR through the
+  flat-array interpreter :func:`resetfx.emulation.emulate.controller_sample_nb`, or a float64
+  controller (:func:`resetfx.emulation.float_controller._float_ctrl_step`) with the identical plant,
+  encoder and DAC, for float-versus-fixed comparisons; built from the loop's building blocks
+  (:mod:`resetfx.emulation.loop_blocks`, whose docstring gives the timeline);
+* :func:`run_generic`, the generic kernel over the jobs of a batch, and :func:`run_fast`, the
+  kernels specialised per IR (``sim`` of :func:`resetfx.emulation.emulate.fast_kernel`'s module,
+  rendered from ``templates/python/kernel.py.j2``: the same loop with the IR's schedule inlined
+  straight-line, 3-4 times faster) over the jobs of a batch; both release the GIL and spread the
+  jobs over one Python thread per numba thread.  (Not ``numba.prange``: a parallel loop cannot
+  take the named tuples of arrays the kernels' arguments are.)
+
+Both take their arguments as one :class:`resetfx.emulation.kernel_args.BatchArgs` and give each
+simulation the same views of it (:mod:`resetfx.emulation.kernel_args`), so they are bit-identical.
+
+numba's on-disk cache keys a compiled function by its own file only: after editing a module whose
+njit code these kernels call (loop_blocks, kernel_args, float_controller, emulate), clear the
+``__pycache__`` entries of this module (``kernel.*.nbi``/``.nbc``) or numba may load the old code.
+The specialised kernels do not have this problem (their source names a hash of those modules,
+:func:`resetfx.emulation.kernel_source.dependency_fingerprint`).
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import njit
+
+from resetfx.emulation.emulate import controller_sample_nb
+from resetfx.emulation.float_controller import _float_ctrl_step
+from resetfx.emulation.kernel_args import (BatchArgs, _controller_view, _job_view, _job_view_nb, _plant_view,
+                                           _plant_view_nb, _registers, _trace_view, _trace_view_nb)
+from resetfx.emulation.loop_blocks import (N_ACC, _dac_output, _glitches_at, _latch, _loop_error, _plant_step,
+                                           _record_sample, _stats_finish, _stats_sample)
+
+
+@njit(cache=True)
+def _sim_one(ctl, plant, hw, job, tr):
+    """One closed-loop simulation (:mod:`resetfx.emulation.loop_blocks` for the timeline) with any
+    controller: ``ctl.kind`` 0: fixed-point IR (generic interpreter), 1: float64 controller.
+    Arguments: the views of :mod:`resetfx.emulation.kernel_args` (``ControllerView``,
+    ``PlantMatrices``, ``LoopConstants``, ``JobView``, ``TraceView``)."""
+    n = plant.phi1.shape[0]
+    x = np.zeros(n)
+    xm = np.zeros(n)
+    st = np.zeros(N_ACC)
+    regs = ctl.regs
+    fi = ctl.fi
+    res = np.zeros((ctl.ops.shape[0], 2), dtype=np.int64)
+    ovf = np.zeros(ctl.ops.shape[0], dtype=np.int64)
+    nb = fi[0]
+    fx = np.zeros(max(fi[1], 1))
+    fxs = np.zeros(max(fi[2], 1))
+    psign = np.zeros(max(nb, 1), dtype=np.int64)
+    preset = np.zeros(max(nb, 1), dtype=np.int64)
+    tmp = np.zeros(max(fi[1], fi[2], 1) + 1)
+    code_prev = 0.0
+    if ctl.kind == 0:
+        code_prev = float(regs[ctl.out_idx])
+    diverged = 0.0
+    enc_off = 0
+    gp = 0
+    wp = 0
+    for k in range(job.ref.shape[0]):
+        dk = job.dist[k]
+        # ---- tick 0: sample the plant output and latch the encoder; the error in counts
+        gp, enc_off = _glitches_at(job.glitches, gp, k, enc_off)
+        y, cnt, finite = _latch(x, plant.cvec, plant.dfeed, code_prev, hw.in_per_code, dk, hw.out_to_counts,
+                                job.noise_m[k], hw.inv_res, hw.enc_round, enc_off)
+        if not finite:
+            diverged = 1.0
+            break
+        e = _loop_error(job.ref[k], cnt, job.feedback)
+        # ---- controller
+        fired = 0
+        if ctl.kind == 0:
+            regs[ctl.raw_idx] = e
+            controller_sample_nb(regs, res, ctl.ops, ctl.coef, ctl.src, ctl.align, ctl.step_start, ovf)
+            cmd = float(regs[ctl.out_idx])
+            for j in range(ctl.flag_idx.shape[0]):
+                fired += regs[ctl.flag_idx[j]]
+        else:
+            ef = float(e)
+            if ef > ctl.err_max:
+                ef = ctl.err_max
+            elif ef < ctl.err_min:
+                ef = ctl.err_min
+            uf, fired = _float_ctrl_step(ef, fi, ctl.fc, fx, fxs, psign, preset, tmp)
+            if ctl.fdac_round == 1:
+                uf = math.floor(uf + 0.5)
+            if uf > hw.dac_max:
+                uf = hw.dac_max
+            elif uf < hw.dac_min:
+                uf = hw.dac_min
+            elif not (uf == uf):
+                uf = 0.0
+            cmd = uf
+        # ---- tick L: the DAC puts out the new code (unless a DAC fault holds or forces it)
+        wp, code = _dac_output(job.windows, wp, k, cmd, code_prev, hw.dac_min, hw.dac_max)
+        # ---- plant: previous code on [0, L), new code on [L, N)
+        _plant_step(x, xm, plant.phi1, plant.gam1, plant.phi2, plant.gam2, code_prev * hw.in_per_code + dk,
+                    code * hw.in_per_code + dk)
+        _stats_sample(st, k, job.k_ss, e, code, y, job.ref[k], hw.out_to_m, hw.res_m, fired, hw.dac_min, hw.dac_max)
+        if tr.record == 1:
+            _record_sample(k, y, hw.out_to_m, cnt, e, code, cmd, fired, tr.tr_y, tr.tr_cnt, tr.tr_e, tr.tr_dac,
+                           tr.tr_cmd, tr.tr_res)
+        code_prev = code
+    _stats_finish(st, ovf, diverged, tr.summ)
+
+
+@njit(cache=True, nogil=True)
+def _run_job(s, a):
+    """Job ``s`` of the batch ``a`` (a BatchArgs) in the generic kernel (releases the GIL)."""
+    c = a.jobs.cidx[s]
+    _sim_one(_controller_view(c, a.ctrl), _plant_view_nb(c, a.ctrl), a.hw, _job_view_nb(s, a.jobs),
+             _trace_view_nb(s, a.jobs, a.out))
+
+
+def _run_jobs(order: np.ndarray, one, parallel: bool) -> None:
+    """``one(s)`` for every job ``s`` of ``order``: one Python thread per numba thread when
+    ``parallel`` (the kernels release the GIL; jobs are handed out one at a time, longest first,
+    because they differ in length), else in order on this thread."""
+    n_threads = numba.get_num_threads() if parallel else 1
+    if n_threads > 1 and order.shape[0] > 1:
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(max_workers=min(n_threads, order.shape[0])) as pool:
+            for _ in pool.map(one, order.tolist()):
+                pass
+    else:
+        for s in order.tolist():
+            one(s)
+
+
+def run_generic(order: np.ndarray, args: BatchArgs, parallel: bool) -> None:
+    """Run the jobs ``order`` of ``args`` in the generic kernel.
+
+    Parameters
+    ----------
+    order : numpy.ndarray
+        Jobs to run (int64 job indices, longest first).
+    args : BatchArgs
+        The batch; summaries (and traces) land in ``args.out``.
+    parallel : bool
+        Spread the jobs over threads (as many as numba's).
+    """
+    _run_jobs(order, lambda s: _run_job(s, args), parallel)
+
+
+def run_fast(order: np.ndarray, args: BatchArgs, kernels: dict, parallel: bool) -> None:
+    """Run the jobs ``order`` of ``args`` in the kernels specialised for their IRs.
+
+    Parameters
+    ----------
+    order : numpy.ndarray
+        Jobs to run (int64 job indices, longest first); each job's controller has a kernel.
+    args : BatchArgs
+        The batch; summaries (and traces) land in ``args.out``.
+    kernels : dict
+        :class:`resetfx.emulation.emulate.FastKernel` per controller row.
+    parallel : bool
+        Spread the jobs over threads (as many as numba's).
+    """
+    def one(s):
+        c = int(args.jobs.cidx[s])
+        kernels[c].sim(_registers(c, args.ctrl), _plant_view(c, args.ctrl), args.hw, _job_view(s, args.jobs),
+                       _trace_view(s, args.jobs, args.out))
+
+    _run_jobs(order, one, parallel)

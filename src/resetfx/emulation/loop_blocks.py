@@ -1,0 +1,183 @@
+"""The building blocks of one loop period, compiled by numba, and the summary statistics they keep.
+
+Owns *the closed loop in time*.  One loop period (``ticks_per_period`` FPGA clock ticks, 2000 at
+40 MHz / 20 kHz) of iteration ``k`` is:
+
+====================  ==========================================================================
+tick 0                the encoder count is latched: ``count = Q((y(kT) + n_k) / resolution)``,
+                      ``Q`` = floor (an incremental encoder) or round; ``n_k`` measurement noise;
+                      plus the persistent offset of encoder glitches (lost/extra edges)
+                      (:func:`_glitches_at`, :func:`_latch`)
+tick 0                ``e_k = ref_counts[k] - count`` (integers, as the FPGA holds them; int32)
+                      (:func:`_loop_error`)
+ticks 0 .. L          the controller IR's integer schedule runs
+tick L                the new DAC code (16-bit signed, saturating) is written; a stuck DAC keeps
+                      putting out the previous code, a saturated actuator full scale
+                      (:func:`_dac_output`)
+[0, L) and [L, N)     the plant integrates exactly (ZOH, :class:`resetfx.model.plant.SplitZoh`) with
+                      the previous code, then with the new one, plus the disturbance ``d_k``
+                      (:func:`_plant_step`)
+====================  ==========================================================================
+
+``L`` is ``ir.latency_cycles`` unless :attr:`resetfx.emulation.config.LoopConfig.latency_ticks`
+overrides it.  Faults (:class:`resetfx.emulation.faults.Faults`: encoder glitches, stuck DAC,
+saturated actuator) act inside these blocks; ``docs/faults.md`` gives what the controller does.
+
+The closed loop is written once from these helpers, in two kernels that are bit-identical: the
+generic kernel (:func:`resetfx.emulation.kernel._sim_one`, any controller) and the kernels
+specialised per IR (``templates/python/kernel.py.j2``, which inline the controller and call these
+same functions for everything else).  Keep their semantics here.  The statistics of a run
+(:func:`_stats_sample`, :func:`_stats_finish`) land in a row of :data:`SUMMARY_FIELDS`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+SUMMARY_FIELDS = (
+    "max_abs_e_counts",     # max |e_k| (FPGA error, counts) over t >= t_ss
+    "max_abs_dac",          # max |DAC code| over t >= t_ss
+    "max_abs_err_m",        # max |r - y| (true position error, metres) over t >= t_ss
+    "rms_e_counts",         # rms of e_k over t >= t_ss
+    "resets",               # reset events over t >= t_ss (all reset elements)
+    "overflow_events",      # fixed point: node outputs changed by fit() (whole run)
+    "max_abs_dac_all",      # max |DAC code| over the whole run
+    "dac_saturated",        # samples with the DAC at a rail over t >= t_ss
+    "diverged",             # 1 if the plant state became non-finite (simulation stopped)
+    "max_abs_y_m",          # max |y| over t >= t_ss (metres)
+)
+#: Column of each summary field in a summary row.
+SUMMARY_INDEX = {name: i for i, name in enumerate(SUMMARY_FIELDS)}
+N_SUMMARY = len(SUMMARY_FIELDS)
+
+
+#: Statistics accumulators of a run (float64 array indices).
+_A_MAX_E, _A_MAX_DAC, _A_MAX_ERR, _A_SUM_E2, _A_N_SS, _A_N_RES, _A_MAX_DAC_ALL, _A_N_SAT, _A_MAX_Y = range(9)
+N_ACC = 9
+
+
+@njit(cache=True)
+def _glitches_at(glitches, gp, k, enc_off):
+    """Encoder glitches taking effect at sample k (table sorted by sample): (next row, offset)."""
+    while gp < glitches.shape[0] and glitches[gp, 0] <= k:
+        enc_off += glitches[gp, 1]
+        gp += 1
+    return gp, enc_off
+
+
+@njit(cache=True)
+def _latch(x, cvec, dfeed, code_prev, in_per_code, dk, out_to_counts, noise_k, inv_res, enc_round, enc_off):
+    """Tick 0: plant output y = C x + D u_prev and the latched encoder count (int32 register, plus the
+    persistent offset of lost/extra edges).  Returns (y, count, y is finite)."""
+    y = dfeed * (code_prev * in_per_code + dk)
+    for i in range(x.shape[0]):
+        y += cvec[i] * x[i]
+    if not math.isfinite(y):
+        return y, np.int64(0), False
+    pc = y * out_to_counts + noise_k * inv_res
+    if enc_round == 1:
+        pc = pc + 0.5
+    pf = math.floor(pc)
+    if enc_off != 0:
+        pf = pf + enc_off
+    if pf > 2147483647:
+        pf = 2147483647.0
+    elif pf < -2147483648:
+        pf = -2147483648.0
+    return y, np.int64(pf), True
+
+
+@njit(cache=True)
+def _loop_error(ref_k, cnt, feedback):
+    """e_k = ref - count (the reference itself when the loop is open), as the FPGA's int32."""
+    e = ref_k - cnt if feedback == 1 else ref_k
+    if e > 2147483647:
+        e = 2147483647
+    elif e < -2147483648:
+        e = -2147483648
+    return e
+
+
+@njit(cache=True)
+def _dac_output(windows, wp, k, cmd, code_prev, dac_min, dac_max):
+    """The code the DAC puts out at tick L: the commanded one unless a DAC fault window (sorted,
+    non-overlapping) covers sample k.  Returns (next window, code)."""
+    while wp < windows.shape[0] and k >= windows[wp, 1]:
+        wp += 1
+    if wp < windows.shape[0] and k >= windows[wp, 0]:
+        m = windows[wp, 2]
+        if m == 0:
+            return wp, code_prev          # stuck: holds the previous output
+        if m == 1:
+            return wp, dac_max
+        return wp, dac_min
+    return wp, cmd
+
+
+@njit(cache=True)
+def _plant_step(x, xm, phi1, gam1, phi2, gam2, u1, u2):
+    """Exact split ZOH over one period: u1 on [0, L), u2 on [L, N)."""
+    n = x.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += phi1[i, j] * x[j]
+        xm[i] = acc + gam1[i] * u1
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += phi2[i, j] * xm[j]
+        x[i] = acc + gam2[i] * u2
+
+
+@njit(cache=True)
+def _stats_sample(st, k, k_ss, e, code, y, ref_k, out_to_m, res_m, fired, dac_min, dac_max):
+    ac = abs(code)
+    if ac > st[_A_MAX_DAC_ALL]:
+        st[_A_MAX_DAC_ALL] = ac
+    if k >= k_ss:
+        ae = abs(float(e))
+        if ae > st[_A_MAX_E]:
+            st[_A_MAX_E] = ae
+        st[_A_SUM_E2] += float(e) * float(e)
+        st[_A_N_SS] += 1.0
+        if ac > st[_A_MAX_DAC]:
+            st[_A_MAX_DAC] = ac
+        ym = y * out_to_m
+        er = abs(ref_k * res_m - ym)
+        if er > st[_A_MAX_ERR]:
+            st[_A_MAX_ERR] = er
+        if abs(ym) > st[_A_MAX_Y]:
+            st[_A_MAX_Y] = abs(ym)
+        st[_A_N_RES] += fired
+        if code >= dac_max or code <= dac_min:
+            st[_A_N_SAT] += 1.0
+
+
+@njit(cache=True)
+def _stats_finish(st, ovf, diverged, summ):
+    summ[0] = st[_A_MAX_E]
+    summ[1] = st[_A_MAX_DAC]
+    summ[2] = st[_A_MAX_ERR]
+    summ[3] = math.sqrt(st[_A_SUM_E2] / st[_A_N_SS]) if st[_A_N_SS] > 0 else 0.0
+    summ[4] = st[_A_N_RES]
+    tot = 0
+    for i in range(ovf.shape[0]):
+        tot += ovf[i]
+    summ[5] = tot
+    summ[6] = st[_A_MAX_DAC_ALL]
+    summ[7] = st[_A_N_SAT]
+    summ[8] = diverged
+    summ[9] = st[_A_MAX_Y]
+
+
+@njit(cache=True)
+def _record_sample(k, y, out_to_m, cnt, e, code, cmd, fired, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res):
+    tr_y[k] = y * out_to_m
+    tr_cnt[k] = cnt
+    tr_e[k] = e
+    tr_dac[k] = code
+    tr_cmd[k] = cmd
+    tr_res[k] = fired
