@@ -228,7 +228,9 @@ def test_kernel_is_cached_on_disk_and_loaded_by_a_new_process(tmp_path):
     """First process compiles (numba cache misses), a second one loads the machine code (hits)."""
     script = textwrap.dedent("""
         import numpy as np
-        from resetfx import discretise, emulate, model, quantise
+        from resetfx.emulation import emulate
+        from resetfx.fixedpoint import quantise
+        from resetfx.model import blocks as model, discretise
         c = model.build_controller({"gain": model.gain(3.0)}, ["gain"])
         ir = quantise.build_ir(discretise.discretise(c, 20_000), quantise.POLICIES["default"])
         tr = emulate.run_controller(ir, np.arange(-20, 20), fast=True)
