@@ -3,8 +3,8 @@ runs, across hash seeds and across one-core and two-core execution (NUMBA_NUM_TH
 
 The fingerprint (``python tests/flow/test_determinism.py --emit``) covers: random fuzz designs and their
 input vectors, the quantised IR (JSON hash), the rendered C and Verilog (bytes), the emulator's
-DAC codes, states and overflow counts (numba kernel), the closed-loop batch simulation (numba
-``prange`` over jobs: its summary statistics and traces), and the CLI's output files.
+DAC codes, states and overflow counts (numba kernel), the closed-loop batch simulation (jobs over
+one thread per numba thread: its summary statistics and traces), and the CLI's output files.
 """
 from __future__ import annotations
 
@@ -84,7 +84,7 @@ def fingerprint() -> dict:
         tr = emulate.run_controller(ir, e, record_states=True)
         entry["emulator"] = [_h(tr.dac), _h(tr.states), _h(tr.resets), json.dumps(tr.overflow_events, sort_keys=True)]
         fp[name] = entry
-    # closed loop: many jobs over the numba thread pool (prange) vs serially
+    # closed loop: many jobs over the threads (one per numba thread) vs serially
     ctrls = [irs["paper_seq1"], irs["paper_seq2"], FloatLoopController(_irs_dc())]
     jobs = [Job(c, Scenario(freq_hz=f, noise_level=0.01, disturbance_level=0.1, seed=s, settle_min_s=0.1,
                                       measure_min_s=0.1))
@@ -133,7 +133,7 @@ def test_in_process_run_matches_the_subprocesses(fingerprints):
 
 def test_repeated_builds_give_identical_ir_and_code():
     from resetfx.verification import fuzz
-    from resetfx.fixedpoint import ir as irmod
+    from resetfx.fixedpoint import ir as irmod, ir_load
     from resetfx.codegen import c_lang
     for i in range(5):
         d1 = fuzz.random_design(np.random.default_rng([31, i]), name="fzd", narrow_prob=0.0)
