@@ -60,7 +60,7 @@ def _irs():
 
 def fingerprint() -> dict:
     """Hashes of everything the determinism tests compare (run in a subprocess per configuration)."""
-    from resetfx.emulation import emulate, loop
+    from resetfx.emulation import batch, config, emulate, float_controller
     from resetfx.verification import fuzz_design, inputs
     from resetfx.fixedpoint import ir as irmod
     from resetfx.codegen import c_lang
@@ -83,12 +83,12 @@ def fingerprint() -> dict:
         entry["emulator"] = [_h(tr.dac), _h(tr.states), _h(tr.resets), json.dumps(tr.overflow_events, sort_keys=True)]
         fp[name] = entry
     # closed loop: many jobs over the numba thread pool (prange) vs serially
-    ctrls = [irs["paper_seq1"], irs["paper_seq2"], loop.FloatLoopController(_irs_dc())]
-    jobs = [loop.Job(c, loop.Scenario(freq_hz=f, noise_level=0.01, disturbance_level=0.1, seed=s, settle_min_s=0.1,
+    ctrls = [irs["paper_seq1"], irs["paper_seq2"], float_controller.FloatLoopController(_irs_dc())]
+    jobs = [batch.Job(c, config.Scenario(freq_hz=f, noise_level=0.01, disturbance_level=0.1, seed=s, settle_min_s=0.1,
                                       measure_min_s=0.1))
             for c in ctrls for f, s in ((5.0, 1), (40.0, 2))]
-    par = loop.run_batch(jobs, record=True, parallel=True)
-    ser = loop.run_batch(jobs, record=True, parallel=False)
+    par = batch.run_batch(jobs, record=True, parallel=True)
+    ser = batch.run_batch(jobs, record=True, parallel=False)
     fp["loop_parallel"] = [_h(par.summary)] + [_h(t.dac) + _h(t.position_m) for t in par.traces]
     fp["loop_serial"] = [_h(ser.summary)] + [_h(t.dac) + _h(t.position_m) for t in ser.traces]
     return fp

@@ -77,7 +77,7 @@ def closed_loop_trace(spec, design, n: int = 40_000):
     """
     # imported directly, never behind an ImportError fallback: losing the closed-loop vectors
     # silently would weaken every verification without a word
-    from resetfx.emulation.loop import closed_loop_error_trace
+    from resetfx.flow.loop_setup import closed_loop_error_trace
     return closed_loop_error_trace(spec, design.ir, n)
 
 

@@ -19,7 +19,7 @@ The generated module defines
   across samples (what :func:`resetfx.emulation.emulate.run_controller` calls with ``fast=True``);
 * ``sim(...)``: one closed-loop simulation with the controller inlined, built from the loop's
   building blocks in :mod:`resetfx.emulation.loop` (encoder latch, faults, DAC, plant, statistics), the same
-  calls in the same order as the generic ``resetfx.emulation.loop._sim_one``.
+  calls in the same order as the generic ``resetfx.emulation._sim_one``.
 
 The straight-line controller is one Jinja macro rendered into the three functions.
 
@@ -69,9 +69,10 @@ def int_literal(value: int) -> str:
 
 #: Modules whose compiled code ends up inside a generated kernel (numba inlines them): their
 #: content is part of the generated source, so editing them gives new kernels, never stale ones
-#: loaded from numba's cache (which does not track callees).
-_DEPENDENCIES = ("fixedpoint/arithmetic.py", "emulation/emulate.py", "emulation/loop.py", "model/plant.py",
-                 "model/reset_law.py")
+#: loaded from numba's cache (which does not track callees).  ``emulation/kernel_args.py`` holds no
+#: code the kernel calls, but the layout of the named tuples ``sim`` receives, which is compiled in.
+_DEPENDENCIES = ("fixedpoint/arithmetic.py", "emulation/emulate.py", "emulation/loop_blocks.py",
+                 "emulation/kernel_args.py", "model/plant.py", "model/reset_law.py")
 
 
 @lru_cache(maxsize=1)

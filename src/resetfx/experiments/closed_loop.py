@@ -1,7 +1,7 @@
 """Closed-loop experiments of the paper on the cycle-accurate loop: sweeps, step responses, float vs fixed.
 
 This module owns *which simulations the paper's figures need and what they measure*.  Every study
-runs its simulations through :func:`resetfx.emulation.loop.run_batch` (compiled, both cores) and
+runs its simulations through :func:`resetfx.emulation.batch.run_batch` (compiled, both cores) and
 returns a frozen result; it writes nothing (the CSV, JSON and PNG files of each result are written
 by :mod:`resetfx.reports.experiment_files`):
 
@@ -22,7 +22,7 @@ error ``r - y`` is recorded as well (``max_abs_err_m``).
 
 Steady state: ``t_ss = max(settle_periods / f, settle_min_s)`` and the statistics window is
 ``max(measure_periods / f, measure_min_s)`` long (defaults 3 periods / 0.5 s and 3 periods /
-0.25 s, see :class:`resetfx.emulation.loop.Scenario`).
+0.25 s, see :class:`resetfx.emulation.config.Scenario`).
 
 The loop, gain and word lengths of a run are a :class:`resetfx.experiments.paper.PaperSetup`.
 """
@@ -35,8 +35,10 @@ import numpy as np
 
 from resetfx.analysis.margins import df_sensitivity
 from resetfx.core.errors import SpecError
-from resetfx.emulation import loop
-from resetfx.emulation.loop import Job, Scenario
+from resetfx.emulation import batch, config, float_controller
+from resetfx.flow import loop_setup
+from resetfx.emulation.batch import Job
+from resetfx.emulation.config import Scenario
 from resetfx.experiments.paper import PAPER_NOISE_LEVELS, PAPER_SEQUENCES, SUMMARY_COLUMN, PaperSetup, run_jobs
 from resetfx.model.controller import SEQUENCE_NAMES
 
@@ -90,7 +92,7 @@ def sensitivity_sweep(setup: PaperSetup | None = None, freqs_hz=None, sequences=
     sequences, noise_levels : sequence
         The sequences of TABLE T1 and the noise levels (fractions of the amplitude).
     amplitude_m, disturbance_level, noise_model, seeds, scenario_kw
-        The scenarios (see :class:`resetfx.emulation.loop.Scenario`); statistics are averaged over seeds.
+        The scenarios (see :class:`resetfx.emulation.config.Scenario`); statistics are averaged over seeds.
     shaping : bool
         With the shaping filter.
     quiet : bool
@@ -281,12 +283,12 @@ def own_step_response(spec, design, amplitude_m: float = 10e-6, duration_s: floa
     -------
     OwnStepResult
     """
-    cfg = replace(loop.loop_config_from_spec(spec), latency_ticks=design.ir.latency_cycles) \
-        if "latency_ticks" in loop.LoopConfig.__dataclass_fields__ else loop.loop_config_from_spec(spec)
+    cfg = replace(loop_setup.loop_config_from_spec(spec), latency_ticks=design.ir.latency_cycles) \
+        if "latency_ticks" in config.LoopConfig.__dataclass_fields__ else loop_setup.loop_config_from_spec(spec)
     sc = Scenario(reference="step", amplitude_m=amplitude_m, duration_s=duration_s, t_ss_s=duration_s / 2)
-    fl = loop.FloatLoopController(design.dc, "half_up", design.policy.input_bits, design.ir.latency_cycles,
+    fl = float_controller.FloatLoopController(design.dc, "half_up", design.policy.input_bits, design.ir.latency_cycles,
                                   *design.ir.reset_law)
-    br = loop.run_batch([Job(design.ir, sc), Job(fl, sc)], cfg, record=True, parallel=False)
+    br = batch.run_batch([Job(design.ir, sc), Job(fl, sc)], cfg, record=True, parallel=False)
     labels = ("fixed point (IR)", "float64")
     rows = []
     for label, tr in zip(labels, br.traces):
@@ -323,7 +325,7 @@ def float_vs_fixed(setup: PaperSetup | None = None, freqs_hz=(1.0, 10.0, 100.0),
     freqs_hz, sequences : sequence
         The cases: every sequence at every reference frequency.
     noise_level, amplitude_m, disturbance_level, noise_model, seed
-        The scenario (see :class:`resetfx.emulation.loop.Scenario`).
+        The scenario (see :class:`resetfx.emulation.config.Scenario`).
     quiet : bool
         No progress output.
 

@@ -3,7 +3,7 @@
 Owns :class:`PaperSetup` (the loop configuration, the proportional gain in counts -> codes and the
 word-length policy of a run of the paper's PI+CgLp; it builds and caches the IRs and float
 controllers of the four sequences), :func:`setup_from_spec` (the same for a spec's own stage and
-design) and :func:`run_jobs` (:func:`resetfx.emulation.loop.run_batch` in chunks, with progress and
+design) and :func:`run_jobs` (:func:`resetfx.emulation.batch.run_batch` in chunks, with progress and
 within the memory budget).  The studies that use them are in :mod:`resetfx.experiments.closed_loop`
 and :mod:`resetfx.experiments.reproduce`; nothing here writes a file.
 """
@@ -20,17 +20,19 @@ from resetfx.analysis.tuning import kp_for_crossover
 from resetfx.core import budget
 from resetfx.model import discretise
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
-from resetfx.emulation import loop
+from resetfx.emulation import batch, float_controller, loop_blocks
+from resetfx.flow import loop_setup
 from resetfx.fixedpoint import quantise
 from resetfx.core.errors import SpecError
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.core.progress import Progress
-from resetfx.emulation.loop import Job, LoopConfig
+from resetfx.emulation.batch import Job
+from resetfx.emulation.config import LoopConfig
 
 PAPER_SEQUENCES = (1, 2, 3, 4)
 PAPER_NOISE_LEVELS = (0.001, 0.01, 0.03)
 #: Column of each summary statistic in a batch's summary array.
-SUMMARY_COLUMN = {name: i for i, name in enumerate(loop.SUMMARY_FIELDS)}
+SUMMARY_COLUMN = {name: i for i, name in enumerate(loop_blocks.SUMMARY_FIELDS)}
 
 
 @functools.lru_cache(maxsize=None)
@@ -105,11 +107,11 @@ class PaperSetup:
             self._cache[key] = quantise.build_ir(self.discrete(sequence, shaping), self.policy)
         return self._cache[key]
 
-    def float_controller(self, sequence: int, shaping: bool = False) -> loop.FloatLoopController:
+    def float_controller(self, sequence: int, shaping: bool = False) -> float_controller.FloatLoopController:
         key = ("fl", sequence, shaping)
         if key not in self._cache:
             ir = self.ir(sequence, shaping)
-            self._cache[key] = loop.FloatLoopController(self.discrete(sequence, shaping), "half_up",
+            self._cache[key] = float_controller.FloatLoopController(self.discrete(sequence, shaping), "half_up",
                                                         self.policy.input_bits, ir.latency_cycles, *ir.reset_law)
         return self._cache[key]
 
@@ -126,12 +128,12 @@ class PaperSetup:
 # ---------------------------------------------------------------------------------------------
 
 def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: bool = False, record: bool = False,
-             parallel: bool = True, chunks: int = 8) -> loop.BatchResult:
-    """:func:`resetfx.emulation.loop.run_batch` in a few chunks, to show progress; results identical."""
+             parallel: bool = True, chunks: int = 8) -> batch.BatchResult:
+    """:func:`resetfx.emulation.batch.run_batch` in a few chunks, to show progress; results identical."""
     jobs = list(jobs)
     prog = Progress(label, len(jobs), quiet)
     if not jobs:
-        return loop.run_batch(jobs, cfg, record, parallel)
+        return batch.run_batch(jobs, cfg, record, parallel)
     n_chunks = max(1, min(int(chunks), len(jobs) // 4 or 1))
     # more chunks when the jobs are long (a high loop rate): each batch's arrays then stay within
     # half the memory budget, which run_batch checks (the interleaving keeps chunks alike)
@@ -141,11 +143,11 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
     # interleave so every chunk has a similar mix of long (low-frequency) and short runs
     idx = np.arange(len(jobs))
     parts = [idx[i::n_chunks] for i in range(n_chunks)]
-    summary = np.zeros((len(jobs), loop.N_SUMMARY))
+    summary = np.zeros((len(jobs), loop_blocks.N_SUMMARY))
     traces = [None] * len(jobs) if record else None
     wall, samples = 0.0, 0
     for p in parts:
-        br = loop.run_batch([jobs[i] for i in p], cfg, record, parallel)
+        br = batch.run_batch([jobs[i] for i in p], cfg, record, parallel)
         summary[p] = br.summary
         if record:
             for k, i in enumerate(p):
@@ -154,7 +156,7 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
         samples += br.samples
         prog.step("simulations", len(p))
     prog.done()
-    return loop.BatchResult(tuple(jobs), summary, traces, wall, samples)
+    return batch.BatchResult(tuple(jobs), summary, traces, wall, samples)
 
 
 def setup_from_spec(spec, design=None) -> PaperSetup | None:
@@ -175,6 +177,6 @@ def setup_from_spec(spec, design=None) -> PaperSetup | None:
     """
     if spec.design is None:
         return None
-    cfg = loop.loop_config_from_spec(spec)
+    cfg = loop_setup.loop_config_from_spec(spec)
     policy = design.policy if design is not None else spec.fixed_point.policy
     return PaperSetup(cfg, spec.design.kp, policy, spec.method, spec.design)

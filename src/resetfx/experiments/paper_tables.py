@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from resetfx.emulation.loop import Job, Scenario
+from resetfx.emulation.batch import Job
+from resetfx.emulation.config import Scenario
 from resetfx.experiments.paper import PAPER_SEQUENCES, SUMMARY_COLUMN, PaperSetup, run_jobs
 
 # ---------------------------------------------------------------------------------------------

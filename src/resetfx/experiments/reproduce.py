@@ -20,8 +20,9 @@ from dataclasses import dataclass, replace
 
 from resetfx.analysis.margins import crossover_hz, phase_margin_deg
 from resetfx.core.errors import SpecError
-from resetfx.emulation import loop
-from resetfx.emulation.loop import LoopConfig
+
+from resetfx.emulation.config import LoopConfig
+from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.experiments import closed_loop
 from resetfx.experiments.claims import Claim, step_claims, sweep_claims, table_claims
 from resetfx.experiments.closed_loop import ShapingResult, StepResult, SweepResult
@@ -166,7 +167,7 @@ def units_study(settings: ReproSettings | None = None, quiet: bool = False, read
     kps = kp_readings if kp_readings is not None else kp_candidates()
     rows = []
     for (iu, ou) in readings:
-        lsbs = (loop.DAC_LSB_20V, loop.DAC_LSB_NI9263) if iu == "V" else (loop.DAC_LSB_20V,)
+        lsbs = (DAC_LSB_20V, DAC_LSB_NI9263) if iu == "V" else (DAC_LSB_20V,)
         for kname, kv in kps.items():
             try:
                 fc = crossover_hz(PiCgLpDesign(kp=kv).controller(1), paper_plant_ss())

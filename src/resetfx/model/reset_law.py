@@ -11,7 +11,7 @@ the law.
 The zero test and the Zeno guard are switches of the IR's reset test (``ir.ResetTest``; the guard
 comes from ``WordLengthPolicy.zeno_guard``).  :func:`reset_fires` is called by
 :class:`resetfx.model.discretise.FloatController` and compiled with numba by
-:mod:`resetfx.emulation.loop` for its float kernel, so a float reference built for an IR resets by
+:mod:`resetfx.emulation.float_controller` for its float kernel, so a float reference built for an IR resets by
 the same law as the integers.  Both functions are plain Python on ints and bools for that reason,
 and this file is listed in ``resetfx.emulation.kernel_source._DEPENDENCIES``: the compiled kernels
 inline it, so editing it must give new kernels.
