@@ -45,14 +45,20 @@ def _sim_one(ctl, plant, hw, job, tr):
     controller: ``ctl.kind`` 0: fixed-point IR (generic interpreter), 1: float64 controller.
     Arguments: the views of :mod:`resetfx.emulation.kernel_args` (``ControllerView``,
     ``PlantMatrices``, ``LoopConstants``, ``JobView``, ``TraceView``)."""
-    n = plant.phi1.shape[0]
+    # Unpacked once, here: an array read out of a tuple inside the loop would cost a reference
+    # count increment and decrement per access (measured: the kernels ran 30-45 % slower).
+    kind, regs, ops, coef, src, align, step_start, raw_idx, out_idx, flag_idx, fi, fc, fdac_round, err_min, \
+        err_max = ctl
+    phi1, gam1, phi2, gam2, cvec, dfeed = plant
+    in_per_code, out_to_counts, out_to_m, inv_res, enc_round, dac_min, dac_max, res_m = hw
+    feedback, ref, noise_m, dist, k_ss, glitches, windows = job
+    record, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res, summ = tr
+    n = phi1.shape[0]
     x = np.zeros(n)
     xm = np.zeros(n)
     st = np.zeros(N_ACC)
-    regs = ctl.regs
-    fi = ctl.fi
-    res = np.zeros((ctl.ops.shape[0], 2), dtype=np.int64)
-    ovf = np.zeros(ctl.ops.shape[0], dtype=np.int64)
+    res = np.zeros((ops.shape[0], 2), dtype=np.int64)
+    ovf = np.zeros(ops.shape[0], dtype=np.int64)
     nb = fi[0]
     fx = np.zeros(max(fi[1], 1))
     fxs = np.zeros(max(fi[2], 1))
@@ -60,57 +66,56 @@ def _sim_one(ctl, plant, hw, job, tr):
     preset = np.zeros(max(nb, 1), dtype=np.int64)
     tmp = np.zeros(max(fi[1], fi[2], 1) + 1)
     code_prev = 0.0
-    if ctl.kind == 0:
-        code_prev = float(regs[ctl.out_idx])
+    if kind == 0:
+        code_prev = float(regs[out_idx])
     diverged = 0.0
     enc_off = 0
     gp = 0
     wp = 0
-    for k in range(job.ref.shape[0]):
-        dk = job.dist[k]
+    for k in range(ref.shape[0]):
+        dk = dist[k]
         # ---- tick 0: sample the plant output and latch the encoder; the error in counts
-        gp, enc_off = _glitches_at(job.glitches, gp, k, enc_off)
-        y, cnt, finite = _latch(x, plant.cvec, plant.dfeed, code_prev, hw.in_per_code, dk, hw.out_to_counts,
-                                job.noise_m[k], hw.inv_res, hw.enc_round, enc_off)
+        gp, enc_off = _glitches_at(glitches, gp, k, enc_off)
+        y, cnt, finite = _latch(x, cvec, dfeed, code_prev, in_per_code, dk, out_to_counts, noise_m[k], inv_res,
+                                enc_round, enc_off)
         if not finite:
             diverged = 1.0
             break
-        e = _loop_error(job.ref[k], cnt, job.feedback)
+        e = _loop_error(ref[k], cnt, feedback)
         # ---- controller
         fired = 0
-        if ctl.kind == 0:
-            regs[ctl.raw_idx] = e
-            controller_sample_nb(regs, res, ctl.ops, ctl.coef, ctl.src, ctl.align, ctl.step_start, ovf)
-            cmd = float(regs[ctl.out_idx])
-            for j in range(ctl.flag_idx.shape[0]):
-                fired += regs[ctl.flag_idx[j]]
+        if kind == 0:
+            regs[raw_idx] = e
+            controller_sample_nb(regs, res, ops, coef, src, align, step_start, ovf)
+            cmd = float(regs[out_idx])
+            for j in range(flag_idx.shape[0]):
+                fired += regs[flag_idx[j]]
         else:
             ef = float(e)
-            if ef > ctl.err_max:
-                ef = ctl.err_max
-            elif ef < ctl.err_min:
-                ef = ctl.err_min
-            uf, fired = _float_ctrl_step(ef, fi, ctl.fc, fx, fxs, psign, preset, tmp)
-            if ctl.fdac_round == 1:
+            if ef > err_max:
+                ef = err_max
+            elif ef < err_min:
+                ef = err_min
+            uf, fired = _float_ctrl_step(ef, fi, fc, fx, fxs, psign, preset, tmp)
+            if fdac_round == 1:
                 uf = math.floor(uf + 0.5)
-            if uf > hw.dac_max:
-                uf = hw.dac_max
-            elif uf < hw.dac_min:
-                uf = hw.dac_min
+            if uf > dac_max:
+                uf = dac_max
+            elif uf < dac_min:
+                uf = dac_min
             elif not (uf == uf):
                 uf = 0.0
             cmd = uf
         # ---- tick L: the DAC puts out the new code (unless a DAC fault holds or forces it)
-        wp, code = _dac_output(job.windows, wp, k, cmd, code_prev, hw.dac_min, hw.dac_max)
+        wp, code = _dac_output(windows, wp, k, cmd, code_prev, dac_min, dac_max)
         # ---- plant: previous code on [0, L), new code on [L, N)
-        _plant_step(x, xm, plant.phi1, plant.gam1, plant.phi2, plant.gam2, code_prev * hw.in_per_code + dk,
-                    code * hw.in_per_code + dk)
-        _stats_sample(st, k, job.k_ss, e, code, y, job.ref[k], hw.out_to_m, hw.res_m, fired, hw.dac_min, hw.dac_max)
-        if tr.record == 1:
-            _record_sample(k, y, hw.out_to_m, cnt, e, code, cmd, fired, tr.tr_y, tr.tr_cnt, tr.tr_e, tr.tr_dac,
-                           tr.tr_cmd, tr.tr_res)
+        _plant_step(x, xm, phi1, gam1, phi2, gam2, code_prev * in_per_code + dk, code * in_per_code + dk)
+        _stats_sample(st, k, k_ss, e, code, y, ref[k], out_to_m, res_m, fired, dac_min, dac_max)
+        if record == 1:
+            _record_sample(k, y, out_to_m, cnt, e, code, cmd, fired, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res)
         code_prev = code
-    _stats_finish(st, ovf, diverged, tr.summ)
+    _stats_finish(st, ovf, diverged, summ)
+
 
 
 @njit(cache=True, nogil=True)

@@ -1,8 +1,8 @@
 """The arguments of the loop kernels, written once: their layout, how a batch is packed into it and
 the per-simulation views both kernels receive.
 
-Owns the named tuples that numba passes to the compiled loop (a tuple of arrays costs nothing in
-nopython code: its fields are unpacked at compile time):
+Owns the named tuples that numba passes to the compiled loop (the kernels unpack them once, before
+their loops: an array read out of a tuple inside the loop would cost a reference count per access):
 
 * :class:`BatchArgs`, everything one batch gives the generic kernel's drivers
   (:mod:`resetfx.emulation.kernel`): the concatenated controllers (:class:`ControllerTables`), the
