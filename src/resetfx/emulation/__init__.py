@@ -1,1 +1,12 @@
-"""emulation"""
+"""emulation: the bit-true controller emulator and the cycle-accurate closed loop around it.
+
+* :mod:`~resetfx.emulation.emulate`: the IR's interpreters and its specialised kernels
+  (:mod:`~resetfx.emulation.kernel_source` renders them);
+* the closed loop: :mod:`~resetfx.emulation.batch` (the API: ``run_batch``, ``simulate``) runs
+  :mod:`~resetfx.emulation.kernel` on the arguments laid out by :mod:`~resetfx.emulation.kernel_args`,
+  built from :mod:`~resetfx.emulation.loop_blocks`, with the configuration of
+  :mod:`~resetfx.emulation.config`, the signals of :mod:`~resetfx.emulation.signals`, the faults of
+  :mod:`~resetfx.emulation.faults` and, for float references,
+  :mod:`~resetfx.emulation.float_controller`; :mod:`~resetfx.emulation.loop_gain` is its linear
+  frequency response.
+"""

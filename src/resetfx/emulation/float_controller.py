@@ -51,6 +51,8 @@ class FloatLoopController:
 
     @property
     def latency_cycles(self) -> int:
+        """Tick of the DAC write: ``latency_ticks``, else the IR builder's count (input, one per block,
+        the reset test, the gamma scaling and the shaping filter of each reset element, DAC)."""
         if self.latency_ticks is not None:
             return int(self.latency_ticks)
         n = 2  # input + DAC

@@ -329,7 +329,21 @@ def job_tables(jobs, signals, cidx) -> JobTables:
 
 
 def trace_tables(n_samples: int, n_jobs: int, record: bool) -> TraceTables:
-    """Zeroed output arrays: ``n_samples`` trace samples in all (none unless ``record``), ``n_jobs`` summary rows."""
+    """Zeroed output arrays of a batch.
+
+    Parameters
+    ----------
+    n_samples : int
+        Loop samples of all jobs together (the trace length when ``record``).
+    n_jobs : int
+        Summary rows.
+    record : bool
+        Allocate the traces (else they are empty).
+
+    Returns
+    -------
+    TraceTables
+    """
     tn = n_samples if record else 0
     return TraceTables(record=1 if record else 0, tr_y=np.zeros(tn), tr_cnt=np.zeros(tn, dtype=np.int64),
                        tr_e=np.zeros(tn, dtype=np.int64), tr_dac=np.zeros(tn), tr_cmd=np.zeros(tn),

@@ -155,7 +155,7 @@ class ControllerIR:
     @property
     def reset_law(self) -> tuple[bool, bool]:
         """``(zero_test, zeno_guard)`` of the IR's reset tests: what a float reference of this IR
-        (``discretise.FloatController``, ``loop.FloatLoopController``) must use.  An IR without
+        (``discretise.FloatController``, ``float_controller.FloatLoopController``) must use.  An IR without
         reset tests gives the defaults; reset tests with different switches raise, since the
         float references take one law for all their reset elements."""
         laws = {(op.zero_test, op.zeno_guard) for s in self.steps for op in s.ops if isinstance(op, ResetTest)}
