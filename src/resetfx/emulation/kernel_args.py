@@ -1,8 +1,8 @@
 """The arguments of the loop kernels, written once: their layout, how a batch is packed into it and
 the per-simulation views both kernels receive.
 
-Owns the named tuples that numba passes to the compiled loop (a tuple of arrays costs nothing in
-nopython code: its fields are unpacked at compile time):
+Owns the named tuples that numba passes to the compiled loop (the kernels unpack them once, before
+their loops: an array read out of a tuple inside the loop would cost a reference count per access):
 
 * :class:`BatchArgs`, everything one batch gives the generic kernel's drivers
   (:mod:`resetfx.emulation.kernel`): the concatenated controllers (:class:`ControllerTables`), the
@@ -329,7 +329,21 @@ def job_tables(jobs, signals, cidx) -> JobTables:
 
 
 def trace_tables(n_samples: int, n_jobs: int, record: bool) -> TraceTables:
-    """Zeroed output arrays: ``n_samples`` trace samples in all (none unless ``record``), ``n_jobs`` summary rows."""
+    """Zeroed output arrays of a batch.
+
+    Parameters
+    ----------
+    n_samples : int
+        Loop samples of all jobs together (the trace length when ``record``).
+    n_jobs : int
+        Summary rows.
+    record : bool
+        Allocate the traces (else they are empty).
+
+    Returns
+    -------
+    TraceTables
+    """
     tn = n_samples if record else 0
     return TraceTables(record=1 if record else 0, tr_y=np.zeros(tn), tr_cnt=np.zeros(tn, dtype=np.int64),
                        tr_e=np.zeros(tn, dtype=np.int64), tr_dac=np.zeros(tn), tr_cmd=np.zeros(tn),
