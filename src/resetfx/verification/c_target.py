@@ -26,12 +26,8 @@ from resetfx.emulation import emulate
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.toolchain import run as toolrun
 from resetfx.toolchain.gcc import OPT_FLAGS, SANITIZE_FLAGS, WARNING_FLAGS, compile_c
-from resetfx.toolchain.tools import cc_command
 from resetfx.verification.mismatch import Mismatch, dac_saturations, first_mismatch, format_mismatch
 
-#: Kept for verification/fuzz_check.py (``_require_tools``) until it calls
-#: :func:`resetfx.toolchain.tools.cc_command` itself; nothing else uses this name.
-find_compiler = cc_command
 
 #: Harness exit codes that mean "could not do its job" rather than "the controller misbehaved".
 _HARNESS_USAGE, _HARNESS_IO = 2, 3

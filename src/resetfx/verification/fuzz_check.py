@@ -26,6 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
+from resetfx.toolchain.tools import cc_command, verilator_command
+from resetfx.verification.mismatch import first_mismatch, format_mismatch
 from resetfx.core.errors import FormatError, ResetfxError, SpecError
 from resetfx.emulation import emulate
 from resetfx.fixedpoint import ir as irmod
@@ -174,26 +176,22 @@ def require_tools(targets: Sequence[str]) -> None:
         gcc (for ``"c"``) or Verilator (for ``"verilog"``) is missing.
     """
     if "c" in targets:
-        from resetfx.verification.c_target import find_compiler
-        find_compiler()
+        cc_command()
     if "verilog" in targets:
-        from resetfx.verification.hdl_target import verilator_command
         verilator_command()
 
 
-def _compare_traces(a: emulate.ControllerTrace, b: emulate.ControllerTrace) -> str | None:
-    """None when two emulator traces agree on everything; else what differs first."""
-    if not np.array_equal(a.dac, b.dac):
-        k = int(np.argmax(a.dac != b.dac))
-        return f"dac differs first at sample {k}: kernel {int(a.dac[k])}, reference {int(b.dac[k])}"
-    if not np.array_equal(a.resets, b.resets):
-        k = int(np.argmax(np.any(a.resets != b.resets, axis=1)))
-        return f"reset flags differ first at sample {k}"
-    if a.states is not None and b.states is not None and not np.array_equal(a.states, b.states):
-        bad = np.any(a.states != b.states, axis=1)
-        k = int(np.argmax(bad))
-        names = [n for j, n in enumerate(a.state_names) if a.states[k, j] != b.states[k, j]]
-        return f"state registers differ first at sample {k}: {', '.join(names)}"
+def _compare_traces(ir: ControllerIR, a: emulate.ControllerTrace, b: emulate.ControllerTrace,
+                    e: np.ndarray) -> str | None:
+    """None when the kernel trace ``a`` and the reference trace ``b`` agree on everything; else the
+    first differing sample as the one mismatch record (:mod:`resetfx.verification.mismatch`), or the
+    overflow counts (not per sample) when only those differ."""
+    names = (ir.output, *a.state_names, *[f"reset[{j}]" for j in range(a.resets.shape[1])])
+    exp = np.column_stack([b.dac, b.states, b.resets]).astype(np.int64)
+    got = np.column_stack([a.dac, a.states, a.resets]).astype(np.int64)
+    _, m = first_mismatch("kernel", names, exp, got, np.asarray(e, dtype=np.int64), reference="reference interpreter")
+    if m is not None:
+        return format_mismatch(m)
     oa = {k: v for k, v in a.overflow_events.items()}
     ob = {k: v for k, v in b.overflow_events.items()}
     if oa != ob:
@@ -235,7 +233,7 @@ def _check_one(ir: ControllerIR, e: np.ndarray, res: _Outcome, targets, wd: Path
         try:
             ref = emulate.reference_run(ir, e[:k], record_states=True)
             ker = emulate.run_controller(ir, e[:k], record_states=True)
-            diff = _compare_traces(ker, ref)
+            diff = _compare_traces(ir, ker, ref, e[:k])
             if diff is None and not (np.array_equal(ker.dac, trace.dac[:k])
                                      and np.array_equal(ker.states, trace.states[:k])):
                 diff = "a prefix run differs from the same samples of the whole run"

@@ -39,9 +39,6 @@ from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.toolchain import run as toolrun
 from resetfx.toolchain import verilator
 from resetfx.toolchain.hdl_work import module_of, work_folder
-# verilator_command: kept importable from here for verification/fuzz_check.py (``_require_tools``) until
-# it imports it from resetfx.toolchain.tools itself; this module does not use it
-from resetfx.toolchain.tools import verilator_command  # noqa: F401
 from resetfx.verification.mismatch import Mismatch, dac_saturations, first_mismatch, format_mismatch
 
 __all__ = ["TB_TOP", "HdlVerifyResult", "verify_verilog", "verify_verilog_many"]
