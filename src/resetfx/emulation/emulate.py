@@ -32,12 +32,7 @@ from resetfx.fixedpoint import arithmetic as fixedpoint
 from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
 
-try:  # numba is the compiled kernel; without it the reference interpreter is used (slow).
-    import numba
-    _HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    numba = None
-    _HAVE_NUMBA = False
+import numba
 
 # op table columns
 K_KIND, K_DST, K_NT, K_T0, K_SHIFT, K_RND, K_OVF, K_MIN, K_MAX, K_WHEN, K_TRIG, K_PSIGN, K_ZERO, K_ZENO = range(14)
@@ -101,20 +96,16 @@ def flatten(ir: ControllerIR) -> FlatIR:
 
 
 # ---------------------------------------------------------------------------------------------
-# The kernel: one control sample.  Written once; compiled by numba when available.
+# The kernel: one control sample.  Written once; compiled by numba.
 # ---------------------------------------------------------------------------------------------
 
-if _HAVE_NUMBA:
-    # The arithmetic the kernel calls: resetfx.fixedpoint.arithmetic's functions compiled for int64 (also what
-    # the specialised kernels of resetfx.emulation.kernel_source import: the single definitions).
-    _shift_round_nb = numba.njit(cache=True, inline="always")(fixedpoint.shift_round)
-    _fit_nb = numba.njit(cache=True, inline="always")(fixedpoint.fit)
-    _shift_round_k, _fit_k = _shift_round_nb, _fit_nb
-else:  # pragma: no cover
-    _shift_round_nb = _fit_nb = None
-    _shift_round_k, _fit_k = fixedpoint.shift_round, fixedpoint.fit
+# The arithmetic the kernel calls: resetfx.fixedpoint.arithmetic's functions compiled for int64 (also what
+# the specialised kernels of resetfx.emulation.kernel_source import: the single definitions).
+_shift_round_nb = numba.njit(cache=True, inline="always")(fixedpoint.shift_round)
+_fit_nb = numba.njit(cache=True, inline="always")(fixedpoint.fit)
+_shift_round_k, _fit_k = _shift_round_nb, _fit_nb
 #: Public names of the compiled arithmetic (imported by the generated kernel modules).
-shift_round_nb, fit_nb = (numba.njit(cache=True)(fixedpoint.shift_round), numba.njit(cache=True)(fixedpoint.fit)) if _HAVE_NUMBA else (None, None)
+shift_round_nb, fit_nb = numba.njit(cache=True)(fixedpoint.shift_round), numba.njit(cache=True)(fixedpoint.fit)
 
 
 # The kernel and its runner are module-level functions that reach the arithmetic through module
@@ -178,12 +169,8 @@ def _run_generic(regs, ops, coef, src, align, step_start, raw_idx, out_idx, e_ra
                 states[k, j] = regs[state_idx[j]]
 
 
-if _HAVE_NUMBA:
-    controller_sample_nb = numba.njit(cache=True)(controller_sample)
-    _run_nb = numba.njit(cache=True)(_run_generic)
-else:  # pragma: no cover
-    controller_sample_nb = None
-    _run_nb = None
+controller_sample_nb = numba.njit(cache=True)(controller_sample)
+_run_nb = numba.njit(cache=True)(_run_generic)
 
 
 @dataclass
@@ -312,8 +299,6 @@ def fast_kernel_available(ir: ControllerIR, entry: str = "run") -> bool:
     """True when the function ``entry`` (``"run"`` or ``"sim"``) of the specialised kernel of ``ir``
     has been compiled, in this process or by an earlier one into the on-disk cache (so using it
     costs at most a cache load, not a compile)."""
-    if not _HAVE_NUMBA:  # pragma: no cover
-        return False
     try:
         src, key = _kernel_source(ir)
     except Exception:  # noqa: BLE001 - an IR the template cannot spell simply has no fast kernel
@@ -348,10 +333,6 @@ def fast_kernel(ir: ControllerIR, strict: bool = False) -> FastKernel | None:
     import sys
     import warnings
 
-    if not _HAVE_NUMBA:  # pragma: no cover
-        if strict:
-            raise RuntimeError("the specialised kernel needs numba")
-        return None
     try:
         src, key = _kernel_source(ir)
     except Exception as exc:  # noqa: BLE001 - an IR the template cannot spell falls back
@@ -432,8 +413,6 @@ def run_controller(ir: ControllerIR, e_raw, record_states: bool = False, regs: n
     ControllerTrace
         DAC codes, overflow counts and, if asked, states and probes."""
     e = _check_input(ir, e_raw)
-    if not _HAVE_NUMBA:  # pragma: no cover
-        return reference_run(ir, e, record_states)
     f = flatten(ir)
     if regs is None:
         regs = initial_registers(ir)

@@ -26,7 +26,7 @@ rounding error (< 1 LSB), iterated to its fixed point.  A register whose proven 
 format gets one more integer bit and the IR is rebuilt, so the chosen formats cannot overflow.
 
 Fraction bits: a policy gives word lengths (signals, states, coefficients); fraction bits are what
-is left after the integer bits.  :func:`resetfx.wordlength.choose_policy` searches the cheapest word
+is left after the integer bits.  :func:`resetfx.flow.compare.choose_policy` searches the cheapest word
 length that meets an error budget.
 """
 from __future__ import annotations
