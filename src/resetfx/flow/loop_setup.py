@@ -6,6 +6,8 @@ counts from a closed-loop run on the spec's stage: test vectors for verification
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from resetfx.core.errors import SpecError
@@ -13,7 +15,6 @@ from resetfx.emulation.batch import simulate
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.flow.spec import Spec
-from resetfx.model.plant import PlantSpec
 
 
 def loop_config_from_spec(spec: Spec) -> LoopConfig:
@@ -33,8 +34,7 @@ def loop_config_from_spec(spec: Spec) -> LoopConfig:
         The loop with the controller's own latency (``latency_ticks`` None).
     """
     p, lc = spec.plant, spec.loop
-    plant = PlantSpec(tuple(p.num), tuple(p.den), p.input_unit, p.output_unit,
-                      counts_resolution_m=lc.encoder_resolution_m)
+    plant = replace(p, counts_resolution_m=lc.encoder_resolution_m)
     return LoopConfig(plant=plant, clock_hz=lc.clock_hz, rate_hz=lc.rate_hz, encoder_resolution_m=lc.encoder_resolution_m,
                       encoder_rounding=lc.encoder_quantiser, dac_bits=lc.dac_bits, dac_lsb_v=lc.dac_lsb_v)
 

@@ -14,12 +14,13 @@ from pathlib import Path
 
 from resetfx.model.blocks import Block
 from resetfx.model.controller import Controller, build_controller, parse_sequence, sequence_number
-from resetfx.model.paper import PAPER_PLANT_DEN, PiCgLpDesign
+from resetfx.model.paper import PiCgLpDesign
 from resetfx.model.statespace import StateSpace
 from resetfx.core import budget as _budget
 from resetfx.core.errors import SpecError, SpecTypeError
 from resetfx.core.identifiers import check_identifier
 from resetfx.model.hardware import NI9263_RAW_SPAN_V
+from resetfx.model.plant import PlantSpec
 from resetfx.fixedpoint.arithmetic import parse_overflow, parse_rounding
 from resetfx.fixedpoint.quantise import POLICIES, WordLengthPolicy
 from resetfx.core.spec_values import (boolean as _bool, key_path, num as _num, num_list
@@ -35,19 +36,6 @@ from resetfx.flow.spec_controller import (BLOCK_KINDS, CUSTOM_KEYS, block_from_t
 # ---------------------------------------------------------------------------------------------
 # The spec
 # ---------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class PlantConfig:
-    """Plant P(s) and the units it is written in (see docs/units.md)."""
-
-    num: tuple[float, ...] = (1.0,)
-    den: tuple[float, ...] = PAPER_PLANT_DEN
-    input_unit: str = "dac_code"
-    output_unit: str = "counts"
-
-    def ss(self) -> StateSpace:
-        return StateSpace.from_tf(list(self.num), list(self.den), "plant")
-
 
 @dataclass(frozen=True)
 class LoopSection:
@@ -108,8 +96,9 @@ class Spec:
         The order of the parts (e.g. ``("lead", "reset", "lag")``).
     shaping : bool
         Whether the shaping filter C_s decides the reset instants.
-    plant : PlantConfig
-        The plant P(s) and its input/output units.
+    plant : PlantSpec
+        The plant P(s) and its input/output units (counts of the paper's 100 nm encoder; the loop's own
+        encoder is set by :func:`resetfx.flow.loop_setup.loop_config_from_spec`).
     method : str
         Discretisation method: ``"tustin"``, ``"zoh"`` or ``"matched"``.
     prewarp_hz : float or None
@@ -130,7 +119,7 @@ class Spec:
     design: PiCgLpDesign | None
     sequence: tuple[str, ...]
     shaping: bool
-    plant: PlantConfig
+    plant: PlantSpec
     method: str
     prewarp_hz: float | None
     loop: LoopSection
@@ -234,16 +223,16 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     # --- plant (needed to tune Kp) ---
     pt = _table(data, "plant")
     _unknown_keys(pt, {"num", "den", "input_unit", "output_unit"}, "plant")
-    plant = PlantConfig(
-        tuple(_num_list(pt["num"], "plant.num")) if "num" in pt else PlantConfig.num,
-        tuple(_num_list(pt["den"], "plant.den")) if "den" in pt else PlantConfig.den,
-        _str(pt, "input_unit", "plant", "dac_code", INPUT_UNITS),
-        _str(pt, "output_unit", "plant", "counts", OUTPUT_UNITS),
-    )
-    plant_ss = plant.ss()
+    num = tuple(_num_list(pt["num"], "plant.num")) if "num" in pt else PlantSpec.num
+    den = tuple(_num_list(pt["den"], "plant.den")) if "den" in pt else PlantSpec.den
+    units = (_str(pt, "input_unit", "plant", "dac_code", INPUT_UNITS),
+             _str(pt, "output_unit", "plant", "counts", OUTPUT_UNITS))
+    # the spec's own checks first (their messages are the spec's), then the model's plant
+    plant_ss = StateSpace.from_tf(list(num), list(den), "plant")
     if any(p.real >= 0 for p in plant_ss.poles()):
         # the paper's stage is stable; the range analysis/experiments assume it
         raise SpecError("plant.den", "the plant has a pole in the closed right half plane", "a stable plant")
+    plant = PlantSpec(num, den, *units)
 
     # --- controller ---
     ct = _table(data, "controller")
