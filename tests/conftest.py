@@ -20,3 +20,14 @@ def pytest_runtest_makereport(item, call):
     if os.environ.get("RESETFX_REQUIRE_TOOLS") == "1" and rep.skipped:
         rep.outcome = "failed"
         rep.longrepr = f"test skipped under RESETFX_REQUIRE_TOOLS=1 (CI must have every tool): {rep.longrepr}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    # a module-level skip (pytest.importorskip, pytest.skip(allow_module_level=True)) happens at
+    # collection, not in a test's phases: under RESETFX_REQUIRE_TOOLS=1 it is a failure too
+    outcome = yield
+    rep = outcome.get_result()
+    if os.environ.get("RESETFX_REQUIRE_TOOLS") == "1" and rep.skipped:
+        rep.outcome = "failed"
+        rep.longrepr = f"module skipped under RESETFX_REQUIRE_TOOLS=1 (CI must have every tool): {rep.longrepr}"

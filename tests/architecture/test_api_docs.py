@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import inspect
 
+import numpydoc.docscrape as numpydoc   # the test extra has it: missing is a failure, not a skip
 import pytest
 
-numpydoc = pytest.importorskip("numpydoc.docscrape")
-
-import resetfx  # noqa: E402
+import resetfx
 
 EXPORTS = sorted(n for n in resetfx.__all__ if n != "__version__")
 
