@@ -114,6 +114,25 @@ _trigger_sign_nb = njit(cache=True, inline="always")(reset_law.trigger_sign)
 _reset_fires_nb = njit(cache=True, inline="always")(reset_law.reset_fires)
 
 
+@njit(cache=True, inline="always")
+def _ss_step(fc, co, n, x, xo, u, tmp):
+    """One step of the discrete state space stored at ``fc[co:]`` (A row-major, B, C, D) with state
+    ``x[xo:xo + n]``: returns y = C x + D u and updates x <- A x + B u (the shaping filter and every
+    block use it; the operation order is the float reference's, so results are bit-identical)."""
+    y = 0.0
+    for j in range(n):
+        y += fc[co + n * n + n + j] * x[xo + j]
+    y += fc[co + n * n + 2 * n] * u
+    for j in range(n):
+        acc = 0.0
+        for m in range(n):
+            acc += fc[co + j * n + m] * x[xo + m]
+        tmp[j] = acc + fc[co + n * n + j] * u
+    for j in range(n):
+        x[xo + j] = tmp[j]
+    return y
+
+
 @njit(cache=True)
 def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
     """One sample of the float64 controller; returns (output, resets fired)."""
@@ -131,18 +150,7 @@ def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
                 sn = fi[base + 5]
                 so = fi[base + 6]
                 sc = fi[base + 7]
-                t = 0.0
-                for j in range(sn):
-                    t += fc[sc + sn * sn + sn + j] * xs[so + j]
-                t += fc[sc + sn * sn + 2 * sn] * u
-                for j in range(sn):
-                    acc = 0.0
-                    for m in range(sn):
-                        acc += fc[sc + j * sn + m] * xs[so + m]
-                    tmp[j] = acc + fc[sc + sn * sn + j] * u
-                for j in range(sn):
-                    xs[so + j] = tmp[j]
-                trig = t
+                trig = _ss_step(fc, sc, sn, xs, so, u, tmp)
             sgn = _trigger_sign_nb(trig)
             fired = _reset_fires_nb(sgn, psign[b], preset[b] != 0, fi[base + 8] == 1, fi[base + 9] == 1)
             psign[b] = sgn
@@ -152,17 +160,6 @@ def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
                 for j in range(n):
                     x[xo + j] = g * x[xo + j]
                 fired_n += 1
-        y = 0.0
-        for j in range(n):
-            y += fc[co + n * n + n + j] * x[xo + j]
-        y += fc[co + n * n + 2 * n] * u
-        for j in range(n):
-            acc = 0.0
-            for m in range(n):
-                acc += fc[co + j * n + m] * x[xo + m]
-            tmp[j] = acc + fc[co + n * n + j] * u
-        for j in range(n):
-            x[xo + j] = tmp[j]
-        u = y
+        u = _ss_step(fc, co, n, x, xo, u, tmp)
     return u, fired_n
 
