@@ -48,7 +48,7 @@ from resetfx.fixedpoint import arithmetic as fixedpoint
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding
 from resetfx.fixedpoint.facts import IRFacts, NodeFacts, facts
-from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
+from resetfx.fixedpoint.ir import ControllerIR, Node, Register, ResetTest
 from resetfx.core.identifiers import C_KEYWORDS
 from resetfx.core.templates import render
 
@@ -168,13 +168,14 @@ def _field_names(ir: ControllerIR) -> dict[str, str]:
 # Render context
 # ---------------------------------------------------------------------------------------------
 
-def _fit_context(fmt: QFormat, overflow: Overflow) -> dict:
-    """How ``fit`` is spelled for a destination format."""
-    if fmt.signed and fmt.word_bits == 64:
+def _fit_context(dst: Register, overflow: Overflow) -> dict:
+    """How ``fit`` is spelled for a destination register (its format, or its anti-windup clamp)."""
+    fmt = dst.fmt
+    if fmt.signed and fmt.word_bits == 64 and not dst.clamp:
         # every int64 value is in range: fit() is the identity, whatever the overflow mode
         return {"kind": "none", "lo": int64_literal(fmt.min_int), "hi": int64_literal(fmt.max_int), "mask": ""}
     if overflow is Overflow.SATURATE:
-        return {"kind": "saturate", "lo": int64_literal(fmt.min_int), "hi": int64_literal(fmt.max_int), "mask": ""}
+        return {"kind": "saturate", "lo": int64_literal(dst.fit_min), "hi": int64_literal(dst.fit_max), "mask": ""}
     # wrap: ((v - lo) mod 2**W) + lo with 2**W dividing 2**64; W <= 63 here (unsigned 64 is refused
     # by c_type_for), so the masked value converts back to int64_t exactly
     return {"kind": "wrap", "lo": int64_literal(fmt.min_int), "hi": int64_literal(fmt.max_int),
@@ -234,7 +235,7 @@ def _node_context(ir: ControllerIR, nd: Node, nf: NodeFacts, fields: dict[str, s
         "acc_frac": nd.acc_frac,
         "terms": terms,
         "round": rnd,
-        "fit": _fit_context(dst.fmt, nd.overflow),
+        "fit": _fit_context(dst, nd.overflow),
     }
 
 

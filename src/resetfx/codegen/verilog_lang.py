@@ -151,7 +151,7 @@ def _node_context(ir: ControllerIR, node: Node, nf: NodeFacts, src_net) -> tuple
         terms.append({"net": f"{nid}_t{ti}", "src": src_net(t.src), "src_unsigned": not src.fmt.signed,
                       "coef": t.coef, "lit": signed_literal(t.coef, A), "align": t.align})
     ctx = {"id": nid, "kind": "node", "dst": node.dst, "dst_width": W, "dst_msb": W - 1, "dst_signed": dsigned,
-           "dst_min": dst.fmt.min_int, "dst_max": dst.fmt.max_int, "label": comment_text(node.label),
+           "dst_min": dst.fit_min, "dst_max": dst.fit_max, "label": comment_text(node.label),
            "formula": comment_text(f"{nf.formula}   [acc {node.acc_bits}b]"), "when": node.when, "acc_width": A, "acc_msb": A - 1,
            "acc_zero": signed_literal(0, A), "terms": terms, "shift": s, "rounding": node.rounding.value,
            "overflow": node.overflow.value, "acc": f"{nid}_acc"}
@@ -187,7 +187,7 @@ def _node_context(ir: ControllerIR, node: Node, nf: NodeFacts, src_net) -> tuple
         ctx.update(round_kind="none", rnd=ctx["acc"])
     ctx.update(rnd_width=R, rnd_msb=R - 1)
     # -- fit -----------------------------------------------------------------------------------
-    need_hi, need_lo = vhi > dst.fmt.max_int, vlo < dst.fmt.min_int
+    need_hi, need_lo = vhi > dst.fit_max, vlo < dst.fit_min
     # the value once in range: the low W bits of the net, or its sign extension when the net is
     # narrower (then two's-complement reduction modulo 2**W is exactly the sign extension)
     ctx.update(pad=max(0, W - R))
@@ -199,9 +199,9 @@ def _node_context(ir: ControllerIR, node: Node, nf: NodeFacts, src_net) -> tuple
         # compare only against the limits the value can pass (an unsigned destination fed by a
         # narrow value needs the lower clamp only)
         ctx.update(fit_kind="saturate", sat_hi=need_hi, sat_lo=need_lo,
-                   max_cmp=signed_literal(dst.fmt.max_int, R) if need_hi else "",
-                   min_cmp=signed_literal(dst.fmt.min_int, R) if need_lo else "",
-                   max_lit=literal(dst.fmt.max_int, W, dsigned), min_lit=literal(dst.fmt.min_int, W, dsigned))
+                   max_cmp=signed_literal(dst.fit_max, R) if need_hi else "",
+                   min_cmp=signed_literal(dst.fit_min, R) if need_lo else "",
+                   max_lit=literal(dst.fit_max, W, dsigned), min_lit=literal(dst.fit_min, W, dsigned))
     elif node.overflow is Overflow.WRAP:
         ctx.update(fit_kind="wrap")
     else:  # pragma: no cover

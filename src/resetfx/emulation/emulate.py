@@ -70,8 +70,8 @@ def flatten(ir: ControllerIR) -> FlatIR:
                 row[K_SHIFT] = op.shift
                 row[K_RND] = op.rounding.code
                 row[K_OVF] = op.overflow.code
-                row[K_MIN] = d.fmt.min_int
-                row[K_MAX] = d.fmt.max_int
+                row[K_MIN] = d.fit_min
+                row[K_MAX] = d.fit_max
                 row[K_WHEN] = ir.reg_index(op.when) if op.when else -1
                 for t in op.terms:
                     coef.append(t.coef)
@@ -460,8 +460,8 @@ def reference_run(ir: ControllerIR, e_raw, record_states: bool = False) -> Contr
                         writes[op.dst] = regs[op.dst]
                         continue
                     acc = sum((t.coef * regs[t.src]) << t.align for t in op.terms)
-                    fmt = ir.reg(op.dst).fmt
-                    v, over = fixedpoint.requantise(acc, op.shift, fmt, op.rounding, op.overflow)
+                    d = ir.reg(op.dst)
+                    v, over = fixedpoint.requantise(acc, op.shift, d.fmt, op.rounding, op.overflow, (d.fit_min, d.fit_max))
                     ovf[key] += int(over)
                     writes[op.dst] = v
                 else:

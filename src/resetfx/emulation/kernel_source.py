@@ -109,7 +109,7 @@ def kernel_context(ir: ControllerIR) -> dict:
                                "align": t.align} for t in op.terms],
                     "shift": op.shift, "rounding": op.rounding.code, "rounding_name": op.rounding.value,
                     "overflow": op.overflow.code, "overflow_name": op.overflow.value,
-                    "min": int_literal(d.fmt.min_int), "max": int_literal(d.fmt.max_int),
+                    "min": int_literal(d.fit_min), "max": int_literal(d.fit_max),
                 })
             elif isinstance(op, ResetTest):
                 ops.append({

@@ -33,7 +33,8 @@ Verilog uses ``>>>`` on ``signed`` operands; numba and Python ints use ``>>``.
 
 ``fit(q, fmt, overflow)`` brings an integer into the ``W``-bit range of ``fmt``:
 
-* ``saturate``: clamp to ``[-2**(W-1), 2**(W-1)-1]``
+* ``saturate``: clamp to ``[-2**(W-1), 2**(W-1)-1]``, or, for a register with an anti-windup clamp
+  ``c`` (an integrator's limit, :attr:`resetfx.fixedpoint.ir.Register.clamp`), to ``[-c, c]``
 * ``wrap``: two's-complement wrap, ``((q + 2**(W-1)) mod 2**W) - 2**(W-1)``
 
 and reports whether the value was out of range (an *overflow event*).  Unsigned formats clamp/wrap
@@ -220,10 +221,12 @@ def fit(q: int, min_int: int, max_int: int, overflow: int) -> int:
     return ((q - min_int) & (max_int - min_int)) + min_int
 
 
-def requantise(acc: int, s: int, fmt: QFormat, rounding: Rounding, overflow: Overflow) -> tuple[int, bool]:
-    """shift_round then fit; returns (value, overflowed)."""
+def requantise(acc: int, s: int, fmt: QFormat, rounding: Rounding, overflow: Overflow,
+               limits: tuple[int, int] | None = None) -> tuple[int, bool]:
+    """shift_round then fit into ``limits`` (default: the format's range); returns (value, overflowed)."""
     v = shift_round(acc, s, rounding.code)
-    out = fit(v, fmt.min_int, fmt.max_int, overflow.code)
+    lo, hi = limits if limits is not None else (fmt.min_int, fmt.max_int)
+    out = fit(v, lo, hi, overflow.code)
     return out, out != v
 
 

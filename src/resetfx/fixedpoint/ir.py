@@ -13,7 +13,9 @@ Two op kinds exist:
 
 * :class:`Node` ``dst = fit(shift_round(sum_k c_k * reg[src_k] * 2**align_k, shift), dst_fmt)`` with
   the arithmetic of :mod:`resetfx.fixedpoint.arithmetic`; if ``when`` names a flag register the node runs only
-  when that flag is 1 (the reset x <- gamma x).
+  when that flag is 1 (the reset x <- gamma x).  A saturating node clamps to the destination's
+  ``[fit_min, fit_max]``: the format's range, or ``[-clamp, clamp]`` for a register with an
+  anti-windup clamp (:attr:`Register.clamp`, an integrator's limit).
 * :class:`ResetTest` the reset law: ``fire = ((zero_test and t == 0) or (t > 0 and p < 0) or
   (t < 0 and p > 0)) and not (zeno_guard and flag)``; then ``flag = fire``, ``prev_sign = sign(t)``
   where ``t`` is the trigger register, ``p`` the previous sign register and ``flag`` (before the
@@ -43,7 +45,7 @@ from typing import Union
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.arithmetic import ACC_MAGNITUDE_LIMIT_BITS, Overflow, QFormat, Rounding, accumulator_bound
 
-IR_VERSION = 1
+IR_VERSION = 2          # 2: registers carry their anti-windup clamp
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,17 @@ class Register:
     bound: float = 0.0            # proven |value| bound in real units (0 when not applicable)
     can_saturate: bool = False    # True when the format can be exceeded and the node saturates
     init: int = 0
+    clamp: int = 0                # > 0: saturating writes clamp to [-clamp, clamp] LSBs (anti-windup)
+
+    @property
+    def fit_min(self) -> int:
+        """Lowest integer a saturating write leaves in the register: ``-clamp``, or the format's minimum."""
+        return -self.clamp if self.clamp else self.fmt.min_int
+
+    @property
+    def fit_max(self) -> int:
+        """Highest integer a saturating write leaves in the register: ``clamp``, or the format's maximum."""
+        return self.clamp if self.clamp else self.fmt.max_int
 
 
 @dataclass(frozen=True)
@@ -284,6 +297,12 @@ def validate(ir: ControllerIR) -> None:
             raise FormatError(f"IR step {si}: a register is written twice in one step")
     if ir.raw_input not in names or ir.output not in names:
         raise FormatError("IR: raw input or output register missing")
+    for r in ir.registers:
+        if r.clamp:
+            if not (0 < r.clamp <= r.fmt.max_int and -r.clamp >= r.fmt.min_int):
+                raise FormatError(f"IR register {r.name}: clamp {r.clamp} outside its format {r.fmt.q()}")
+            if any(n.dst == r.name and n.overflow is not Overflow.SATURATE for n in ir.nodes):
+                raise FormatError(f"IR register {r.name}: a clamped register is written by a wrapping node")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -309,7 +328,8 @@ def to_dict(ir: ControllerIR) -> dict:
         "version": ir.version, "name": ir.name, "fs_hz": ir.fs_hz.hex(), "method": ir.method,
         "raw_input": ir.raw_input, "output": ir.output, "meta": [list(kv) for kv in ir.meta],
         "registers": [{"name": r.name, "fmt": _fmt(r.fmt), "role": r.role, "block": r.block,
-                       "bound": float(r.bound).hex(), "can_saturate": r.can_saturate, "init": r.init}
+                       "bound": float(r.bound).hex(), "can_saturate": r.can_saturate, "init": r.init,
+                       "clamp": r.clamp}
                       for r in ir.registers],
         "blocks": [{"name": b.name, "role": b.role, "is_reset": b.is_reset, "states": list(b.states),
                     "input": b.input, "output": b.output, "gamma": float(b.gamma).hex(), "gamma_int": b.gamma_int,
@@ -351,6 +371,7 @@ def to_text(ir: ControllerIR) -> str:
     lines.append("registers:")
     for r in ir.registers:
         extra = f" bound={r.bound:.6g}" if r.bound else ""
+        extra += f" clamp=+-{r.clamp}" if r.clamp else ""
         extra += (" WRAP" if r.name in wrapping else " SAT") if r.can_saturate else ""
         lines.append(f"  {r.name:<14} {r.role:<9} {r.fmt.q():<10} {r.fmt.labview():<12}{extra}")
     lines.append("schedule:")

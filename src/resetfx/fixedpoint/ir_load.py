@@ -38,7 +38,7 @@ LIMITS = {"registers": 4096, "steps": 4096, "ops": 16384, "terms": 256, "blocks"
 #: Register roles (see :class:`resetfx.fixedpoint.ir.Register`).
 ROLES = ("raw_input", "input", "state", "signal", "trigger", "sign", "flag", "output")
 _IR_KEYS = ("version", "name", "fs_hz", "method", "raw_input", "output", "meta", "registers", "blocks", "steps")
-_REG_KEYS = ("name", "fmt", "role", "block", "bound", "can_saturate", "init")
+_REG_KEYS = ("name", "fmt", "role", "block", "bound", "can_saturate", "init", "clamp")
 _BLOCK_KEYS = ("name", "role", "is_reset", "states", "input", "output", "gamma", "gamma_int", "gamma_fmt",
                "trigger", "shaping_states", "flag")
 _NODE_KEYS = ("kind", "dst", "label", "when", "acc_frac", "acc_bits", "shift", "rounding", "overflow", "terms")
@@ -81,9 +81,10 @@ def _registers(x, path: str):
         if block != "":
             block = jc.identifier(block, f"{p}.block")
         init = jc.integer(d["init"], f"{p}.init", fmt.min_int, fmt.max_int)
+        clamp = jc.integer(d["clamp"], f"{p}.clamp", 0, max(0, min(fmt.max_int, -fmt.min_int)))
         regs.append(Register(name, fmt, jc.choice(d["role"], f"{p}.role", ROLES), block,
                              jc.real(d["bound"], f"{p}.bound", 0.0), jc.boolean(d["can_saturate"], f"{p}.can_saturate"),
-                             init))
+                             init, clamp))
     return tuple(regs)
 
 

@@ -2,28 +2,25 @@
 
 Owns the step  discrete controller + word-length policy  ->  :class:`resetfx.fixedpoint.ir.ControllerIR`.
 
-Range analysis (guaranteed bounds)
-----------------------------------
-The input is the error in encoder counts, saturated to ``|e| <= input_max``.  Every block is
-realised so that each state is a first-order recursion ``x_j <- lambda_j x_j + b_j u`` (real modal
-form, see :mod:`resetfx.model.discretise`).  For ``|lambda_j| < 1``
+Range analysis and range proof
+------------------------------
+The input is the error in encoder counts, saturated into the input format
+(``-2^(b-1) <= e <= 2^(b-1) - 1``, so ``|e| <= 2^(b-1)``).  Blocks are realised in real modal form
+(:mod:`resetfx.model.discretise`: first-order recursions for real poles, 2x2 rotation blocks for
+complex pairs).  :func:`analyse_ranges` bounds every signal in real units from the float
+coefficients, with the l1 norms of :func:`resetfx.fixedpoint.range_proof.group_series`; these bounds
+only pick the first formats.
 
-    |x_j| <= |b_j| U / (1 - |lambda_j|)              (the l1 norm of u -> x_j times U)
+States with ``|lambda| >= 1`` (the PI's integrator) have no bound: they get an anti-windup clamp.
+Their register's saturating node clamps to ``+-clamp`` with ``clamp = integrator_headroom x DAC full
+scale`` seen through the DC gain of the blocks after them (:attr:`resetfx.fixedpoint.ir.Register.clamp`),
+and the report marks them ``can saturate``.  Everything downstream is bounded from that clamp: the
+limit the analysis assumes is the limit the IR enforces.
 
-holds for *any* input with ``|u| <= U`` and also with resets: a reset replaces ``x_j`` by
-``gamma x_j`` with ``|gamma| <= 1``, which can only shrink ``|x_j|``, so the same induction step
-``|x[k+1]| <= |lambda||x[k]| + |b|U`` goes through.  Outputs are bounded by
-``|y| <= sum_j |c_j| X_j + |d| U`` (equal to the l1 norm of the output's impulse response for
-first-order blocks with lambda >= 0).
-
-States with ``|lambda_j| >= 1`` (the PI's integrator) have no bound; they are anti-windup clamped:
-their register saturates at a limit that leaves ``integrator_headroom`` times the DAC full scale
-(seen through the DC gain of the blocks after them), and the report marks them ``can saturate``.
-
-The bounds are then *re-proved on the integer IR itself* (:func:`prove_bounds`): interval
-propagation through every node with the quantised integer coefficients, the align shifts and the
-rounding error (< 1 LSB), iterated to its fixed point.  A register whose proven bound exceeds its
-format gets one more integer bit and the IR is rebuilt, so the chosen formats cannot overflow.
+The *proof* is :func:`resetfx.fixedpoint.range_proof.prove_bounds` on the integer IR itself (the
+quantised coefficients, shifts and rounding errors).  A register whose proven bound exceeds its
+format gets one more integer bit and the IR is rebuilt; the bound stored in the IR (and printed in
+the generated headers) is the proven one.
 
 Fraction bits: a policy gives word lengths (signals, states, coefficients); fraction bits are what
 is left after the integer bits.  :func:`resetfx.flow.compare.choose_policy` searches the cheapest word
@@ -41,6 +38,7 @@ from resetfx.fixedpoint.arithmetic import (ACC_MAGNITUDE_LIMIT_BITS, MAX_WORD_BI
                                            Rounding, accumulator_bits, accumulator_bound, coefficient_format,
                                            int_bits_for, quantise_value)
 from resetfx.fixedpoint.ir import BlockInfo, ControllerIR, Node, Register, ResetTest, Step, Term
+from resetfx.fixedpoint.range_proof import group_series, prove_bounds
 
 
 @dataclass(frozen=True)
@@ -60,7 +58,7 @@ class WordLengthPolicy:
     overflow : Overflow
         Saturate or wrap on overflow.
     input_bits : int
-        Error counts saturate to +/- 2^(input_bits - 1) - 1.
+        Error counts saturate to [-2^(input_bits - 1), 2^(input_bits - 1) - 1].
     dac_bits : int
         DAC code width, bits.
     integrator_headroom : float
@@ -105,6 +103,7 @@ class WordLengthPolicy:
 
     @property
     def input_max(self) -> int:
+        """Largest error count of the input format (the smallest is ``-input_max - 1``)."""
         return (1 << (self.input_bits - 1)) - 1
 
     @property
@@ -150,27 +149,25 @@ def _dc_gain(ss: DiscreteSS) -> float:
 
 def _block_ranges(ss: DiscreteSS, U: float, name: str, reset: bool, sat_limits: list[float] | None):
     """State and output bounds of one block for |u| <= U.  ``sat_limits[j]`` gives the clamp used
-    for a non-contracting state j.  Plain float arithmetic in a fixed order and the exact path of
-    :mod:`resetfx.model.exact` only (no BLAS): the same bounds on every CPU."""
+    for a non-contracting state j.  Element-wise float arithmetic in a fixed order only (no BLAS):
+    the same bounds on every CPU.  The l1 norms hold with resets too (a reset scales every state
+    by one gamma, which commutes with A: :mod:`resetfx.fixedpoint.range_proof`)."""
     if ss.order == 0:
         return [], abs(ss.Dd) * U, []
     A, B, C, D = ss.Ad, ss.Bd, ss.Cd, ss.Dd
     n = ss.order
     if not _diag_ok(ss):
-        if reset:
-            norm = max(math.fsum(abs(a) for a in row) for row in A)
-            if norm >= 1.0:
-                raise FormatError(f"{name}: cannot prove a range for a reset element whose discrete A is not "
-                                  f"diagonal and has infinity-norm {norm:.4g} >= 1; give its formats explicitly")
-            x = max(abs(b) for b in B) * U / (1.0 - norm)
-            return [x] * n, math.fsum(abs(c) for c in C) * x + abs(D) * U, []
         rho = exact.spectral_radius(A)
         if rho >= 1.0:
             raise FormatError(f"{name}: block has a pole on or outside the unit circle and is not diagonal; "
                               f"range analysis needs a modal realisation or explicit formats")
-        n_terms = int(min(2_000_000, max(100, math.log(1e-13) / math.log(max(rho, 1e-12)))))
-        X, Y = exact.impulse_l1(A, B, C, D, n_terms)
-        return [x * U for x in X], Y * U, []
+        probes = [[1.0 if i == j else 0.0 for j in range(n)] for i in range(n)] + [list(C)]
+        series = group_series(A, [[b] for b in B], probes)
+        if not all(math.isfinite(r[0]) for r in series.l1):
+            raise FormatError(f"{name}: the impulse response of this block decays too slowly to bound its range "
+                              f"(a pole within 1e-6 of the unit circle); give its formats explicitly")
+        X = [series.l1[i][0] * U for i in range(n)]
+        return X, series.l1[n][0] * U + abs(D) * U, []
     X, sat = [], []
     for j in range(n):
         lam, b = A[j][j], B[j]
@@ -204,7 +201,7 @@ def analyse_ranges(dc: DiscreteController, policy: WordLengthPolicy) -> RangeRep
         if b.ss.order and _diag_ok(b.ss) and any(abs(A[j][j]) >= 1.0 for j in range(b.ss.order)):
             down = 1.0
             for nb in dc.blocks[i + 1:]:
-                down *= _dc_gain(nb.ss)
+                down *= abs(_dc_gain(nb.ss))
             if not math.isfinite(down) or down <= 0:
                 down = 1.0
             need = policy.integrator_headroom * policy.dac_max / down
@@ -299,16 +296,34 @@ def build_ir(dc: DiscreteController, policy: WordLengthPolicy = WordLengthPolicy
         bumped_names = set()
         for r in ir.registers:
             if r.role in ("state", "signal", "trigger") and not r.can_saturate and r.name not in dict(policy.overrides):
+                if not math.isfinite(proven[r.name]):
+                    raise FormatError(f"{r.name}: no range bound can be proven on the quantised IR (a group of "
+                                      f"states whose quantised poles are not strictly inside the unit circle, or a "
+                                      f"reset that does not scale all of its block's states alike); raise "
+                                      f"fixed_point.coef_bits or give its format explicitly")
                 if proven[r.name] > r.fmt.max_int:
                     extra[r.name] = extra.get(r.name, 0) + 1
                     bumped = True
                     bumped_names.add(r.name)
         if not bumped:
             _check_wrapping_overrides(ir, policy, proven)
-            return ir
+            return _with_proven_bounds(ir, proven)
     raise FormatError(f"range analysis did not converge: {', '.join(sorted(bumped_names))} keep growing; with "
                           f"fixed_point.coef_bits = {policy.coef_bits} a quantised pole may sit on or outside the unit "
                           f"circle: raise fixed_point.coef_bits (or the block itself is unstable)")
+
+
+def _with_proven_bounds(ir: ControllerIR, proven: dict[str, float]) -> ControllerIR:
+    """The IR with every register's ``bound`` (real units) set to its proven bound, rounded outward
+    to :data:`resetfx.model.exact.BOUND_DIGITS` digits (the same text on every machine)."""
+    regs = []
+    for r in ir.registers:
+        b = proven.get(r.name, 0.0)
+        if r.role in ("state", "signal", "trigger", "input", "output") and math.isfinite(b):
+            regs.append(replace(r, bound=exact.snap_up(math.ldexp(b, -r.fmt.frac_bits))))
+        else:
+            regs.append(r)
+    return replace(ir, registers=tuple(regs))
 
 
 def _check_wrapping_overrides(ir: ControllerIR, policy: WordLengthPolicy, proven: dict[str, float]) -> None:
@@ -338,12 +353,16 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
     regs: dict[str, Register] = {}
     order: list[str] = []
 
-    def add(name, fmt, role, block="", bound=0.0, can_sat=False):
+    def add(name, fmt, role, block="", bound=0.0, can_sat=False, clamp_real=0.0):
+        clamp = 0
         if name in overrides:
             fmt = overrides[name]
             # a user format narrower than the proven range: the node can overflow (and is reported)
             can_sat = bool(can_sat or bound > fmt.max_value)
-        regs[name] = Register(name, fmt, role, block, float(bound), can_sat)
+        if clamp_real > 0:
+            # the anti-windup limit the analysis assumed, in LSBs (at most the format's own limit)
+            clamp = min(int(math.ceil(clamp_real / fmt.lsb)), fmt.max_int, -fmt.min_int)
+        regs[name] = Register(name, fmt, role, block, float(bound), can_sat, 0, clamp)
         order.append(name)
 
     def sig_fmt(name, bits):
@@ -351,7 +370,7 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
 
     rnd, ovf = policy.rounding, policy.overflow
     add("e_raw", QFormat(32, 0), "raw_input")
-    add("e", QFormat(policy.input_bits, 0), "input", bound=policy.input_max)
+    add("e", QFormat(policy.input_bits, 0), "input", bound=policy.input_max + 1)
     steps: list[Step] = [Step((_make_node("e", [(1.0, "e_raw")], regs, policy, "saturate error counts to the input format",
                                           Rounding.FLOOR, Overflow.SATURATE),), "input")]
     infos = []
@@ -363,7 +382,7 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
         for j, x in enumerate(xs):
             can_sat = x in ranges.saturating
             add(x, sig_fmt(x, policy.state_bits) if not can_sat else _fmt_for(rb[x], policy.state_bits), "state",
-                b.name, rb[x], can_sat)
+                b.name, rb[x], can_sat, rb[x] if can_sat else 0.0)
         y = f"{b.name}_y"
         add(y, sig_fmt(y, policy.signal_bits), "signal", b.name, rb[y])
         trig, flag, sign, sxs, gamma_int, gamma_fmt = "", "", "", [], 0, None
@@ -403,7 +422,7 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
         infos.append(BlockInfo(b.name, b.role, b.is_reset, tuple(xs), u, y, b.gamma if b.is_reset else 1.0, gamma_int,
                                gamma_fmt, trig, tuple(sxs), flag))
         u = y
-    add("dac", QFormat(policy.dac_bits, 0), "output", bound=policy.dac_max)
+    add("dac", QFormat(policy.dac_bits, 0), "output", bound=policy.dac_max + 1)
     steps.append(Step((_make_node("dac", [(1.0, u)], regs, policy, "controller output to DAC code (saturating)",
                                   rnd, Overflow.SATURATE),), "DAC code"))
     unknown = sorted(set(overrides) - set(regs))
@@ -415,49 +434,3 @@ def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[st
             ("sequence", "-".join(b.name for b in dc.blocks)))
     return ControllerIR(dc.name, dc.fs_hz, dc.method, tuple(regs[n] for n in order), tuple(steps), tuple(infos),
                         "e_raw", "dac", meta)
-
-
-def prove_bounds(ir: ControllerIR, max_passes: int = 10_000) -> dict[str, float]:
-    """Integer-exact interval bounds (in integer LSBs) of every register.
-
-    Propagates ``|dst| <= (sum |c| |src| 2**align) / 2**shift + 1`` (the +1 covers any rounding)
-    through the schedule until a fixed point.  A node's own-state term ``r |dst|`` with ``r < 1`` is
-    solved in closed form, ``|dst| <= (rest + 1) / (1 - r)``, which is exact for the first-order
-    recursions of modal blocks.  Reset nodes (``x <- gamma x``, ``|gamma| <= 1``) cannot grow a
-    bound; saturating registers are bounded by their format.
-    """
-    B = {r.name: 0.0 for r in ir.registers}
-    B[ir.raw_input] = float(2 ** 31)
-    for r in ir.registers:
-        if r.role == "input":
-            B[r.name] = float(r.fmt.max_abs)
-        if r.role in ("sign", "flag"):
-            B[r.name] = 1.0
-        if r.can_saturate:
-            B[r.name] = float(r.fmt.max_abs)
-    nodes = [op for s in ir.steps for op in s.ops if isinstance(op, Node)]
-    for _ in range(max_passes):
-        changed = False
-        for nd in nodes:
-            dst = ir.reg(nd.dst)
-            if dst.can_saturate or dst.role in ("input", "raw_input") or nd.when:
-                continue
-            scale = 2.0 ** (-nd.shift)
-            r_self = math.fsum(abs(t.coef) * 2.0 ** t.align for t in nd.terms if t.src == nd.dst) * scale
-            rest = math.fsum(abs(t.coef) * B[t.src] * 2.0 ** t.align for t in nd.terms if t.src != nd.dst) * scale
-            eps = 1.0 if nd.shift > 0 else 0.0
-            cap = float(dst.fmt.max_abs)
-            if r_self >= 1.0:
-                v = math.inf
-            else:
-                v = (rest + eps) / (1.0 - r_self)
-            if dst.role == "output":
-                v = min(v, cap)
-            if v > B[nd.dst] * (1 + 1e-12) + 1e-9:
-                B[nd.dst] = v
-                changed = True
-            if not math.isfinite(v) or v > 1e300:
-                return B
-        if not changed:
-            break
-    return B

@@ -97,18 +97,18 @@ class DiscreteController:
 
 
 def _modal(ss: DiscreteSS) -> DiscreteSS:
-    """Real diagonal realisation when all poles are real and distinct (best for fixed point: each
-    state is a first-order recursion x_i <- lambda_i x_i + b_i u, and the range analysis can bound
-    it even with resets).  Eigenvectors are scaled so that b_i = 1 (or the original if b_i = 0).
-    Computed on the exact path (:mod:`resetfx.model.exact`): the same coefficients on every CPU."""
+    """Real modal realisation when the poles are distinct (best for fixed point): each real pole is
+    a first-order recursion ``x_i <- lambda_i x_i + b_i u`` and each complex pair a 2x2 rotation block
+    ``[[sigma, omega], [-omega, sigma]]`` (:func:`resetfx.model.exact.modal_blocks`), whose range the
+    proof of :mod:`resetfx.fixedpoint.range_proof` bounds with or without resets.  Repeated poles
+    keep the given realisation.  Computed on the exact path: the same coefficients on every CPU."""
     n = ss.order
     if n <= 1:
         return ss
-    m = exact.modal(ss.Ad, ss.Bd, ss.Cd)
+    m = exact.modal_blocks(ss.Ad, ss.Bd, ss.Cd)
     if m is None:
         return ss
-    lam, bm, cm = m
-    ad = tuple(tuple(lam[i] if i == j else 0.0 for j in range(n)) for i in range(n))
+    ad, bm, cm, _sizes = m
     return DiscreteSS(ad, bm, cm, float(ss.Dd), ss.dt)
 
 

@@ -231,32 +231,95 @@ def modal(A, B, C, rel_imag: float = 1e-12, min_sep: float = 1e-9):
     """Real diagonal realisation when all eigenvalues of ``A`` are real and distinct: returns
     ``(lambdas descending, Bm, Cm)`` with eigenvectors scaled so that ``b_i = 1`` (or left as mpmath
     normalises them when ``b_i = 0``), or ``None`` when the poles are complex or (nearly) repeated."""
+    m = modal_blocks(A, B, C, rel_imag, min_sep)
+    if m is None or any(size == 2 for size in m[3]):
+        return None
+    Ad, bm, cm, _sizes = m
+    return tuple(Ad[i][i] for i in range(len(bm))), bm, cm
+
+
+def modal_blocks(A, B, C, rel_imag: float = 1e-12, min_sep: float = 1e-9):
+    """Real block-diagonal (modal) realisation when the eigenvalues of ``A`` are distinct.
+
+    Real eigenvalues come first (descending), each a 1x1 block ``x <- lambda x + u`` (eigenvector
+    scaled so that ``b = 1``); then each complex pair ``sigma +- j omega`` (``omega > 0``, by
+    decreasing modulus) as the 2x2 rotation block ``[[sigma, omega], [-omega, sigma]]`` in the basis
+    ``[Re v, Im v]`` of its eigenvector, rotated and scaled so that its ``b = [1, 0]``.
+
+    Returns
+    -------
+    tuple or None
+        ``(Ad rows, Bm, Cm, block sizes)`` as floats, or ``None`` when eigenvalues are (nearly)
+        repeated (no modal form: the caller keeps its realisation)."""
     n = len(B)
     Am, Bm, Cm = _mat(A), _col(B), _col(C).T
     lam, V = _MP.eig(Am)
     mx = max([abs(v) for v in lam] + [_MP.mpf(1)])
-    if max(abs(_MP.im(v)) for v in lam) > rel_imag * mx:
-        return None
-    lam = [_MP.re(v) for v in lam]
     for i in range(n):
         for j in range(i + 1, n):
-            if abs(lam[i] - lam[j]) < min_sep:
+            if abs(lam[i] - lam[j]) < min_sep * mx:
                 return None
-    order = sorted(range(n), key=lambda i: -lam[i])
-    Vr = _MP.matrix(n, n)
-    for jn, jo in enumerate(order):
-        for i in range(n):
-            Vr[i, jn] = _MP.re(V[i, jo])
-    lam = [lam[i] for i in order]
-    bm = _MP.lu_solve(Vr, Bm)
-    for j in range(n):
-        s = bm[j, 0] if abs(bm[j, 0]) > _MP.mpf("1e-300") else 1
-        for i in range(n):
-            Vr[i, j] *= s
-    bm = _MP.lu_solve(Vr, Bm)
-    cm = Cm * Vr
-    return (tuple(_flt(v) for v in lam), tuple(_flt(bm[i, 0]) for i in range(n)),
-            tuple(_flt(cm[0, i]) for i in range(n)))
+    real = [i for i in range(n) if abs(_MP.im(lam[i])) <= rel_imag * mx]
+    upper = [i for i in range(n) if _MP.im(lam[i]) > rel_imag * mx]
+    if len(real) + 2 * len(upper) != n:
+        return None
+    real.sort(key=lambda i: -_MP.re(lam[i]))
+    upper.sort(key=lambda i: (-abs(lam[i]), -_MP.im(lam[i])))
+    T = _MP.matrix(n, n)
+    sizes, col = [], 0
+    for i in real:
+        for r in range(n):
+            T[r, col] = _MP.re(V[r, i])
+        sizes.append(1)
+        col += 1
+    for i in upper:
+        for r in range(n):
+            T[r, col] = _MP.re(V[r, i])
+            T[r, col + 1] = _MP.im(V[r, i])
+        sizes.append(2)
+        col += 2
+    bt = _MP.lu_solve(T, Bm)
+    # scale each block so that its input gain is 1 (real) or [1, 0] (complex): a 2x2 scaling
+    # [[p, -q], [q, p]] commutes with the rotation block, so the block keeps its form
+    col = 0
+    tiny = _MP.mpf("1e-300")
+    for size in sizes:
+        if size == 1:
+            sc = bt[col, 0] if abs(bt[col, 0]) > tiny else 1
+            for r in range(n):
+                T[r, col] *= sc
+        else:
+            p, q = bt[col, 0], bt[col + 1, 0]
+            if abs(p) + abs(q) > tiny:
+                for r in range(n):
+                    a, b = T[r, col], T[r, col + 1]
+                    T[r, col], T[r, col + 1] = a * p + b * q, -a * q + b * p
+        col += size
+    bt = _MP.lu_solve(T, Bm)
+    ct = Cm * T
+    Ad = [[0.0] * n for _ in range(n)]
+    col = 0
+    lam_real = [lam[i] for i in real]
+    for k, size in enumerate(sizes):
+        if size == 1:
+            Ad[col][col] = _flt(_MP.re(lam_real[k]))
+        else:
+            z = lam[upper[k - len(real)]]
+            sg, om = _flt(_MP.re(z)), _flt(_MP.im(z))
+            Ad[col][col], Ad[col][col + 1], Ad[col + 1][col], Ad[col + 1][col + 1] = sg, om, -om, sg
+        col += size
+    bm = []
+    col = 0
+    for size in sizes:
+        if size == 1:
+            bm.append(_flt(bt[col, 0]))
+        else:
+            # exactly [1, 0] after the scaling (the solve's residue is below 1e-35)
+            bm += [_flt(bt[col, 0]), _flt(bt[col + 1, 0])]
+            if abs(bt[col, 0] - 1) < _MP.mpf("1e-30") and abs(bt[col + 1, 0]) < _MP.mpf("1e-30"):
+                bm[-2:] = [1.0, 0.0]
+        col += size
+    return (tuple(tuple(r) for r in Ad), tuple(bm), tuple(_flt(ct[0, i]) for i in range(n)), tuple(sizes))
 
 
 def dc_gain(A, B, C, D: float) -> float:
