@@ -5,6 +5,11 @@ Every reader either returns a value of the promised type and range or raises a
 and what is allowed.  They also keep hostile data harmless: an integer with hundreds of digits, a
 TOML file nested thousands deep, a key holding a newline or a huge file end in one error line, not a
 traceback or a message split over lines.  :mod:`resetfx.flow.spec` uses them for each section.
+
+A spec may also come from Python (:func:`resetfx.flow.spec.parse_spec` on a dict): wherever a number
+is read, a numpy scalar is accepted, and wherever a list of numbers (or a matrix) is read, a numpy
+array (1-D, or 2-D for a matrix) or a tuple is too (:func:`plain`); the values read are the same
+Python floats and ints a TOML file gives, so a design does not depend on how its numbers were written.
 """
 from __future__ import annotations
 
@@ -15,6 +20,8 @@ import re
 import stat
 import tomllib
 from pathlib import Path
+
+import numpy as np
 
 from resetfx.core.errors import SpecError, SpecTypeError
 
@@ -27,6 +34,32 @@ FREQ_RANGE_HZ = (1e-6, 1e9)
 MAX_RESET_ORDER = 16
 
 _PLAIN_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def plain(v):
+    """``v`` with numpy arrays and scalars (and tuples) turned into the lists and Python numbers a TOML
+    file gives; anything else is returned unchanged (and then judged by the reader that asked).
+
+    Parameters
+    ----------
+    v : object
+        A value read from a spec dict.
+
+    Returns
+    -------
+    object
+        A list for an ndarray or a tuple (recursively), a Python ``int``/``float``/``bool`` for a
+        numpy scalar, otherwise ``v`` itself.
+    """
+    if isinstance(v, np.ndarray):
+        return v.tolist() if v.ndim else v.item()
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, (list, tuple)) and any(isinstance(x, (np.ndarray, np.generic, tuple)) for x in v):
+        return [plain(x) for x in v]
+    if isinstance(v, tuple):
+        return list(v)
+    return v
 
 
 def key_path(where: str, key) -> str:
@@ -109,7 +142,7 @@ def num(table: dict, key: str, where: str, default=None, *, positive=False, lo=N
         if default is None:
             raise SpecError(field_name, "is required", "a number")
         return default
-    v = table[key]
+    v = plain(table[key])
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise SpecTypeError(field_name, "an integer" if integer else "a number", v)
     if integer and not isinstance(v, int):
@@ -145,7 +178,7 @@ def string(table: dict, key: str, where: str, default=None, choices=None):
 
 
 def boolean(table: dict, key: str, where: str, default: bool) -> bool:
-    v = table.get(key, default)
+    v = plain(table.get(key, default))
     if not isinstance(v, bool):
         raise SpecTypeError(key_path(where, key), "true or false", v)
     return v
@@ -159,7 +192,9 @@ def table_of(d: dict, key: str, where: str = "") -> dict:
 
 
 def num_list(v, field_name: str, max_len: int = 64) -> list[float]:
-    """A non-empty list of at most ``max_len`` finite numbers (polynomial coefficients)."""
+    """A non-empty list of at most ``max_len`` finite numbers (polynomial coefficients); a 1-D numpy
+    array or a tuple is read as the list it holds."""
+    v = plain(v)
     if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
         raise SpecTypeError(field_name, "a non-empty list of numbers", v)
     if len(v) > max_len:
@@ -180,6 +215,7 @@ def matrix(v, field_name: str, rows: int | None, cols: int | None) -> list[list[
     """A matrix written as a list of rows of numbers, of the given shape (``None``: any, at most
     :data:`MAX_RESET_ORDER`).  A 3-D array, ragged rows or strings are refused by name."""
     shape = f"{rows or 'n'} x {cols or 'n'}"
+    v = plain(v)
     if not isinstance(v, list) or not v or not all(isinstance(r, list) for r in v):
         raise SpecTypeError(field_name, f"a matrix ({shape}, a list of rows of numbers)", v)
     n_rows, n_cols = len(v), len(v[0])
@@ -191,7 +227,9 @@ def matrix(v, field_name: str, rows: int | None, cols: int | None) -> list[list[
 
 
 def vector(v, field_name: str, n: int) -> list[float]:
-    """``n`` numbers, written flat ``[1, 2]`` or as a column ``[[1], [2]]``/row ``[[1, 2]]``."""
+    """``n`` numbers, written flat ``[1, 2]`` or as a column ``[[1], [2]]``/row ``[[1, 2]]`` (or numpy
+    arrays of those shapes)."""
+    v = plain(v)
     if isinstance(v, list) and v and all(isinstance(r, list) for r in v):
         flat = [x for r in v for x in (r if isinstance(r, list) else [r])]
         if any(isinstance(x, list) for x in flat) or not (len(v) == 1 or all(len(r) == 1 for r in v)):

@@ -11,6 +11,7 @@ in the paper's tables) to the rad/s used inside the models.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -18,6 +19,7 @@ import numpy as np
 from scipy import signal
 
 from resetfx.core.errors import SpecError
+from resetfx.model.lti_objects import as_array, is_lti, ss_matrices, tf_coefficients
 
 TWO_PI = 2.0 * math.pi
 
@@ -141,15 +143,67 @@ class StateSpace:
         return StateSpace(*siso_tuples(A, B, C, D))
 
     @staticmethod
-    def from_tf(num: Sequence[float], den: Sequence[float], field_name: str = "block") -> "StateSpace":
-        """Controllable realisation of num(s)/den(s) (coefficients highest power first).
+    def from_object(system, field_name: str = "block") -> "StateSpace":
+        """The state space of a python-control or scipy.signal system, ``(num, den)`` or ``(A, B, C, D)``.
+
+        Parameters
+        ----------
+        system : object
+            A continuous SISO system (:mod:`resetfx.model.lti_objects`; a discrete one is refused here,
+            as no loop period is known).
+        field_name : str
+            The field named in errors.
+
+        Returns
+        -------
+        StateSpace
+            The matrices of a state-space object as given; a transfer function realised by
+            :meth:`from_tf`.
 
         Raises
         ------
         SpecError
-            For a zero denominator, an improper transfer function, or coefficients whose
-            realisation overflows.
+            Not a SISO linear system, or discrete-time.
         """
+        ctl = sys.modules.get("control")
+        if isinstance(system, signal.StateSpace) or ctl is not None and isinstance(system, ctl.StateSpace) \
+                or isinstance(system, (tuple, list)) and len(system) == 4:
+            return StateSpace.from_matrices(*ss_matrices(system, field_name))
+        return StateSpace.from_tf(*tf_coefficients(system, field_name), field_name)
+
+    @staticmethod
+    def from_tf(num, den=None, field_name: str = "block") -> "StateSpace":
+        """Controllable realisation of num(s)/den(s) (coefficients highest power first).
+
+        Parameters
+        ----------
+        num : array_like or system object
+            Numerator coefficients (a list, tuple or numpy array), or, with ``den`` None, a
+            python-control / scipy.signal transfer function or state space (read by
+            :func:`resetfx.model.lti_objects.tf_coefficients`).
+        den : array_like, optional
+            Denominator coefficients.
+        field_name : str
+            The field named in errors.
+
+        Returns
+        -------
+        StateSpace
+            The controllable canonical realisation (a static gain for a constant denominator).
+
+        Raises
+        ------
+        SpecError
+            For a zero denominator, an improper transfer function, coefficients that are not 1-D
+            numbers, or coefficients whose realisation overflows.
+        """
+        if den is None or is_lti(num):
+            if den is not None:
+                raise SpecError(field_name, f"a {type(num).__name__} was given together with a denominator",
+                                "a system object alone, or num and den")
+            num, den = tf_coefficients(num, field_name)
+        num = as_array(num, f"{field_name}.num", 1, finite=False)
+        den = as_array(den, f"{field_name}.den", 1, finite=False)
         num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
         den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
         if den.size == 0:
