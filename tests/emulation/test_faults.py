@@ -126,9 +126,9 @@ def test_stuck_dac_holds_the_last_code_and_winds_up_to_the_clamp(ir, clean_sine,
     np.testing.assert_array_equal(t.dac[b:], t.dac_command[b:])       # and follows again afterwards
     integ = next(reg for reg in ir.state_registers if reg.can_saturate)
     j = c.state_names.index(integ.name)
-    lo, hi = integ.fmt.min_int, integ.fmt.max_int
+    lo, hi = integ.fit_min, integ.fit_max                             # its anti-windup clamp
     assert np.abs(c0.states[:, j]).max() < hi // 100                  # clean: far from the clamp
-    assert c.states[b - 1, j] in (lo, hi)                             # windup up to the saturating node
+    assert c.states[b - 1, j] in (lo, hi)                             # windup up to the clamp, not the format
     assert c.overflow_events[integ.name] > 1000
     assert np.min(t.dac_command[A:b]) == ir.reg(ir.output).fmt.min_int or \
         np.max(t.dac_command[A:b]) == ir.reg(ir.output).fmt.max_int   # the command saturates the DAC code

@@ -94,7 +94,7 @@ def _formats_section(spec: Spec, design) -> Section:
               f"datapath latency {ir.latency_cycles} clock cycles "
               f"({ir.latency_cycles / spec.loop.clock_hz * 1e9:.0f} ns at {spec.loop.clock_hz / 1e6:g} MHz).",
               Table(["register", "role", "Q format", "LabVIEW", "proven bound", "can saturate"],
-                    [[r.name, r.role, r.fmt.q(), r.fmt.labview(), f"{r.bound:.6g}" if r.bound else "",
+                    [[r.name, r.role, r.fmt.q(), r.fmt.labview(), f"{r.bound:.9g}" if r.bound else "",
                       "yes" if r.can_saturate else ""] for r in ir.registers], "every register of the datapath")]
     if design.sweep:
         blocks.append(Table(["word bits", "max dev (counts)", "RMS dev (counts)", "differing resets"],
@@ -132,7 +132,7 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     from resetfx.flow.pipeline import design_from_spec
     from resetfx.reports.analysis_report import analyse
     from resetfx.reports.compare_report import run_compare
-    from resetfx.reports.verify_report import write_verification
+    from resetfx.reports.verify_report import range_table, write_verification
     from resetfx.verification.plan import verify_design
 
     t0 = time.monotonic()
@@ -171,7 +171,11 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     table = write_verification(vdir, None, vrep)
     sections.append(Section(SECTION_TITLES[3], [
         f"Verification {'PASSED' if vrep.ok else 'FAILED'}: every output sample and every persisting register "
-        "compared bit for bit.", *(r.detail for r in vrep.results if r.detail), table]))
+        "compared bit for bit.", *(r.detail for r in vrep.results if r.detail), table,
+        "Range proof under attack: every register against its proven bound (the `|value| <=` of the generated "
+        "headers) on the worst-case input of its linear path, bang-bang and reset-maximising inputs "
+        f"({'no register exceeded its bound' if all(c.holds for c in vrep.range_checks) else 'A BOUND WAS EXCEEDED'}).",
+        range_table(vrep)]))
     prog.step("verified")
 
     # 5. float vs fixed

@@ -124,7 +124,7 @@ def cmd_verify(args) -> int:
     design = design_from_spec(spec)
     out = OutputDir(args.out, args.force)
     verilog = spec.experiments.verilog and not args.no_verilog
-    prog = Progress("verify", 3 if verilog else 2, args.quiet)
+    prog = Progress("verify", 4 if verilog else 3, args.quiet)
     rep = verify_design(design.ir, n_c, n_v, verilog,
                         closed_loop=closed_loop_trace(spec, design), workdir=out.path / BUILD_DIR, progress=prog)
     prog.done()

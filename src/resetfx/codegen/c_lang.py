@@ -308,11 +308,12 @@ def c_context(ir: ControllerIR, prefix: str | None = None) -> dict:
             "role": comment_text(r.role), "block": comment_text(r.block), "q": r.fmt.q(), "labview": r.fmt.labview(),
             "word_bits": r.fmt.word_bits, "frac_bits": r.fmt.frac_bits, "signed": r.fmt.signed,
             "min": r.fmt.min_int, "max": r.fmt.max_int,
-            "bound": f"{r.bound:.6g}" if r.bound else "",
+            "bound": f"{r.bound:.9g}" if r.bound else "",
             "can_saturate": bool(r.can_saturate),
             # what the code does when the format is exceeded: the header must not say "saturates"
             # for a register its node wraps (an override with wrap = true)
-            "limit_note": "wraps (two's complement)" if r.name in fx.wrapping else "saturates (anti-windup)",
+            "limit_note": ("wraps (two's complement)" if r.name in fx.wrapping else
+                           f"saturates at +-{r.clamp} LSB (anti-windup clamp)" if r.clamp else "saturates (anti-windup)"),
             "init": typed_literal(r.init, ctype),
             "persists": r.name in persisting,
             # what _reset restores: a value that can matter at the start of a sample

@@ -118,7 +118,7 @@ def _reg_context(r: Register, fx: IRFacts, readers: frozenset[str]) -> dict:
     return {
         "name": r.name, "role": comment_text(r.role), "block": comment_text(r.block), "width": f.word_bits, "msb": f.word_bits - 1,
         "signed": f.signed, "q": f.q(), "labview": f.labview(), "frac_bits": f.frac_bits,
-        "min_int": f.min_int, "max_int": f.max_int, "bound": f"{r.bound:.6g}" if r.bound else "",
+        "min_int": f.min_int, "max_int": f.max_int, "bound": f"{r.bound:.9g}" if r.bound else "",
         "can_saturate": r.can_saturate, "init": r.init,
         # the header marks a register that can exceed its format by what its node does then
         "limit_mark": " WRAP" if r.name in fx.wrapping else " SAT", "init_lit": literal(r.init, f.word_bits, f.signed),

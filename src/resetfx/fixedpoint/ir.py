@@ -370,7 +370,7 @@ def to_text(ir: ControllerIR) -> str:
         lines.append(f"  meta {k} = {v}")
     lines.append("registers:")
     for r in ir.registers:
-        extra = f" bound={r.bound:.6g}" if r.bound else ""
+        extra = f" bound={r.bound:.9g}" if r.bound else ""
         extra += f" clamp=+-{r.clamp}" if r.clamp else ""
         extra += (" WRAP" if r.name in wrapping else " SAT") if r.can_saturate else ""
         lines.append(f"  {r.name:<14} {r.role:<9} {r.fmt.q():<10} {r.fmt.labview():<12}{extra}")

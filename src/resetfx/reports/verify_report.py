@@ -10,7 +10,7 @@ from resetfx.reports.data_files import write_json
 from resetfx.reports.document import Table
 from resetfx.reports.outputs import OutputDir
 
-__all__ = ["verification_table", "write_verification"]
+__all__ = ["verification_table", "range_table", "write_verification"]
 
 
 def verification_table(rep) -> Table:
@@ -35,6 +35,25 @@ def verification_table(rep) -> Table:
                  align="llrrrrl")
 
 
+def range_table(rep) -> Table:
+    """The range proof under attack: per register its proven bound, the largest value the
+    adversarial inputs reached (both in LSBs), the tightness and the input that reached it.
+
+    Parameters
+    ----------
+    rep : resetfx.verification.plan.VerifyReport
+        The verdict of :func:`resetfx.verification.plan.verify_design`.
+
+    Returns
+    -------
+    Table
+    """
+    rows = [[c.name, f"{c.bound:.0f}", str(c.max_seen), f"{c.tightness:.3f}", c.worst_input,
+             "holds" if c.holds else "EXCEEDED"] for c in rep.range_checks]
+    return Table(["register", "proven bound (LSB)", "max seen (LSB)", "max/bound", "worst input", "result"], rows,
+                 align="lrrrll")
+
+
 def write_verification(out: OutputDir, design_name: str, rep) -> Table:
     """Write ``verify.json`` (the report as data) and, unless ``design_name`` is None, ``verify.md``
     (title, the table, the details of any mismatch); returns the table.
@@ -55,6 +74,11 @@ def write_verification(out: OutputDir, design_name: str, rep) -> Table:
     write_json(out, "verify.json", rep.to_dict(), sort_keys=True, newline=True, default=None)
     table = verification_table(rep)
     if design_name is not None:
-        out.write_text("verify.md", f"# verification of {design_name}\n\n{table.markdown()}\n\n" +
+        ranges = ""
+        if rep.range_checks:
+            ranges = ("## range proof under attack\n\nEvery register against its proven bound (the `|value| <=` "
+                      "of the generated headers) on the worst-case input of its linear path, bang-bang and "
+                      f"reset-maximising inputs.\n\n{range_table(rep).markdown()}\n\n")
+        out.write_text("verify.md", f"# verification of {design_name}\n\n{table.markdown()}\n\n" + ranges +
                        "\n".join(r.detail for r in rep.results if r.detail) + "\n")
     return table

@@ -4,7 +4,8 @@ Owns the verification plan: which vector families drive which target (long rando
 full input range, small random inputs with many resets, edge cases, closed-loop error traces from
 the loop emulator), running gcc and Verilator through :mod:`resetfx.verification.c_target` and
 :mod:`resetfx.verification.hdl_target`, and the verdict: every output sample and every persisting register
-equal, and the Verilog latency equal to the IR's.  The first mismatch is reported with the inputs
+equal, the Verilog latency equal to the IR's, and no register beyond its proven bound under the
+adversary of :mod:`resetfx.verification.range_check` (its tightness per register is kept).  The first mismatch is reported with the inputs
 and the states of all sides.  It returns data (:class:`VerifyReport`, one :class:`TargetResult` row
 per target); its table is :func:`resetfx.reports.verify_report.verification_table`.
 """
@@ -15,7 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from resetfx.verification import inputs as vec
+from resetfx.verification.range_check import RangeCheck, attack
 from resetfx.fixedpoint.ir import ControllerIR
+
+#: Samples per adversarial input of the range check.
+RANGE_CHECK_SAMPLES = 20_000
 
 
 @dataclass(frozen=True)
@@ -44,16 +49,21 @@ class VerifyReport:
     ir_digest: str
     latency_cycles: int
     results: tuple[TargetResult, ...] = ()
+    range_checks: tuple[RangeCheck, ...] = ()
 
     @property
     def ok(self) -> bool:
-        """Every target ran and was bit-exact (and the Verilog latency right)."""
-        return bool(self.results) and all(r.ok for r in self.results)
+        """Every target ran and was bit-exact (and the Verilog latency right), and no register
+        exceeded its proven bound."""
+        return bool(self.results) and all(r.ok for r in self.results) and all(c.holds for c in self.range_checks)
 
     def to_dict(self) -> dict:
         """The JSON form (``verify.json``)."""
         return {"ok": self.ok, "ir_digest": self.ir_digest, "latency_cycles": self.latency_cycles,
-                "results": [r.__dict__ for r in self.results]}
+                "results": [r.__dict__ for r in self.results],
+                "range_checks": [{"register": c.name, "max_seen_lsb": c.max_seen, "bound_lsb": c.bound,
+                                  "tightness": c.tightness, "worst_input": c.worst_input, "holds": c.holds}
+                                 for c in self.range_checks]}
 
 
 def vector_families(ir: ControllerIR, n: int, seed: int = 0, closed_loop: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -126,4 +136,7 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
                                  rv.n_dac_saturations, "" if rv.ok else rv.describe(), lat))
         if progress:
             progress.step("Verilog verified")
-    return VerifyReport(ir.digest(), ir.latency_cycles, tuple(rows))
+    checks = attack(ir, RANGE_CHECK_SAMPLES, seed)
+    if progress:
+        progress.step("range proof attacked")
+    return VerifyReport(ir.digest(), ir.latency_cycles, tuple(rows), checks)
