@@ -1,7 +1,8 @@
 """Controller blocks in continuous time: linear blocks, reset elements and their factories.
 
 This module owns *what one controller part is*.  A :class:`LinearBlock` is a named SISO system
-(lead, lag/PI, low-pass, shaping filter, gain or a custom transfer function); a
+(lead, lag/PI, low-pass, second-order low-pass, notch, shaping filter, gain, or a custom transfer
+function or state space of any order up to :data:`MAX_LINEAR_ORDER`, real or complex poles); a
 :class:`ResetElement` is a base linear system (A_r, B_r, C_r, D_r) with the reset matrix
 A_rho = gamma * I (paper eq. ``E2``) and, optionally, a shaping filter whose output decides the
 reset instants (paper Fig. ``extra_control_structure``).  How blocks are put in series is
@@ -20,7 +21,11 @@ from typing import Callable, Mapping, Sequence, Union
 import numpy as np
 
 from resetfx.core.errors import SpecError, check_positive as _check_positive
-from resetfx.model.statespace import StateSpace, hz_to_rad_s
+from resetfx.model.notch import check_damping, notch_dampings
+from resetfx.model.statespace import StateSpace, checked_siso, hz_to_rad_s
+
+#: Largest order of a linear ``tf`` or ``ss`` block (checked before its matrices are made).
+MAX_LINEAR_ORDER = 8
 
 
 def _check_gamma(field_name: str, value: float) -> float:
@@ -236,10 +241,69 @@ def custom_tf(num: Sequence[float], den: Sequence[float], name: str = "custom", 
     Returns
     -------
     LinearBlock
-        No params.
+        No params.  Real or complex poles and zeros, of order at most :data:`MAX_LINEAR_ORDER`.
     """
-    ss = StateSpace.from_tf(num, den, name)
+    try:
+        den_arr = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
+    except (TypeError, ValueError, OverflowError):
+        raise SpecError(f"{name}.den", f"is not a list of numbers: {den!r}"[:200], "a list of numbers") from None
+    if den_arr.size - 1 > MAX_LINEAR_ORDER:
+        raise SpecError(f"{name}.den", f"has degree {den_arr.size - 1}", f"a block of order at most {MAX_LINEAR_ORDER}")
+    ss = StateSpace.from_tf(num, den_arr, name)
     return LinearBlock(name, role, ss, ())
+
+
+def linear_ss(A, B, C, D, name: str = "ss") -> LinearBlock:
+    """Linear block of any order from its state space (A, B, C, D), s in rad/s.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        A n x n (1 <= n <= :data:`MAX_LINEAR_ORDER`), B and C n numbers, D one number, all finite;
+        real or complex poles.
+    name : str
+        Block name.
+
+    Returns
+    -------
+    LinearBlock
+        Role ``custom``, no params.
+    """
+    return LinearBlock(name, "custom", checked_siso(name, A, B, C, D, MAX_LINEAR_ORDER), ())
+
+
+def notch(freq_hz: float, zero_damping: float | None = None, pole_damping: float | None = None, *,
+          depth_db: float | None = None, width_hz: float | None = None, name: str = "notch") -> LinearBlock:
+    """Notch N(s) = (s^2 + 2 zeta_z w s + w^2) / (s^2 + 2 zeta_p w s + w^2), w = 2 pi freq_hz.
+
+    Unity gain at DC and at high frequency; |N(j w)| = zeta_z / zeta_p, so ``depth_db`` gives
+    zeta_z = zeta_p 10^(-depth_db/20); the -3 dB band has width 2 w sqrt(zeta_p^2 - 2 zeta_z^2)
+    (geometric centre w), so ``width_hz`` gives zeta_p = sqrt((width_hz/(2 freq_hz))^2 + 2 zeta_z^2)
+    (:mod:`resetfx.model.notch`).  Whether ``freq_hz`` is below the Nyquist frequency is checked by
+    the discretisation.
+
+    Parameters
+    ----------
+    freq_hz : float
+        Notch frequency in Hz, > 0.
+    zero_damping, depth_db : float or None
+        Exactly one: zeta_z (0 <= zeta_z < zeta_p) or the attenuation at ``freq_hz`` in dB (> 0).
+    pole_damping, width_hz : float or None
+        Exactly one: zeta_p (<= :data:`resetfx.model.notch.MAX_DAMPING`) or the -3 dB width in Hz.
+    name : str
+        Block name.
+
+    Returns
+    -------
+    LinearBlock
+        Role ``notch``, params ``freq_hz``, ``zero_damping`` and ``pole_damping`` (the
+        :data:`BLOCK_FACTORIES` parameters, whichever pair was given).
+    """
+    zz, zp = notch_dampings(freq_hz, depth_db=depth_db, zero_damping=zero_damping, width_hz=width_hz,
+                            pole_damping=pole_damping, name=name)
+    w = hz_to_rad_s(float(freq_hz))
+    ss = StateSpace.from_tf([1.0, 2.0 * zz * w, w * w], [1.0, 2.0 * zp * w, w * w], name)
+    return LinearBlock(name, "notch", ss, (("freq_hz", float(freq_hz)), ("zero_damping", zz), ("pole_damping", zp)))
 
 
 def second_order_lowpass(wn_hz: float, zeta: float, k: float = 1.0, name: str = "tf2") -> LinearBlock:
@@ -265,6 +329,29 @@ def second_order_lowpass(wn_hz: float, zeta: float, k: float = 1.0, name: str = 
     """
     wn = hz_to_rad_s(_check_positive(f"{name}.wn_hz", wn_hz))
     return custom_tf([k * wn * wn], [1.0, 2 * zeta * wn, wn * wn], name=name)
+
+
+def lowpass2(freq_hz: float, damping: float, name: str = "lowpass2") -> LinearBlock:
+    """Second-order low-pass w^2 / (s^2 + 2 zeta w s + w^2), w = 2 pi freq_hz, unity DC gain.
+
+    Parameters
+    ----------
+    freq_hz : float
+        Natural frequency in Hz, > 0.
+    damping : float
+        Damping ratio zeta, 0 < zeta <= :data:`resetfx.model.notch.MAX_DAMPING` (complex poles
+        for zeta < 1).
+    name : str
+        Block name.
+
+    Returns
+    -------
+    LinearBlock
+        :func:`second_order_lowpass` with k = 1, role ``lowpass``, params ``freq_hz`` and ``damping``.
+    """
+    zeta = check_damping(f"{name}.damping", damping)
+    blk = second_order_lowpass(_check_positive(f"{name}.freq_hz", freq_hz), zeta, 1.0, name=name)
+    return replace(blk, role="lowpass", params=(("freq_hz", float(freq_hz)), ("damping", zeta)))
 
 
 def fore(wr_hz: float, gamma: float = 0.0, shaping: LinearBlock | None = None, name: str = "reset") -> ResetElement:
@@ -339,33 +426,13 @@ def reset_element(A, B, C, D, gamma: float, shaping: LinearBlock | None = None, 
         Role ``reset``, params ``gamma``.
     """
     g = _check_gamma(f"{name}.gamma", gamma)
-    try:
-        a = np.asarray(A, dtype=float)
-        b, c, d = (np.asarray(m, dtype=float) for m in (B, C, D))
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise SpecError(f"{name}", f"state-space matrices are not arrays of numbers: {exc}",
-                        "A n x n, B n, C n, D scalar") from None
-    # the shapes are checked, not reshaped: a 3-D A of one element would otherwise pass as 1 x 1
-    n = a.shape[0] if a.ndim == 2 else -1
-    if a.ndim != 2 or a.shape != (n, n) or n == 0:
-        raise SpecError(f"{name}.A", f"has shape {a.shape}", "a square n x n matrix, n >= 1")
-    for key, m in (("B", b), ("C", c)):
-        if m.size != n or m.ndim > 2 or (m.ndim == 2 and 1 not in m.shape):
-            raise SpecError(f"{name}.{key}", f"has shape {m.shape}", f"{n} numbers (a vector as long as A)")
-    if d.size != 1 or d.ndim > 2:
-        raise SpecError(f"{name}.D", f"has shape {d.shape}", "one number")
-    if not all(np.all(np.isfinite(m)) for m in (a, b, c, d)):
-        raise SpecError(f"{name}", "state-space matrices must be finite", "finite numbers")
-    ss = StateSpace.from_matrices(a, b, c, d)
-    if not ss.round_trips():
-        raise SpecError(f"{name}", "the state-space matrices span too wide a range: their poles or transfer "
-                        "function overflow", "finite numbers of moderate range")
-    return ResetElement(name, "reset", ss, g, shaping, (("gamma", g),))
+    return ResetElement(name, "reset", checked_siso(name, A, B, C, D), g, shaping, (("gamma", g),))
 
 
 #: The block kinds that named numbers describe, each with its one factory and the factory's numeric
 #: parameters in order (a fuzz design's blocks are built through this table; a spec's block tables
-#: call the same factories).  Reset kinds also take a ``shaping`` filter.
+#: call the same factories).  Reset kinds also take a ``shaping`` filter.  The parameters are numbers,
+#: except those of ``tf`` (coefficient lists) and ``ss`` (matrices).
 BLOCK_FACTORIES: dict[str, tuple[Callable[..., Block], tuple[str, ...]]] = {
     "lead": (lead, ("wd_hz", "wt_hz")),
     "lag": (lag, ("wi_hz",)),
@@ -374,6 +441,10 @@ BLOCK_FACTORIES: dict[str, tuple[Callable[..., Block], tuple[str, ...]]] = {
     "gain": (gain, ("k",)),
     "shaping": (shaping_filter, ("wc_hz", "wf_hz", "a")),
     "tf2": (second_order_lowpass, ("wn_hz", "zeta", "k")),
+    "lowpass2": (lowpass2, ("freq_hz", "damping")),
+    "notch": (notch, ("freq_hz", "zero_damping", "pole_damping")),
+    "tf": (custom_tf, ("num", "den")),
+    "ss": (linear_ss, ("A", "B", "C", "D")),
     "fore": (fore, ("wr_hz", "gamma")),
     "clegg": (clegg, ("gamma", "ki")),
 }
@@ -381,7 +452,7 @@ BLOCK_FACTORIES: dict[str, tuple[Callable[..., Block], tuple[str, ...]]] = {
 RESET_FACTORY_KINDS = ("fore", "clegg")
 
 
-def block_from_params(kind: str, name: str, params: Mapping[str, float],
+def block_from_params(kind: str, name: str, params: Mapping[str, object],
                       shaping: LinearBlock | None = None) -> Block:
     """The block of ``kind`` made by its factory in :data:`BLOCK_FACTORIES`.
 
@@ -391,8 +462,8 @@ def block_from_params(kind: str, name: str, params: Mapping[str, float],
         A key of :data:`BLOCK_FACTORIES`.
     name : str
         Block name (also the prefix of the fields the factory's errors name).
-    params : Mapping[str, float]
-        Exactly the kind's parameters.
+    params : Mapping[str, float or array_like]
+        Exactly the kind's parameters (lists for ``tf`` and ``ss``).
     shaping : LinearBlock or None
         Shaping filter of a reset element; refused for a linear kind.
 

@@ -23,7 +23,7 @@ SEQUENCES: dict[int, tuple[str, ...]] = {
 }
 SEQUENCE_NAMES: dict[int, str] = {n: "-".join(p.capitalize() for p in parts) for n, parts in SEQUENCES.items()}
 _NAME_TO_NUMBER = {v.lower(): k for k, v in SEQUENCE_NAMES.items()}
-PART_ROLES = ("lead", "lag", "reset", "shaping", "lowpass", "gain", "custom")
+PART_ROLES = ("lead", "lag", "reset", "shaping", "lowpass", "notch", "gain", "custom")
 
 
 def parse_sequence(value, field_name: str = "controller.sequence") -> tuple[str, ...]:

@@ -3,7 +3,7 @@
 This module owns *how a linear SISO system is stored and evaluated*: :class:`StateSpace`, the
 continuous-time system x' = A x + B u, y = C x + D u (no time base: continuous systems are in
 rad/s throughout, ``omega_rad_s``), its transfer-function view, series connection and frequency
-response; the tuple <-> array conversions and the resolvent evaluation C (pI - A)^{-1} B + D that
+response; :func:`checked_siso`, the checks on matrices a user writes; the tuple <-> array conversions and the resolvent evaluation C (pI - A)^{-1} B + D that
 the discrete counterpart (:class:`resetfx.model.discretise.DiscreteSS`, which carries its sample
 time ``dt``) shares; and :func:`hz_to_rad_s`, the one conversion from the Hz that users write (as
 in the paper's tables) to the rad/s used inside the models.
@@ -229,3 +229,51 @@ class StateSpace:
         C = np.hstack([D2 @ C1, C2])
         D = D2 @ D1
         return StateSpace.from_matrices(A, B, C, D)
+
+
+def checked_siso(name: str, A, B, C, D, max_order: int | None = None) -> "StateSpace":
+    """The state space of user matrices (A, B, C, D) of one SISO system, every shape and value checked.
+
+    Parameters
+    ----------
+    name : str
+        Prefix of the error fields (``<name>.A`` ...).
+    A, B, C, D : array_like
+        A n x n (n >= 1, at most ``max_order``), B and C n numbers, D one number, all finite.
+    max_order : int or None
+        Largest n accepted (None: any).
+
+    Returns
+    -------
+    StateSpace
+
+    Raises
+    ------
+    SpecError
+        Not numbers, a wrong shape, too high an order, non-finite values, or matrices whose poles or
+        transfer function overflow.
+    """
+    try:
+        a = np.asarray(A, dtype=float)
+        b, c, d = (np.asarray(m, dtype=float) for m in (B, C, D))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise SpecError(f"{name}", f"state-space matrices are not arrays of numbers: {exc}",
+                        "A n x n, B n, C n, D scalar") from None
+    # the shapes are checked, not reshaped: a 3-D A of one element would otherwise pass as 1 x 1
+    n = a.shape[0] if a.ndim == 2 else -1
+    if a.ndim != 2 or a.shape != (n, n) or n == 0:
+        raise SpecError(f"{name}.A", f"has shape {a.shape}", "a square n x n matrix, n >= 1")
+    if max_order is not None and n > max_order:
+        raise SpecError(f"{name}.A", f"is {n} x {n}", f"a system of order at most {max_order}")
+    for key, m in (("B", b), ("C", c)):
+        if m.size != n or m.ndim > 2 or (m.ndim == 2 and 1 not in m.shape):
+            raise SpecError(f"{name}.{key}", f"has shape {m.shape}", f"{n} numbers (a vector as long as A)")
+    if d.size != 1 or d.ndim > 2:
+        raise SpecError(f"{name}.D", f"has shape {d.shape}", "one number")
+    if not all(np.all(np.isfinite(m)) for m in (a, b, c, d)):
+        raise SpecError(f"{name}", "state-space matrices must be finite", "finite numbers")
+    ss = StateSpace.from_matrices(a, b, c, d)
+    if not ss.round_trips():
+        raise SpecError(f"{name}", "the state-space matrices span too wide a range: their poles or transfer "
+                        "function overflow", "finite numbers of moderate range")
+    return ss
