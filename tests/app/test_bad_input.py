@@ -83,7 +83,9 @@ SPEC_CASES = [
     ("unknown_block_key", custom('[controller.blocks.ld]\nkind = "lead"\nwd = 10\nwt_hz = 100\n', '["ld"]'),
      [r"^controller\.blocks\.ld\.wd: unknown key; did you mean 'wd_hz'\?"]),
     ("picglp_key_on_custom", custom('[controller.blocks.lp]\nkind = "lowpass"\nwf_hz = 100\n', '["lp"]').replace(
-        'type = "custom"\n', 'type = "custom"\nwc_hz = 100\n'), [r"^controller\.wc_hz: unknown key", r"allowed: blocks, sequence, type"]),
+        'type = "custom"\n', 'type = "custom"\nwd_hz = 100\n'), [r"^controller\.wd_hz: unknown key", r"allowed: blocks, sequence, type, wc_hz"]),
+    ("wc_hz_on_custom_without_auto_gain", custom('[controller.blocks.lp]\nkind = "lowpass"\nwf_hz = 100\n', '["lp"]').replace(
+        'type = "custom"\n', 'type = "custom"\nwc_hz = 100\n'), [r"^controller\.wc_hz: no block's gain is \"auto\"", r"blocks: lp"]),
     # -- wrong types
     ("type_str_for_number", '[controller]\nwc_hz = "fast"\n', [r"^controller\.wc_hz: expected a number, got str 'fast'"]),
     ("type_int_for_bool", "[controller]\nshaping = 1\n", [r"^controller\.shaping: expected true or false, got int 1"]),
@@ -116,7 +118,7 @@ SPEC_CASES = [
     ("zero_encoder_resolution", "[sensor]\nresolution_m = 0\n", [r"^sensor\.resolution_m: 0 is out of range", r"1e-12 \.\. 0\.01"]),
     # -- unknown block kind / sequence / structure
     ("unknown_block_kind", custom('[controller.blocks.x]\nkind = "leed"\n', '["x"]'),
-     [r"^controller\.blocks\.x\.kind: unknown value 'leed'", r"allowed: lead, pi, lag, lowpass, gain, shaping, tf, fore, clegg, reset"]),
+     [r"^controller\.blocks\.x\.kind: unknown value 'leed'", r"allowed: lead, pi, lag, lowpass, lowpass2, notch, gain, shaping, tf, ss, fore, clegg, reset"]),
     ("unknown_controller_type", '[controller]\ntype = "pid"\n', [r"^controller\.type: unknown value 'pid'", r"pi_cglp, custom"]),
     ("unknown_sequence_number", "[controller]\nsequence = 7\n", [r"^controller\.sequence: unknown sequence number 7", r"1, 2, 3, 4, 'Lead-Reset-Lag'"]),
     ("unknown_sequence_part", '[controller]\nsequence = "Lead-Reset-Lagg"\n', [r"^controller\.sequence\[2\]: unknown part 'lagg' of a PI\+CgLp", r"lead, lag, reset"]),

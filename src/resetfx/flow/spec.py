@@ -12,8 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from resetfx.model.blocks import Block
-from resetfx.model.controller import Controller, build_controller, parse_sequence, sequence_number
+from resetfx.model.controller import Controller, parse_sequence, sequence_number
 from resetfx.model.paper import PiCgLpDesign
 from resetfx.model.statespace import StateSpace
 from resetfx.core import budget as _budget
@@ -25,7 +24,7 @@ from resetfx.fixedpoint.arithmetic import parse_overflow, parse_rounding
 from resetfx.fixedpoint.quantise import POLICIES, WordLengthPolicy
 from resetfx.core.spec_values import (boolean as _bool, key_path, num as _num, num_list
                                       as _num_list, read_toml, string as _str, table_of as _table, unknown_keys as _unknown_keys)
-from resetfx.flow.spec_controller import (BLOCK_KINDS, CUSTOM_KEYS, block_from_table, picglp_from_table)
+from resetfx.flow.spec_controller import custom_from_table, picglp_from_table
 
 # ---------------------------------------------------------------------------------------------
 # helpers
@@ -242,38 +241,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     if ctype == "pi_cglp":
         design, controller, shaping, kp_auto = picglp_from_table(ct, plant_ss, name)
     else:
-        _unknown_keys(ct, CUSTOM_KEYS, "controller")
-        blocks_t = _table(ct, "blocks", "controller")
-        if not blocks_t:
-            raise SpecError("controller.blocks", "a custom controller needs blocks", "one table per block")
-        parts: dict[str, Block] = {}
-        shaping_refs = {}
-        for bname, bt in blocks_t.items():
-            where = key_path("controller.blocks", bname)
-            check_identifier(bname, where)
-            if not isinstance(bt, dict):
-                raise SpecTypeError(where, "a table", bt)
-            kind = _str(bt, "kind", where, None, tuple(BLOCK_KINDS))
-            _unknown_keys(bt, BLOCK_KINDS[kind], where)
-            try:
-                parts[bname] = block_from_table(kind, bname, bt, where)
-            except SpecError as exc:
-                if exc.field == bname or exc.field.startswith(bname + "."):
-                    raise SpecError(f"controller.blocks.{exc.field}", exc.message, exc.allowed) from None
-                raise
-            if "shaping" in bt:
-                shaping_refs[bname] = _str(bt, "shaping", where)
-        for bname, sref in shaping_refs.items():
-            shp = parts.get(sref)
-            if shp is None or shp.is_reset:
-                raise SpecError(f"controller.blocks.{bname}.shaping", f"{sref!r} is not a linear block of this spec",
-                                ", ".join(n for n, b in parts.items() if not b.is_reset) or "no linear blocks")
-            parts[bname] = parts[bname].with_shaping(replace(shp, name=f"{bname}_shaping"))
-        if "sequence" not in ct:
-            raise SpecError("controller.sequence", "is required for a custom controller", "a list of block names")
-        seq = parse_sequence(ct["sequence"])
-        controller = build_controller(parts, seq, name=name)
-        shaping = any(b.is_reset and b.shaping is not None for b in controller.blocks)
+        controller, shaping, kp_auto = custom_from_table(ct, plant_ss, name)
 
     # --- discretisation ---
     dt = _table(data, "discretisation")
