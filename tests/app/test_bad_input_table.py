@@ -108,6 +108,85 @@ ROWS = [
                                          '["r"]'), (), "controller.blocks.r.A", r"rows of lengths \[2, 1\]"),
     ("reset_B_too_long", "analyse", custom('[controller.blocks.r]\nkind = "reset"\nA = [[-1.0]]\nB = [1.0, 2.0]\nC = [1.0]\n', '["r"]'),
      (), "controller.blocks.r.B", r"has 2 entries \(allowed: 1 numbers"),
+    # -- second-order and state-space blocks (issue 12)
+    ("notch_no_depth", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\nwidth_hz = 50\n', '["n"]'), (),
+     "controller.blocks.n.depth_db", r"a notch needs depth_db or zero_damping"),
+    ("notch_no_width", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = 20\n', '["n"]'), (),
+     "controller.blocks.n.width_hz", r"a notch needs width_hz or pole_damping"),
+    ("notch_depth_and_zero_damping", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = 20\n'
+                                                       'zero_damping = 0.1\nwidth_hz = 50\n', '["n"]'), (),
+     "controller.blocks.n.zero_damping", r"give depth_db or zero_damping, not both"),
+    ("notch_width_and_pole_damping", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = 20\n'
+                                                       'width_hz = 50\npole_damping = 0.1\n', '["n"]'), (),
+     "controller.blocks.n.pole_damping", r"give width_hz or pole_damping, not both"),
+    ("notch_depth_negative", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = -6\n'
+                                               'pole_damping = 0.3\n', '["n"]'), (),
+     "controller.blocks.n.depth_db", r"out of range \(allowed: 0 < depth_db <= 300"),
+    ("notch_depth_400_digits", "analyse", custom(f'[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = {BIG}\n'
+                                                 'pole_damping = 0.3\n', '["n"]'), (),
+     "controller.blocks.n.depth_db", r"is too large"),
+    ("notch_shallow_with_width", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = 2\n'
+                                                   'width_hz = 50\n', '["n"]'), (),
+     "controller.blocks.n.depth_db", r"has no -3 dB band"),
+    ("notch_width_too_wide", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = 20\n'
+                                               'width_hz = 5000\n', '["n"]'), (),
+     "controller.blocks.n.width_hz", r"needs pole damping 5\.05"),
+    ("notch_width_zero", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = 20\n'
+                                           'width_hz = 0\n', '["n"]'), (),
+     "controller.blocks.n.width_hz", r"must be positive"),
+    ("notch_zero_damping_above_pole", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\n'
+                                                        'zero_damping = 0.5\npole_damping = 0.3\n', '["n"]'), (),
+     "controller.blocks.n.zero_damping", r"must be below the pole damping"),
+    ("notch_zero_damping_negative", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\n'
+                                                      'zero_damping = -0.1\npole_damping = 0.3\n', '["n"]'), (),
+     "controller.blocks.n.zero_damping", r"out of range \(allowed: 0 <= zeta <= 2\)"),
+    ("notch_pole_damping_3", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\n'
+                                               'zero_damping = 0.1\npole_damping = 3\n', '["n"]'), (),
+     "controller.blocks.n.pole_damping", r"out of range \(allowed: 0 < zeta <= 2\)"),
+    ("notch_freq_1e300", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 1e300\n'
+                                           'zero_damping = 0.1\npole_damping = 0.3\n', '["n"]'), (),
+     "controller.blocks.n.freq_hz", r"out of range"),
+    ("lowpass2_damping_zero", "analyse", custom('[controller.blocks.lp]\nkind = "lowpass2"\nfreq_hz = 500\ndamping = 0\n', '["lp"]'),
+     (), "controller.blocks.lp.damping", r"out of range \(allowed: 0 < zeta <= 2\)"),
+    ("lowpass2_damping_string", "analyse", custom('[controller.blocks.lp]\nkind = "lowpass2"\nfreq_hz = 500\ndamping = "low"\n',
+                                                  '["lp"]'), (), "controller.blocks.lp.damping", r"expected a number"),
+    ("lowpass2_no_freq", "analyse", custom('[controller.blocks.lp]\nkind = "lowpass2"\ndamping = 0.5\n', '["lp"]'), (),
+     "controller.blocks.lp.freq_hz", r"is required"),
+    ("tf_order_9", "analyse", custom('[controller.blocks.t]\nkind = "tf"\nnum = [1]\nden = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n', '["t"]'),
+     (), "controller.blocks.t.den", r"has degree 9 \(allowed: a block of order at most 8\)"),
+    ("ss_order_9", "analyse", custom('[controller.blocks.s]\nkind = "ss"\nA = [' + ", ".join(["[" + ", ".join(["-1.0"] * 9) + "]"] * 9)
+                                     + ']\nB = [1, 1, 1, 1, 1, 1, 1, 1, 1]\nC = [1, 1, 1, 1, 1, 1, 1, 1, 1]\n', '["s"]'), (),
+     "controller.blocks.s.A", r"has 9 rows \(allowed: a block of order at most 8\)"),
+    ("ss_missing_C", "analyse", custom('[controller.blocks.s]\nkind = "ss"\nA = [[-1.0]]\nB = [1.0]\n', '["s"]'), (),
+     "controller.blocks.s.C", r"is required for a state-space block"),
+    ("ss_B_too_long", "analyse", custom('[controller.blocks.s]\nkind = "ss"\nA = [[-1.0]]\nB = [1.0, 2.0]\nC = [1.0]\n', '["s"]'),
+     (), "controller.blocks.s.B", r"has 2 entries"),
+    ("ss_A_not_square", "analyse", custom('[controller.blocks.s]\nkind = "ss"\nA = [[-1.0, 0.0]]\nB = [1.0]\nC = [1.0]\n', '["s"]'),
+     (), "controller.blocks.s.A", r"is 1 x 2"),
+    ("ss_D_400_digits", "analyse", custom(f'[controller.blocks.s]\nkind = "ss"\nA = [[-1.0]]\nB = [1.0]\nC = [1.0]\nD = {BIG}\n',
+                                          '["s"]'), (), "controller.blocks.s.D", r"is too large"),
+    # -- a custom controller's gain "auto" (issue 12)
+    ("auto_gain_without_wc", "analyse", custom('[controller.blocks.g]\nkind = "gain"\nk = "auto"\n'
+                                               '[controller.blocks.r]\nkind = "fore"\nwr_hz = 50\n', '["g", "r"]'), (),
+     "controller.wc_hz", r"is required: block g has its gain \"auto\""),
+    ("wc_without_auto_gain", "analyse", custom('[controller.blocks.g]\nkind = "gain"\nk = 2\n'
+                                               '[controller.blocks.r]\nkind = "fore"\nwr_hz = 50\n', '["g", "r"]')
+     .replace('type = "custom"\n', 'type = "custom"\nwc_hz = 100\n'), (), "controller.wc_hz", r"no block's gain is \"auto\".*tunable gains: g\.k; blocks: g, r"),
+    ("two_auto_gains", "analyse", custom('[controller.blocks.g]\nkind = "gain"\nk = "auto"\n[controller.blocks.p]\nkind = "pi"\n'
+                                         'kp = "auto"\nwi_hz = 10\n[controller.blocks.r]\nkind = "fore"\nwr_hz = 50\n',
+                                         '["g", "p", "r"]').replace('type = "custom"\n', 'type = "custom"\nwc_hz = 100\n'), (),
+     "controller.blocks", r"blocks g, p all ask for \"auto\""),
+    ("auto_gain_misspelt", "analyse", custom('[controller.blocks.g]\nkind = "gain"\nk = "atuo"\n', '["g"]'), (),
+     "controller.blocks.g.k", r"expected a number or \"auto\""),
+    ("auto_gain_notch_on_crossover", "analyse",
+     custom('[controller.blocks.g]\nkind = "gain"\nk = "auto"\n[controller.blocks.r]\nkind = "fore"\nwr_hz = 50\n'
+            '[controller.blocks.n]\nkind = "notch"\nfreq_hz = 100\nzero_damping = 0\npole_damping = 0.3\n',
+            '["g", "r", "n"]').replace('type = "custom"\n', 'type = "custom"\nwc_hz = 100\n'), (),
+     "controller.blocks.g.k", r"zero at wc_hz = 100 Hz \(zero there: n\), so no gain of g .*\(blocks: g, r, n\)"),
+    ("auto_gain_outside_sequence", "analyse", custom('[controller.blocks.g]\nkind = "gain"\nk = "auto"\n'
+                                                     '[controller.blocks.r]\nkind = "fore"\nwr_hz = 50\n', '["r"]')
+     .replace('type = "custom"\n', 'type = "custom"\nwc_hz = 100\n'), (),
+     "controller.blocks.g.k", r"is \"auto\" but the block is not in controller\.sequence"),
     # -- the PI+CgLp's gain
     ("kp_negative", "analyse", "[controller]\nkp = -40\n", (), "controller.kp", r"opposite sign of the plant's DC gain"),
     ("kp_1e200", "compare", "[controller]\nkp = 1e200\n", (), "controller.kp", r"does not cross 1 between 0\.01 Hz and 100000 Hz"),
