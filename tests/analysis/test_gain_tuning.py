@@ -189,3 +189,16 @@ def test_gain_for_crossover_refuses_a_block_that_is_not_in_the_controller():
     ctrl = Controller("c", (blocks.gain(1.0, "g"), blocks.fore(40.0, name="r")))
     with pytest.raises(SpecError, match="not in the sequence"):
         gain_for_crossover(ctrl, StateSpace.from_tf([1.0], [1.0, 1.0]), 100.0, "nope")
+
+
+# -- the pi_cglp's kp = "auto" takes the same sign rule (not the DC gain, infinite for a free mass) --
+
+@pytest.mark.parametrize("m", [1e-3, -1e-3])
+def test_pi_cglp_auto_kp_on_a_free_mass(m):
+    from resetfx.flow.spec_controller import picglp_from_table
+    num, den = [1.0], [m, 0.0, 0.0]
+    design, ctrl, _, auto = picglp_from_table({}, StateSpace.from_tf(num, den), "x")
+    assert auto and math.copysign(1.0, design.kp) == math.copysign(1.0, m)
+    assert abs(abs(independent_l1(ctrl, num, den, design.wc_hz)) - 1.0) < 1e-6
+    with pytest.raises(SpecError, match=r"opposite sign of the plant's low-frequency gain \(its DC gain is infinite\)"):
+        picglp_from_table({"kp": -math.copysign(40.0, m)}, StateSpace.from_tf(num, den), "x")

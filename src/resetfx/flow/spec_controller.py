@@ -8,13 +8,16 @@ Owns the keys each table may hold and their ranges; :mod:`resetfx.flow.spec` rea
 """
 from __future__ import annotations
 
+import math
 from dataclasses import replace
+
+import numpy as np
 
 from resetfx.model.blocks import (MAX_LINEAR_ORDER, Block, clegg, custom_tf, fore, gain, lag, lead, linear_ss,
                                   lowpass, lowpass2, notch, pi, reset_element, shaping_filter)
 from resetfx.model.controller import SEQUENCES, Controller, build_controller, parse_sequence
 from resetfx.model.paper import PiCgLpDesign
-from resetfx.model.statespace import StateSpace
+from resetfx.model.statespace import StateSpace, hz_to_rad_s
 from resetfx.core.errors import SpecError, SpecTypeError
 from resetfx.core.identifiers import check_identifier
 from resetfx.core.spec_values import (boolean as _bool, freq as _freq, key_path, matrix, num as _num, num_list
@@ -47,12 +50,22 @@ AUTO_GAIN_KEYS = {"gain": "k", "pi": "kp"}
 WC_RANGE_HZ = (0.01, 1.0e5)
 
 
+def _gain_words(plant_ss: StateSpace) -> str:
+    """"DC gain 0.237", or the low-frequency gain of a plant with a pole at the origin."""
+    try:
+        with np.errstate(all="ignore"):
+            dc = plant_ss.eval_s(0.0).real
+    except np.linalg.LinAlgError:
+        dc = math.inf
+    return f"DC gain {dc:.3g}" if math.isfinite(dc) else "low-frequency gain (its DC gain is infinite)"
+
+
 def picglp_from_table(ct: dict, plant_ss: StateSpace, name: str):
     """The PI+CgLp of ``[controller]``: (design, controller, shaping, kp_auto).  ``kp = "auto"``
     tunes the controller that is built (its own sequence, with or without a reset element) for the
     DF crossover |L_1(j wc)| = 1; an explicit ``kp`` must give negative feedback and a crossover."""
     from resetfx.analysis.margins import crossover_hz
-    from resetfx.analysis.tuning import kp_for_crossover
+    from resetfx.analysis.tuning import kp_for_crossover, real_axis_sign
     _unknown_keys(ct, PICGLP_KEYS, "controller")
     base = PiCgLpDesign()
     kw = {"wc_hz": float(_num(ct, "wc_hz", "controller", base.wc_hz, positive=True, lo=WC_RANGE_HZ[0], hi=WC_RANGE_HZ[1]))}
@@ -81,9 +94,9 @@ def picglp_from_table(ct: dict, plant_ss: StateSpace, name: str):
     if shaping and "reset" not in seq:
         raise SpecError("controller.shaping", f"the sequence {list(seq)} has no reset element for the shaping filter "
                         "to trigger", "false, or a sequence with 'reset'")
-    # the sign of Kp that gives negative feedback: the plant's DC gain (finite: the plant is stable)
-    dc = plant_ss.eval_s(0.0).real
-    sign = -1.0 if dc < 0 else 1.0
+    # the sign of Kp that gives negative feedback: the plant's on the real axis at wc, its DC-gain sign
+    # for a stable plant, and defined too for a plant with poles at the origin (infinite DC gain)
+    sign = real_axis_sign(plant_ss, hz_to_rad_s(kw["wc_hz"]), "plant")
     kp = ct.get("kp", "auto")
     if kp == "auto":
         # L_1 depends on which parts are built, not on their order (the reset element's DF sees a
@@ -96,8 +109,8 @@ def picglp_from_table(ct: dict, plant_ss: StateSpace, name: str):
         kw["kp"] = float(_num(ct, "kp", "controller"))
         if kw["kp"] == 0:
             raise SpecError("controller.kp", "must be non-zero", "a non-zero number or \"auto\"")
-        if kw["kp"] * dc < 0:
-            raise SpecError("controller.kp", f"{kw['kp']:g} has the opposite sign of the plant's DC gain {dc:.3g}, "
+        if kw["kp"] * sign < 0:
+            raise SpecError("controller.kp", f"{kw['kp']:g} has the opposite sign of the plant's {_gain_words(plant_ss)}, "
                             "so the loop has positive feedback", f"{'> 0' if sign > 0 else '< 0'} for this plant, or \"auto\"")
     design = PiCgLpDesign(**kw)
     controller = replace(design.controller(list(seq), shaping=shaping), name=name)
