@@ -77,6 +77,7 @@ def test_auto_gain_puts_the_df_crossover_at_wc(case, plant_sign):
     assert loop_sign_at(spec.controller, spec.plant.num, spec.plant.den, 2 * math.pi * wc) > 0
     auto = next(b for b in spec.controller.blocks if b.role in ("gain", "lag") and b.name in ("g", "i"))
     k = auto.param("k" if auto.role == "gain" else "kp")
+    assert spec.tuned_gain == f"{auto.name}.{'k' if auto.role == 'gain' else 'kp'}"
     assert math.copysign(1.0, k) == plant_sign
     assert float(f"{abs(k):.7g}") == abs(k)          # snapped: the same on every CPU
 

@@ -109,9 +109,12 @@ class Spec:
     experiments : ExperimentConfig
         Which closed-loop experiments ``resetfx build`` runs, and verification sample counts.
     kp_auto : bool
-        Whether ``Kp`` was tuned for the DF crossover at ``wc_hz``.
+        Whether ``Kp`` (pi_cglp) or a custom controller's ``"auto"`` gain was tuned for the DF
+        crossover at ``wc_hz``.
     source : str
         Where the spec came from (a file name or the embedded default).
+    tuned_gain : str or None
+        The custom controller's tuned gain as ``"<block>.<key>"`` (``"g.k"``), or None.
     """
     name: str
     controller: Controller
@@ -126,6 +129,7 @@ class Spec:
     experiments: ExperimentConfig
     kp_auto: bool
     source: str = "<embedded default: the paper's PI+CgLp, sequence 1>"
+    tuned_gain: str | None = None
 
     @property
     def units_gain(self) -> float:
@@ -238,10 +242,12 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     ctype = _str(ct, "type", "controller", "pi_cglp", ("pi_cglp", "custom"))
     design = None
     kp_auto = False
+    tuned_gain = None
     if ctype == "pi_cglp":
         design, controller, shaping, kp_auto = picglp_from_table(ct, plant_ss, name)
     else:
-        controller, shaping, kp_auto = custom_from_table(ct, plant_ss, name)
+        controller, shaping, tuned_gain = custom_from_table(ct, plant_ss, name)
+        kp_auto = tuned_gain is not None
 
     # --- discretisation ---
     dt = _table(data, "discretisation")
@@ -336,7 +342,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         _bool(et, "verilog", "experiments", True),
     )
     seq_parts = tuple(b.name for b in controller.blocks)
-    return Spec(name, controller, design, seq_parts, shaping, plant, method, prewarp, loop, fixed, exp, kp_auto, source)
+    return Spec(name, controller, design, seq_parts, shaping, plant, method, prewarp, loop, fixed, exp, kp_auto, source, tuned_gain)
 
 
 def counts_controller(spec: Spec) -> Controller:

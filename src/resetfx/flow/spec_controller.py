@@ -239,8 +239,8 @@ def _build_custom(tables: dict, ct: dict, name: str, gains: dict[str, float]) ->
     return build_controller(parts, parse_sequence(ct["sequence"]), name=name)
 
 
-def custom_from_table(ct: dict, plant_ss: StateSpace, name: str) -> tuple[Controller, bool, bool]:
-    """The custom controller of ``[controller]``: (controller, shaping, gain_auto).
+def custom_from_table(ct: dict, plant_ss: StateSpace, name: str) -> tuple[Controller, bool, str | None]:
+    """The custom controller of ``[controller]``: (controller, shaping, tuned gain).
 
     One block's gain may be ``"auto"`` (a ``gain`` block's ``k`` or a ``pi`` block's ``kp``): it is
     tuned for the DF crossover |L_1(j wc)| = 1 at ``[controller] wc_hz``, with the sign of negative
@@ -260,7 +260,7 @@ def custom_from_table(ct: dict, plant_ss: StateSpace, name: str) -> tuple[Contro
     -------
     tuple
         The :class:`~resetfx.model.controller.Controller`, whether a reset element has a shaping
-        filter, and whether a gain was tuned.
+        filter, and the tuned gain as ``"<block>.<key>"`` (None: no gain was ``"auto"``).
     """
     from resetfx.analysis.tuning import gain_for_crossover
     _unknown_keys(ct, CUSTOM_KEYS, "controller")
@@ -298,4 +298,4 @@ def custom_from_table(ct: dict, plant_ss: StateSpace, name: str) -> tuple[Contro
                                       f"controller.blocks.{b}.{AUTO_GAIN_KEYS[tables[b]['kind']]}")
         controller = _build_custom(tables, ct, name, gains)
     shaping = any(blk.is_reset and blk.shaping is not None for blk in controller.blocks)
-    return controller, shaping, bool(auto)
+    return controller, shaping, (f"{auto[0]}.{AUTO_GAIN_KEYS[tables[auto[0]]['kind']]}" if auto else None)

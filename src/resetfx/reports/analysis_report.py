@@ -75,6 +75,10 @@ def analyse(spec: Spec, out: OutputDir) -> AnalysisReport:
         lines.append(f"Kp                {spec.design.kp:.4g} ({'tuned for the DF crossover at wc' if spec.kp_auto else 'from the spec'}); "
                      f"paper: {PAPER_KP:g}")
         lines.append(f"note: {KP_NOTE}")
+    elif spec.tuned_gain is not None:
+        bname, key = spec.tuned_gain.split(".")
+        value = next(b for b in ctrl.blocks if b.name == bname).param(key)
+        lines.append(f"gain {spec.tuned_gain:<12} {value:.7g} (tuned for the DF crossover at wc)")
     # CSV of the DF of controller and open loop, and |L_n|
     if has_one_reset:
         c1 = controller_hosidf(ctrl, w, 1)
