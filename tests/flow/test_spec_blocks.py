@@ -72,3 +72,19 @@ def test_every_block_kind_has_a_table_and_every_new_kind_a_factory():
     from resetfx.flow.spec_controller import BLOCK_KINDS
     for kind in ("notch", "lowpass2", "tf", "ss"):
         assert kind in BLOCK_KINDS and kind in blocks.BLOCK_FACTORIES
+
+
+def test_analyse_reports_the_tuned_gain_of_a_custom_controller(tmp_path, capsys):
+    from resetfx.app import cli
+    spec = tmp_path / "auto.toml"
+    spec.write_text('[controller]\ntype = "custom"\nsequence = ["g", "ld", "r", "i", "lp"]\nwc_hz = 100\n'
+                    '[controller.blocks.g]\nkind = "gain"\nk = "auto"\n'
+                    '[controller.blocks.ld]\nkind = "lead"\nwd_hz = 40\nwt_hz = 600\n'
+                    '[controller.blocks.r]\nkind = "fore"\nwr_hz = 25\n'
+                    '[controller.blocks.i]\nkind = "pi"\nkp = 1.0\nwi_hz = 10\n'
+                    '[controller.blocks.lp]\nkind = "lowpass2"\nfreq_hz = 2000\ndamping = 0.7\n', encoding="utf-8")
+    capsys.readouterr()
+    assert cli.main(["analyse", str(spec), "-o", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "DF crossover      100.00 Hz" in out
+    assert "gain g.k" in out and "tuned for the DF crossover at wc" in out
