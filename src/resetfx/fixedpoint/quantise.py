@@ -319,7 +319,10 @@ def _with_proven_bounds(ir: ControllerIR, proven: dict[str, float]) -> Controlle
     regs = []
     for r in ir.registers:
         b = proven.get(r.name, 0.0)
-        if r.role in ("state", "signal", "trigger", "input", "output") and math.isfinite(b):
+        if r.role in ("input", "output"):
+            # bounded by the format itself: the exact integer, not rounded outward
+            regs.append(replace(r, bound=math.ldexp(float(r.fmt.max_abs), -r.fmt.frac_bits)))
+        elif r.role in ("state", "signal", "trigger") and math.isfinite(b):
             regs.append(replace(r, bound=exact.snap_up(math.ldexp(b, -r.fmt.frac_bits))))
         else:
             regs.append(r)

@@ -429,6 +429,36 @@ def reset_element(A, B, C, D, gamma: float, shaping: LinearBlock | None = None, 
     return ResetElement(name, "reset", checked_siso(name, A, B, C, D), g, shaping, (("gamma", g),))
 
 
+def sore(wn_hz: float, zeta: float, gamma: float = 0.0, shaping: LinearBlock | None = None,
+         name: str = "sore") -> ResetElement:
+    """Second-order reset element (SORE): base linear system ``wn^2 / (s^2 + 2 zeta wn s + wn^2)``,
+    both states reset to ``gamma`` times their value (A_rho = gamma I); complex poles for zeta < 1.
+
+    Parameters
+    ----------
+    wn_hz : float
+        Natural frequency in Hz.
+    zeta : float
+        Damping ratio, 0 < zeta <= :data:`resetfx.model.notch.MAX_DAMPING`.
+    gamma : float
+        Reset value, -1 <= gamma <= 1.
+    shaping : LinearBlock or None
+        Shaping filter deciding the reset instants.
+    name : str
+        Block name.
+
+    Returns
+    -------
+    ResetElement
+        Role ``sore``, params ``wn_hz``, ``zeta``, ``gamma``.
+    """
+    wn = hz_to_rad_s(_check_positive(f"{name}.wn_hz", wn_hz))
+    z = check_damping(f"{name}.zeta", zeta)
+    g = _check_gamma(f"{name}.gamma", gamma)
+    ss = StateSpace(((0.0, 1.0), (-wn * wn, -2.0 * z * wn)), (0.0, 1.0), (wn * wn, 0.0), 0.0)
+    return ResetElement(name, "sore", ss, g, shaping, (("wn_hz", float(wn_hz)), ("zeta", z), ("gamma", g)))
+
+
 #: The block kinds that named numbers describe, each with its one factory and the factory's numeric
 #: parameters in order (a fuzz design's blocks are built through this table; a spec's block tables
 #: call the same factories).  Reset kinds also take a ``shaping`` filter.  The parameters are numbers,
@@ -447,9 +477,10 @@ BLOCK_FACTORIES: dict[str, tuple[Callable[..., Block], tuple[str, ...]]] = {
     "ss": (linear_ss, ("A", "B", "C", "D")),
     "fore": (fore, ("wr_hz", "gamma")),
     "clegg": (clegg, ("gamma", "ki")),
+    "sore": (sore, ("wn_hz", "zeta", "gamma")),
 }
 #: Kinds of :data:`BLOCK_FACTORIES` that make a reset element.
-RESET_FACTORY_KINDS = ("fore", "clegg")
+RESET_FACTORY_KINDS = ("fore", "clegg", "sore")
 
 
 def block_from_params(kind: str, name: str, params: Mapping[str, object],
@@ -487,6 +518,6 @@ def block_from_params(kind: str, name: str, params: Mapping[str, object],
     kw = {k: params[k] for k in keys}
     if shaping is not None:
         if kind not in RESET_FACTORY_KINDS:
-            raise SpecError(f"{name}.shaping", f"a {kind} block has no shaping filter", "shaping on fore, clegg only")
+            raise SpecError(f"{name}.shaping", f"a {kind} block has no shaping filter", "shaping on " + ", ".join(RESET_FACTORY_KINDS) + " only")
         kw["shaping"] = shaping
     return factory(**kw, name=name)

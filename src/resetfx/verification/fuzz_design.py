@@ -5,9 +5,10 @@ Owns *what a fuzz design is*, as plain frozen data with a lossless JSON form
 random but valid one is drawn (:func:`random_design`):
 
 * a random ordering of 1-4 linear blocks (lead, pure lag, PI, low-pass, gain, the shaping filter used
-  as a linear block, a second-order low-pass with real poles) and 1-2 reset elements
-  (FORE or Clegg, partial reset ``gamma`` in [-1, 1] with -1, 0 and 1 drawn on purpose, with or
-  without a shaping filter deciding the reset instants);
+  as a linear block, a second-order low-pass with real poles, a resonant ``lowpass2`` with damping
+  down to 0.05, a ``notch``: complex poles and zeros) and 1-2 reset elements (FORE, Clegg or a
+  second-order reset element SORE with complex poles; partial reset ``gamma`` in [-1, 1] with -1, 0
+  and 1 drawn on purpose, with or without a shaping filter deciding the reset instants);
 * corner frequencies drawn log-uniformly in 0.1-5 kHz at ``fs = 20 kHz`` (every corner below fs/2;
   Clegg integrators and lags have an integrator pole, which the range analysis clamps);
 * a random word-length policy (signals and states 16-48 bits, coefficients so that products stay
@@ -45,8 +46,8 @@ from resetfx.verification.inputs import INPUT_KINDS, make_input
 FS_HZ = 20_000.0
 #: Corner frequencies are drawn log-uniformly in this band (Hz); all are below fs/2.
 F_LO_HZ, F_HI_HZ = 100.0, 5_000.0
-LINEAR_KINDS = ("lead", "lag", "pi", "lowpass", "gain", "shaping", "tf2")
-RESET_KINDS = ("fore", "clegg")
+LINEAR_KINDS = ("lead", "lag", "pi", "lowpass", "gain", "shaping", "tf2", "lowpass2", "notch")
+RESET_KINDS = ("fore", "clegg", "sore")
 SHAPING_KINDS = ("shaping", "lowpass", "lead")
 #: Parameters of each block kind, in order: those of its model factory (what :meth:`BlockSpec.build` passes).
 BLOCK_PARAMS = {kind: blocks.BLOCK_FACTORIES[kind][1] for kind in LINEAR_KINDS + RESET_KINDS}
@@ -342,10 +343,16 @@ def _linear_block(src: Source, kind: str, name: str) -> BlockSpec:
         a = src.real(1.05, max(1.05, min(3.0, F_HI_HZ / wc)))
         return BlockSpec(kind, name, (("wc_hz", wc), ("wf_hz", _freq(src)), ("a", a)))
     if kind == "tf2":
-        # real distinct poles (zeta > 1): the modal realisation the range proof needs (complex
-        # poles give a companion form whose interval bound diverges; the builder refuses those)
+        # real distinct poles (zeta > 1): 1x1 modal blocks
         return BlockSpec(kind, name, (("wn_hz", _freq(src, F_LO_HZ, 2_000.0)), ("zeta", src.real(1.1, 2.5)),
                                       ("k", _signed(src, -0.5, 0.5))))
+    if kind == "lowpass2":
+        # complex poles down to a lightly damped 0.05 (2x2 rotation blocks of the modal form)
+        return BlockSpec(kind, name, (("freq_hz", _freq(src, F_LO_HZ, 4_000.0)), ("damping", src.log_real(0.05, 1.5))))
+    if kind == "notch":
+        zp = src.log_real(0.05, 1.0)
+        return BlockSpec(kind, name, (("freq_hz", _freq(src, F_LO_HZ, 4_000.0)), ("zero_damping", zp * src.real(0.0, 0.7)),
+                                      ("pole_damping", zp)))
     raise SpecError("fuzz.blocks.kind", f"unknown linear kind {kind!r}", ", ".join(LINEAR_KINDS))
 
 
@@ -355,6 +362,10 @@ def _reset_block(src: Source, kind: str, name: str) -> BlockSpec:
         shaping = _linear_block(src, src.choice(SHAPING_KINDS), f"{name}_shaping")
     if kind == "fore":
         return BlockSpec(kind, name, (("wr_hz", _freq(src)), ("gamma", _gamma(src))), shaping)
+    if kind == "sore":
+        # a second-order reset element: complex poles (zeta < 1) reset together by one gamma
+        return BlockSpec(kind, name, (("wn_hz", _freq(src, F_LO_HZ, 4_000.0)), ("zeta", src.log_real(0.1, 1.5)),
+                                      ("gamma", _gamma(src))), shaping)
     return BlockSpec(kind, name, (("gamma", _gamma(src)), ("ki", 2 * math.pi * _freq(src))), shaping)
 
 

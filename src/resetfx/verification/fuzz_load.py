@@ -102,7 +102,7 @@ def _block(x, path: str, linear_only: bool = False) -> BlockSpec:
     shaping = None
     if d.get("shaping") is not None:
         if kind not in RESET_KINDS:
-            raise SpecError(f"{path}.shaping", f"a {kind} block has no shaping filter", "shaping on fore, clegg only")
+            raise SpecError(f"{path}.shaping", f"a {kind} block has no shaping filter", "shaping on " + ", ".join(RESET_KINDS) + " only")
         shaping = _block(d["shaping"], f"{path}.shaping", linear_only=True)
     return BlockSpec(kind, name, tuple(params), shaping)
 
