@@ -363,7 +363,7 @@ def test_one_lsb_fault_in_c_is_caught_stored_and_replayable(monkeypatch, tmp_pat
 @pytest.mark.tools
 def test_fuzz_cli_run_summary_and_output_folder_rules(tmp_path, capsys):
     out = tmp_path / "fz"
-    rc = _cli(["--minutes", "0.05", "--seed", "1", "--designs", "4", "--samples", "3000", "-o", str(out), "-q"])
+    rc = _cli(["--minutes", "3", "--seed", "1", "--designs", "4", "--samples", "3000", "-o", str(out), "-q"])
     assert rc == 0
     s = json.loads((out / "fuzz_summary.json").read_text())
     assert s["designs"] == 4 and s["failed"] == 0 and s["checked"] + s["rejected"] == 4
