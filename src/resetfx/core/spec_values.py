@@ -176,28 +176,28 @@ def num_list(v, field_name: str, max_len: int = 64) -> list[float]:
     return out
 
 
-def matrix(v, field_name: str, rows: int | None, cols: int | None) -> list[list[float]]:
+def matrix(v, field_name: str, rows: int | None, cols: int | None, limit: int = MAX_RESET_ORDER) -> list[list[float]]:
     """A matrix written as a list of rows of numbers, of the given shape (``None``: any, at most
-    :data:`MAX_RESET_ORDER`).  A 3-D array, ragged rows or strings are refused by name."""
+    ``limit``, :data:`MAX_RESET_ORDER` by default).  A 3-D array, ragged rows or strings are refused by name."""
     shape = f"{rows or 'n'} x {cols or 'n'}"
     if not isinstance(v, list) or not v or not all(isinstance(r, list) for r in v):
         raise SpecTypeError(field_name, f"a matrix ({shape}, a list of rows of numbers)", v)
     n_rows, n_cols = len(v), len(v[0])
-    if n_rows > MAX_RESET_ORDER or n_cols > MAX_RESET_ORDER or n_cols == 0:
-        raise SpecError(field_name, f"is {n_rows} x {n_cols}", f"a matrix ({shape}) with 1 .. {MAX_RESET_ORDER} rows and columns")
+    if n_rows > limit or n_cols > limit or n_cols == 0:
+        raise SpecError(field_name, f"is {n_rows} x {n_cols}", f"a matrix ({shape}) with 1 .. {limit} rows and columns")
     if (rows is not None and n_rows != rows) or (cols is not None and n_cols != cols) or any(len(r) != n_cols for r in v):
         raise SpecError(field_name, f"has rows of lengths {[len(r) for r in v][:8]}", f"a matrix ({shape})")
-    return [num_list(r, f"{field_name}[{i}]", MAX_RESET_ORDER) for i, r in enumerate(v)]
+    return [num_list(r, f"{field_name}[{i}]", limit) for i, r in enumerate(v)]
 
 
-def vector(v, field_name: str, n: int) -> list[float]:
-    """``n`` numbers, written flat ``[1, 2]`` or as a column ``[[1], [2]]``/row ``[[1, 2]]``."""
+def vector(v, field_name: str, n: int, limit: int = MAX_RESET_ORDER) -> list[float]:
+    """``n`` numbers (at most ``limit``), written flat ``[1, 2]`` or as a column ``[[1], [2]]``/row ``[[1, 2]]``."""
     if isinstance(v, list) and v and all(isinstance(r, list) for r in v):
         flat = [x for r in v for x in (r if isinstance(r, list) else [r])]
         if any(isinstance(x, list) for x in flat) or not (len(v) == 1 or all(len(r) == 1 for r in v)):
             raise SpecTypeError(field_name, f"a list of {n} numbers", v)
         v = flat
-    vals = num_list(v, field_name, MAX_RESET_ORDER)
+    vals = num_list(v, field_name, limit)
     if len(vals) != n:
         raise SpecError(field_name, f"has {len(vals)} entries", f"{n} numbers (the order of A)")
     return vals

@@ -24,8 +24,9 @@ from resetfx.model.plant import ENCODER_RESOLUTION_M, ENCODER_ROUNDINGS, PlantSp
 NOISE_MODELS = ("gaussian", "uniform")
 #: where the white noise enters: at the sensor (added to the measured position before the encoder
 #: latch, the paper's ``n``) or at the plant input (actuator noise, summed with the disturbance; its
-#: amplitude in plant-input units is the metres amplitude divided by the plant's DC gain, so that
-#: ``noise_level`` means the same static position deviation at either point).
+#: amplitude in plant-input units is the metres amplitude divided by the plant's gain
+#: (:meth:`resetfx.model.plant.PlantSpec.reference_gain`: the DC gain, or |P| at ``gain_ref_hz`` for an
+#: integrating plant), so that ``noise_level`` means the same position deviation at either point).
 NOISE_ENTRY_POINTS = ("sensor", "plant_input")
 REFERENCES = ("sine", "step", "zero", "user")
 

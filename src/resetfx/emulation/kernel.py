@@ -35,8 +35,9 @@ from resetfx.emulation.emulate import controller_sample_nb
 from resetfx.emulation.float_controller import _float_ctrl_step
 from resetfx.emulation.kernel_args import (BatchArgs, _controller_view, _job_view, _job_view_nb, _plant_view,
                                            _plant_view_nb, _registers, _trace_view, _trace_view_nb)
-from resetfx.emulation.loop_blocks import (N_ACC, _dac_output, _glitches_at, _latch, _loop_error, _plant_step,
-                                           _record_sample, _stats_finish, _stats_sample)
+from resetfx.emulation.loop_blocks import (N_ACC, _code_at, _code_history, _dac_output, _glitches_at, _latch,
+                                           _loop_error, _plant_step, _push_code, _record_sample, _stats_finish,
+                                           _stats_sample)
 
 
 @njit(cache=True)
@@ -49,7 +50,7 @@ def _sim_one(ctl, plant, hw, job, tr):
     # count increment and decrement per access (measured: the kernels ran 30-45 % slower).
     kind, regs, ops, coef, src, align, step_start, raw_idx, out_idx, flag_idx, fi, fc, fdac_round, err_min, \
         err_max = ctl
-    phi1, gam1, phi2, gam2, cvec, dfeed = plant
+    phi1, gam1, phi2, gam2, cvec, dfeed, qdelay = plant
     in_per_code, out_to_counts, out_to_m, inv_res, enc_round, dac_min, dac_max, res_m = hw
     feedback, ref, noise_m, dist, k_ss, glitches, windows = job
     record, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res, summ = tr
@@ -68,6 +69,7 @@ def _sim_one(ctl, plant, hw, job, tr):
     code_prev = 0.0
     if kind == 0:
         code_prev = float(regs[out_idx])
+    hist = _code_history(qdelay, code_prev)
     diverged = 0.0
     enc_off = 0
     gp = 0
@@ -76,7 +78,8 @@ def _sim_one(ctl, plant, hw, job, tr):
         dk = dist[k]
         # ---- tick 0: sample the plant output and latch the encoder; the error in counts
         gp, enc_off = _glitches_at(glitches, gp, k, enc_off)
-        y, cnt, finite = _latch(x, cvec, dfeed, code_prev, in_per_code, dk, out_to_counts, noise_m[k], inv_res,
+        u_old = _code_at(hist, k, qdelay)
+        y, cnt, finite = _latch(x, cvec, dfeed, u_old, in_per_code, dk, out_to_counts, noise_m[k], inv_res,
                                 enc_round, enc_off)
         if not finite:
             diverged = 1.0
@@ -108,8 +111,10 @@ def _sim_one(ctl, plant, hw, job, tr):
             cmd = uf
         # ---- tick L: the DAC puts out the new code (unless a DAC fault holds or forces it)
         wp, code = _dac_output(windows, wp, k, cmd, code_prev, dac_min, dac_max)
-        # ---- plant: previous code on [0, L), new code on [L, N)
-        _plant_step(x, xm, phi1, gam1, phi2, gam2, code_prev * in_per_code + dk, code * in_per_code + dk)
+        # ---- plant: previous code on [0, L), new code on [L, N) (with an input delay of q T + r - L:
+        # u[k-q-1] on [0, r), u[k-q] on [r, N))
+        u_new = _push_code(hist, k, qdelay, code)
+        _plant_step(x, xm, phi1, gam1, phi2, gam2, u_old * in_per_code + dk, u_new * in_per_code + dk)
         _stats_sample(st, k, k_ss, e, code, y, ref[k], out_to_m, res_m, fired, dac_min, dac_max)
         if record == 1:
             _record_sample(k, y, out_to_m, cnt, e, code, cmd, fired, tr_y, tr_cnt, tr_e, tr_dac, tr_cmd, tr_res)

@@ -67,6 +67,7 @@ class ControllerTables(NamedTuple):
     gam2_all: np.ndarray
     cvec: np.ndarray          # plant output row C
     dfeed: float              # plant feedthrough D
+    qdelay_all: np.ndarray    # whole loop periods q of the plant's input delay, per controller (SplitZoh)
 
 
 class LoopConstants(NamedTuple):
@@ -150,6 +151,7 @@ class PlantMatrices(NamedTuple):
     gam2: np.ndarray
     cvec: np.ndarray
     dfeed: float
+    qdelay: int               # whole periods of input delay: u[k-q-1] on [0, r), u[k-q] on [r, T)
 
 
 class JobView(NamedTuple):
@@ -269,6 +271,7 @@ def controller_tables(ctrls, cfg: LoopConfig) -> ControllerTables:
         phi2_all=np.ascontiguousarray(np.stack([p.phi2 for p in phis])),
         gam2_all=np.ascontiguousarray(np.stack([p.gam2 for p in phis])),
         cvec=np.ascontiguousarray(phis[0].c), dfeed=float(phis[0].d),
+        qdelay_all=idx([p.delay_periods for p in phis]),
     )
 
 
@@ -362,7 +365,7 @@ def _registers(c, ctrl):
 
 def _plant_view(c, ctrl):
     return PlantMatrices(ctrl.phi1_all[c], ctrl.gam1_all[c], ctrl.phi2_all[c], ctrl.gam2_all[c], ctrl.cvec,
-                         ctrl.dfeed)
+                         ctrl.dfeed, ctrl.qdelay_all[c])
 
 
 def _job_view(s, jobs):

@@ -16,7 +16,11 @@ tick L                the new DAC code (16-bit signed, saturating) is written; a
                       (:func:`_dac_output`)
 [0, L) and [L, N)     the plant integrates exactly (ZOH, :class:`resetfx.model.plant.SplitZoh`) with
                       the previous code, then with the new one, plus the disturbance ``d_k``
-                      (:func:`_plant_step`)
+                      (:func:`_plant_step`).  With an input delay (``PlantSpec.input_delay_s``)
+                      the input changes at ``L/f_clk + delay = q T + r`` instead: code
+                      ``u[k-q-1]`` on [0, r) and ``u[k-q]`` on [r, N), read from a ring of the
+                      last ``q + 2`` codes (:func:`_code_history`, :func:`_code_at`,
+                      :func:`_push_code`; ``q = 0``, ``r = L``: the previous and the new code)
 ====================  ==========================================================================
 
 ``L`` is ``ir.latency_cycles`` unless :attr:`resetfx.emulation.config.LoopConfig.latency_ticks`
@@ -114,6 +118,31 @@ def _dac_output(windows, wp, k, cmd, code_prev, dac_min, dac_max):
             return wp, dac_max
         return wp, dac_min
     return wp, cmd
+
+
+@njit(cache=True)
+def _code_history(q, code0):
+    """The ring of the last ``q + 2`` DAC codes the delayed plant input reads, all ``code0`` (the
+    DAC's output before the run)."""
+    h = np.empty(q + 2)
+    for i in range(q + 2):
+        h[i] = code0
+    return h
+
+
+@njit(cache=True)
+def _code_at(hist, k, q):
+    """Code ``u[k-q-1]`` (the plant input on [0, r) of period k; before the run: the initial code)."""
+    m = hist.shape[0]
+    return hist[(k + m - q - 1) % m]
+
+
+@njit(cache=True)
+def _push_code(hist, k, q, code):
+    """Store ``u[k] = code``; return ``u[k-q]`` (the plant input on [r, N) of period k)."""
+    m = hist.shape[0]
+    hist[k % m] = code
+    return hist[(k + m - q) % m]
 
 
 @njit(cache=True)

@@ -52,8 +52,7 @@ def _bandlimited(seed_seq, n: int, fs: float, band, plant: PlantSpec, target_dev
     """
     if target_dev_m <= 0.0 or n < 4:
         return np.zeros(n)
-    key = (seed_seq.entropy, tuple(seed_seq.spawn_key), n, fs, tuple(band), plant.num, plant.den,
-           plant.input_unit, plant.output_unit, plant.counts_resolution_m, target_dev_m)
+    key = (seed_seq.entropy, tuple(seed_seq.spawn_key), n, fs, tuple(band), plant, target_dev_m)
     hit = _DIST_CACHE.get(key)
     if hit is not None:
         return hit
@@ -130,9 +129,11 @@ def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
         noise = np.zeros(n)
     dist = _bandlimited(ss_dist, n, fs, sc.disturbance_band_hz, cfg.plant, sc.disturbance_level * sc.amplitude_m)
     if sc.noise_at == "plant_input" and a > 0.0:
-        m_per_input = abs(cfg.plant.dc_gain()) * cfg.plant.metres_per_output()
+        # the plant's gain as users read it: DC, or |P| at gain_ref_hz for an integrating plant
+        m_per_input = abs(cfg.plant.reference_gain()) * cfg.plant.metres_per_output()
         if not (math.isfinite(m_per_input) and m_per_input > 0):
-            raise SpecError("scenario.noise_at", "plant-input noise needs a plant with a finite, non-zero DC gain", "sensor")
+            raise SpecError("scenario.noise_at", f"plant-input noise needs a finite, non-zero plant gain at "
+                            f"{cfg.plant.gain_ref_freq_hz():g} Hz", "sensor, or a plant.gain_ref_hz where |P| > 0")
         dist = dist + noise / m_per_input
         noise = np.zeros(n)
     return Signals(ref_counts, noise, dist, k_ss)

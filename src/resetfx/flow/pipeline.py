@@ -1,7 +1,8 @@
 """The pipeline from a spec to the quantised IR, in one place for every subcommand.
 
 spec -> counts-scaled continuous controller -> discrete controller -> word-length policy (from the
-error budget when the spec says ``policy = "auto"``) -> quantised IR.
+error budget when the spec says ``policy = "auto"``) -> quantised IR; for an open-loop unstable plant,
+the linear closed loop at the IR's latency is checked (:func:`resetfx.flow.spec.check_unstable_plant`).
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.fixedpoint.quantise import WordLengthPolicy, build_ir
 from resetfx.flow.compare import uniform_policy
-from resetfx.flow.spec import Spec, counts_controller
+from resetfx.flow.spec import Spec, check_unstable_plant, counts_controller
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,9 @@ def design_from_spec(spec: Spec) -> Design:
     if ir.latency_cycles >= spec.loop.ticks_per_period:
         raise SpecError("loop.rate_hz", f"latency {ir.latency_cycles} cycles does not fit the loop period of "
                         f"{spec.loop.ticks_per_period} ticks", f"a period longer than {ir.latency_cycles} ticks")
+    if spec.plant.unstable():
+        # an open-loop unstable plant: the linear closed loop at the datapath's own DAC update tick
+        check_unstable_plant(spec, ir.latency_cycles, f"DAC update at tick {ir.latency_cycles}, the datapath's latency")
     return Design(spec, dc, policy, ir, sweep)
 
 

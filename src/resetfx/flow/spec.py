@@ -21,11 +21,13 @@ from resetfx.core.errors import SpecError, SpecTypeError
 from resetfx.core.identifiers import check_identifier
 from resetfx.model.hardware import NI9263_RAW_SPAN_V
 from resetfx.model.plant import PlantSpec
+from resetfx.model.plant_forms import MAX_DELAY_PERIODS
 from resetfx.fixedpoint.arithmetic import parse_overflow, parse_rounding
 from resetfx.fixedpoint.quantise import POLICIES, WordLengthPolicy
-from resetfx.core.spec_values import (boolean as _bool, key_path, num as _num, num_list
-                                      as _num_list, read_toml, string as _str, table_of as _table, unknown_keys as _unknown_keys)
+from resetfx.core.spec_values import (boolean as _bool, key_path, num as _num, read_toml, string as _str,
+                                      table_of as _table, unknown_keys as _unknown_keys)
 from resetfx.flow.spec_controller import (BLOCK_KINDS, CUSTOM_KEYS, block_from_table, picglp_from_table)
+from resetfx.flow.spec_plant import plant_from_table
 
 # ---------------------------------------------------------------------------------------------
 # helpers
@@ -138,9 +140,6 @@ class Spec:
         return _codes_per_input_unit(self.plant.input_unit, self.loop) * _output_units_per_count(self.plant.output_unit, self.loop)
 
 
-INPUT_UNITS = ("dac_code", "V")
-OUTPUT_UNITS = ("counts", "m", "mm", "um")
-
 
 def _codes_per_input_unit(unit: str, loop: LoopSection) -> float:
     return 1.0 if unit == "dac_code" else 1.0 / loop.dac_lsb_v
@@ -184,10 +183,10 @@ def load_spec(path: str | Path | None) -> Spec:
     if path is None:
         return default_spec()
     data, source = read_toml(path)
-    return parse_spec(data, source=source)
+    return parse_spec(data, source=source, base_dir=Path(path).parent)
 
 
-def parse_spec(data: dict, source: str = "<dict>") -> Spec:
+def parse_spec(data: dict, source: str = "<dict>", base_dir: str | Path | None = None) -> Spec:
     """Validate a spec given as a dict (the parsed TOML); unknown keys are errors.
 
     Parameters
@@ -196,6 +195,9 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         The spec's tables and keys, as ``tomllib`` returns them (every key optional).
     source : str
         Where ``data`` came from, kept in :attr:`Spec.source` for reports.
+    base_dir : str, Path or None
+        The folder a relative ``[plant] mat`` path is relative to; None: the folder of ``source``
+        when it is a file name (not ``<...>``), else the current folder.
 
     Returns
     -------
@@ -220,19 +222,10 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
             default_name += "_shaping"
     name = check_identifier(data.get("name", default_name), "name")
 
-    # --- plant (needed to tune Kp) ---
-    pt = _table(data, "plant")
-    _unknown_keys(pt, {"num", "den", "input_unit", "output_unit"}, "plant")
-    num = tuple(_num_list(pt["num"], "plant.num")) if "num" in pt else PlantSpec.num
-    den = tuple(_num_list(pt["den"], "plant.den")) if "den" in pt else PlantSpec.den
-    units = (_str(pt, "input_unit", "plant", "dac_code", INPUT_UNITS),
-             _str(pt, "output_unit", "plant", "counts", OUTPUT_UNITS))
-    # the spec's own checks first (their messages are the spec's), then the model's plant
-    plant_ss = StateSpace.from_tf(list(num), list(den), "plant")
-    if any(p.real >= 0 for p in plant_ss.poles()):
-        # the paper's stage is stable; the range analysis/experiments assume it
-        raise SpecError("plant.den", "the plant has a pole in the closed right half plane", "a stable plant")
-    plant = PlantSpec(num, den, *units)
+    # --- plant (needed to tune Kp): one form of num/den, A/B/C/D or a .mat file (flow/spec_plant.py)
+    if base_dir is None and source and not source.startswith("<"):
+        base_dir = Path(source).parent
+    plant, gain_ref_given = plant_from_table(_table(data, "plant"), base_dir)
 
     # --- controller ---
     ct = _table(data, "controller")
@@ -240,7 +233,7 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
     design = None
     kp_auto = False
     if ctype == "pi_cglp":
-        design, controller, shaping, kp_auto = picglp_from_table(ct, plant_ss, name)
+        design, controller, shaping, kp_auto = picglp_from_table(ct, plant, name)
     else:
         _unknown_keys(ct, CUSTOM_KEYS, "controller")
         blocks_t = _table(ct, "blocks", "controller")
@@ -368,7 +361,51 @@ def parse_spec(data: dict, source: str = "<dict>") -> Spec:
         _bool(et, "verilog", "experiments", True),
     )
     seq_parts = tuple(b.name for b in controller.blocks)
-    return Spec(name, controller, design, seq_parts, shaping, plant, method, prewarp, loop, fixed, exp, kp_auto, source)
+    max_delay = MAX_DELAY_PERIODS / loop.rate_hz
+    if plant.input_delay_s > max_delay:
+        raise SpecError("plant.input_delay_s", f"{plant.input_delay_s:g} s is more than {MAX_DELAY_PERIODS} loop periods",
+                        f"0 .. {max_delay:g} s at {loop.rate_hz:g} Hz")
+    if plant.integrators != 0 and not gain_ref_given and design is not None:
+        # an integrating plant has no DC gain: read it at the PI+CgLp's crossover (docs/plants.md)
+        plant = replace(plant, gain_ref_hz=design.wc_hz)
+    spec = Spec(name, controller, design, seq_parts, shaping, plant, method, prewarp, loop, fixed, exp, kp_auto, source)
+    if plant.unstable():
+        # the DAC update is not known before the IR is built: the tick of the latency budget if
+        # there is one, else tick 0; the pipeline checks again at the IR's own latency
+        tick = loop.latency_budget_cycles or 0
+        check_unstable_plant(spec, tick, f"DAC update at tick {tick} of {loop.ticks_per_period}, checked again at the "
+                             "datapath's latency when the design is built")
+    return spec
+
+
+def check_unstable_plant(spec: Spec, latency_ticks: int, when: str) -> None:
+    """For an open-loop unstable plant: the linear closed loop of the spec's discretised controller
+    (with each reset element's DF) and the exact sampled plant must be stable
+    (:mod:`resetfx.analysis.loop_stability` says exactly what is checked).
+
+    Parameters
+    ----------
+    spec : Spec
+        The spec (its controller, discretisation, loop and plant).
+    latency_ticks : int
+        The DAC update tick within the period.
+    when : str
+        Named in the refusal.
+
+    Raises
+    ------
+    SpecError
+        ``plant``, when the linearised closed loop is unstable.
+    """
+    from resetfx.analysis.loop_stability import check_closed_loop
+    from resetfx.model.discretise import discretise
+    cc = counts_controller(spec)
+    dc = discretise(cc, spec.loop.rate_hz, spec.method, spec.prewarp_hz)
+    # the spec's own 'counts' are counts of its encoder: the loop_setup's plant (same resolution)
+    plant = replace(spec.plant, counts_resolution_m=spec.loop.encoder_resolution_m)
+    check_closed_loop(cc, dc, plant, 1.0 / spec.loop.rate_hz, latency_ticks / spec.loop.clock_hz,
+                      plant.input_per_code(spec.loop.dac_lsb_v), plant.output_to_counts(spec.loop.encoder_resolution_m),
+                      when)
 
 
 def counts_controller(spec: Spec) -> Controller:

@@ -12,7 +12,7 @@ from resetfx.model.blocks import (Block, clegg, custom_tf, fore, gain, lag, lead
                                   shaping_filter)
 from resetfx.model.controller import SEQUENCES, parse_sequence
 from resetfx.model.paper import PiCgLpDesign
-from resetfx.model.statespace import StateSpace
+from resetfx.model.plant import PlantSpec
 from resetfx.core.errors import SpecError
 from resetfx.core.spec_values import (boolean as _bool, freq as _freq, matrix, num as _num, num_list
                                       as _num_list, unknown_keys as _unknown_keys, vector)
@@ -38,10 +38,13 @@ BLOCK_KINDS = {
 WC_RANGE_HZ = (0.01, 1.0e5)
 
 
-def picglp_from_table(ct: dict, plant_ss: StateSpace, name: str):
+def picglp_from_table(ct: dict, plant: PlantSpec, name: str):
     """The PI+CgLp of ``[controller]``: (design, controller, shaping, kp_auto).  ``kp = "auto"``
     tunes the controller that is built (its own sequence, with or without a reset element) for the
-    DF crossover |L_1(j wc)| = 1; an explicit ``kp`` must give negative feedback and a crossover."""
+    DF crossover |L_1(j wc)| = 1 with the sign of :meth:`resetfx.model.plant.PlantSpec.feedback_sign`;
+    an explicit ``kp`` must have that sign (unless the plant is open-loop unstable, when the linear
+    closed-loop check decides) and give a crossover."""
+    plant_ss = plant.ss()
     from resetfx.analysis.margins import crossover_hz
     from resetfx.analysis.tuning import kp_for_crossover
     _unknown_keys(ct, PICGLP_KEYS, "controller")
@@ -72,9 +75,9 @@ def picglp_from_table(ct: dict, plant_ss: StateSpace, name: str):
     if shaping and "reset" not in seq:
         raise SpecError("controller.shaping", f"the sequence {list(seq)} has no reset element for the shaping filter "
                         "to trigger", "false, or a sequence with 'reset'")
-    # the sign of Kp that gives negative feedback: the plant's DC gain (finite: the plant is stable)
-    dc = plant_ss.eval_s(0.0).real
-    sign = -1.0 if dc < 0 else 1.0
+    # the sign of Kp that gives negative feedback: the DC gain's for a stable plant, the low-frequency
+    # coefficient K of K/s^n for an integrating one, flipped per real unstable pole (docs/plants.md)
+    sign = plant.feedback_sign()
     kp = ct.get("kp", "auto")
     if kp == "auto":
         # L_1 depends on which parts are built, not on their order (the reset element's DF sees a
@@ -87,8 +90,12 @@ def picglp_from_table(ct: dict, plant_ss: StateSpace, name: str):
         kw["kp"] = float(_num(ct, "kp", "controller"))
         if kw["kp"] == 0:
             raise SpecError("controller.kp", "must be non-zero", "a non-zero number or \"auto\"")
-        if kw["kp"] * dc < 0:
-            raise SpecError("controller.kp", f"{kw['kp']:g} has the opposite sign of the plant's DC gain {dc:.3g}, "
+        if kw["kp"] * sign < 0 and not plant.unstable():
+            if plant.integrators == 0:
+                what = f"the plant's DC gain {plant.dc_gain():.3g}"
+            else:
+                what = f"the plant's low-frequency gain (K/s^{plant.integrators}, sign {sign:+g})"
+            raise SpecError("controller.kp", f"{kw['kp']:g} has the opposite sign of {what}, "
                             "so the loop has positive feedback", f"{'> 0' if sign > 0 else '< 0'} for this plant, or \"auto\"")
     design = PiCgLpDesign(**kw)
     controller = replace(design.controller(list(seq), shaping=shaping), name=name)

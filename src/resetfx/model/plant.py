@@ -43,6 +43,8 @@ from scipy import linalg
 
 from resetfx.core.errors import SpecError, check_positive as _check_pos
 from resetfx.model.paper import PAPER_PLANT_DEN
+from resetfx.model.plant_forms import (DEFAULT_GAIN_REF_HZ, MAX_DELAY_PERIODS, check_delay, check_ss_form,
+                                       check_tf_form, feedback_sign, low_frequency_form, tf_of_ss)
 from resetfx.model.statespace import StateSpace
 
 INPUT_UNITS = ("V", "dac_code")
@@ -70,26 +72,19 @@ def parse_output_unit(value, field_name: str = "plant.output_unit") -> str:
     raise SpecError(field_name, f"unknown plant output unit {value!r}", ", ".join(OUTPUT_UNITS))
 
 
-def _check_poly(field_name: str, values) -> tuple[float, ...]:
-    try:
-        arr = np.atleast_1d(np.asarray(values, dtype=float)).reshape(-1)
-    except (TypeError, ValueError):
-        raise SpecError(field_name, f"must be a sequence of numbers, got {values!r}", "polynomial coefficients") from None
-    if arr.size == 0 or not np.all(np.isfinite(arr)):
-        raise SpecError(field_name, f"must be non-empty and finite, got {values!r}", "finite polynomial coefficients")
-    return tuple(float(v) for v in arr)
-
-
-
-
 @dataclass(frozen=True)
 class PlantSpec:
-    """A SISO continuous plant ``num(s)/den(s)`` with the units its numbers are written in.
+    """A SISO continuous plant, as a transfer function or a state space, with its units.
+
+    Give exactly one form: ``PlantSpec(num=..., den=...)`` or ``PlantSpec(a=..., b=..., c=..., d=...)``;
+    neither gives the paper's stage.  Poles at the origin (integrators, a free mass ``den = [m, 0, 0]``),
+    lightly damped resonances and open-loop unstable poles are accepted (an unstable plant needs a
+    controller whose linear closed loop is stable: :mod:`resetfx.model.loop_check`); ``docs/plants.md``.
 
     Parameters
     ----------
-    num, den : tuple of float
-        Transfer-function coefficients, highest power first (the paper's P(s) by default).
+    num, den : tuple of float or None
+        Transfer-function coefficients, highest power first (the paper's P(s) when no form is given).
     input_unit : {"V", "dac_code"}
         What the plant input means.  ``"V"``: volts at the DAC output (code x DAC LSB);
         ``"dac_code"``: the raw 16-bit DAC code itself.
@@ -101,6 +96,16 @@ class PlantSpec:
         with a finer encoder without changing the plant.
     name : str
         Label for reports.
+    a, b, c, d : array_like or None
+        The state-space form instead: A (n x n), B and C (n numbers), D (a number, default 0),
+        order 1 .. :data:`resetfx.model.plant_forms.MAX_PLANT_ORDER`.
+    input_delay_s : float
+        A pure delay at the plant input (an amplifier or computation delay), seconds, ``>= 0``;
+        the emulator models it exactly in its sub-period ZOH (:class:`SplitZoh`).
+    gain_ref_hz : float or None
+        Where the plant's gain is read (:meth:`reference_gain`): None = DC for a plant with a finite,
+        non-zero DC gain and :data:`resetfx.model.plant_forms.DEFAULT_GAIN_REF_HZ` for an
+        integrating (or differentiating) plant.
 
     Examples
     --------
@@ -109,45 +114,163 @@ class PlantSpec:
     ('dac_code', 'counts')
     >>> round(p.dc_gain(), 5)
     0.23686
+    >>> m = PlantSpec(num=(1.0,), den=(2.0, 0.0, 0.0), input_unit="V", output_unit="m")
+    >>> m.integrators, m.feedback_sign()
+    (2, 1.0)
     """
 
-    num: tuple[float, ...] = (1.0,)
-    den: tuple[float, ...] = PAPER_PLANT_DEN
+    num: tuple[float, ...] | None = None
+    den: tuple[float, ...] | None = None
     input_unit: str = "dac_code"
     output_unit: str = "counts"
     counts_resolution_m: float = ENCODER_RESOLUTION_M
     name: str = "paper stage P(s)"
+    a: tuple[tuple[float, ...], ...] | None = None
+    b: tuple[float, ...] | None = None
+    c: tuple[float, ...] | None = None
+    d: float | None = None
+    input_delay_s: float = 0.0
+    gain_ref_hz: float | None = None
     _ss: StateSpace = field(default=None, compare=False, hash=False, repr=False)
+    _tf: tuple = field(default=None, compare=False, hash=False, repr=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "num", _check_poly("plant.num", self.num))
-        object.__setattr__(self, "den", _check_poly("plant.den", self.den))
+        ss_given = [k for k in ("a", "b", "c", "d") if getattr(self, k) is not None]
+        if ss_given:
+            for k in ("num", "den"):
+                if getattr(self, k) is not None:
+                    raise SpecError(f"plant.{k}", f"given together with the state space ({', '.join(ss_given)})",
+                                    "either num/den or A, B, C, D, not both")
+            if self.a is None:
+                raise SpecError("plant.a", f"is required with plant.{ss_given[0]}", "A, B, C (and D) of the state space")
+            a, b, c, d = check_ss_form(self.a, self.b, self.c, self.d)
+            for k, v in (("a", a), ("b", b), ("c", c), ("d", d)):
+                object.__setattr__(self, k, v)
+            ss = StateSpace(a, b, c, d)
+            if not ss.round_trips():
+                raise SpecError("plant.a", "the state space's poles or transfer function are not finite",
+                                "finite matrices of moderate range")
+            object.__setattr__(self, "_tf", tf_of_ss(ss))
+        else:
+            if self.num is None and self.den is None:
+                object.__setattr__(self, "num", (1.0,))
+                object.__setattr__(self, "den", PAPER_PLANT_DEN)
+            elif self.num is None or self.den is None:
+                miss = "num" if self.num is None else "den"
+                raise SpecError(f"plant.{miss}", "is required with plant." + ("den" if miss == "num" else "num"),
+                                "both num and den (or A, B, C, D)")
+            num, den = check_tf_form(self.num, self.den)
+            object.__setattr__(self, "num", num)
+            object.__setattr__(self, "den", den)
+            ss = StateSpace.from_tf(self.num, self.den, "plant")
+            object.__setattr__(self, "_tf", (num, den))
         object.__setattr__(self, "input_unit", parse_input_unit(self.input_unit))
         object.__setattr__(self, "output_unit", parse_output_unit(self.output_unit))
         object.__setattr__(self, "counts_resolution_m", _check_pos("plant.counts_resolution_m", self.counts_resolution_m))
-        if self.den[0] == 0.0:
-            raise SpecError("plant.den", "leading denominator coefficient is zero", "den[0] != 0")
-        ss = StateSpace.from_tf(self.num, self.den, "plant")
+        object.__setattr__(self, "input_delay_s", check_delay(self.input_delay_s))
+        if self.gain_ref_hz is not None:
+            g = self.gain_ref_hz
+            if isinstance(g, bool) or not isinstance(g, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(float(g)) or not (0.0 <= float(g) <= 1e6):
+                raise SpecError("plant.gain_ref_hz", f"{g!r:.60} is out of range", "0 (DC) .. 1e6 Hz")
+            object.__setattr__(self, "gain_ref_hz", float(g))
         if ss.order == 0:
             raise SpecError("plant.den", "a static gain is not a dynamic plant", "a denominator of degree >= 1")
         object.__setattr__(self, "_ss", ss)
+        if self.gain_ref_hz == 0.0 and self.integrators != 0:
+            raise SpecError("plant.gain_ref_hz", f"0 (DC): the plant has {abs(self.integrators)} "
+                            f"{'pole(s)' if self.integrators > 0 else 'zero(s)'} at the origin, so no finite, non-zero "
+                            "DC gain", "a frequency > 0 Hz")
 
     # -- model ---------------------------------------------------------------------------------
     def ss(self) -> StateSpace:
-        """Continuous state space (in the plant's own units)."""
+        """Continuous state space (in the plant's own units), without the input delay."""
         return self._ss
 
     @property
     def order(self) -> int:
         return self._ss.order
 
+    @property
+    def form(self) -> str:
+        """``"tf"`` or ``"ss"``: how the plant was given."""
+        return "ss" if self.a is not None else "tf"
+
+    def tf(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``(num, den)``: the given transfer function, or that of the state space
+        (:func:`resetfx.model.plant_forms.tf_of_ss`)."""
+        return self._tf
+
+    def poles(self) -> np.ndarray:
+        """Poles of the plant (rad/s)."""
+        return self._ss.poles()
+
+    @property
+    def integrators(self) -> int:
+        """Poles at the origin net of zeros there (0: finite, non-zero DC gain; 2: a free mass)."""
+        return low_frequency_form(*self._tf)[0]
+
+    def unstable(self) -> bool:
+        """True when a pole has ``Re > 0`` (poles on the imaginary axis are marginally stable)."""
+        p = self.poles()
+        tol = 1e-9 * (1.0 + float(np.max(np.abs(p), initial=0.0)))
+        return bool(np.any(p.real > tol))
+
     def freq_response(self, omega_rad_s) -> np.ndarray:
-        """P(j omega) from the polynomials (vectorised)."""
-        s = 1j * np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
-        return np.polyval(self.num, s) / np.polyval(self.den, s)
+        """P(j omega) (vectorised), including the input delay ``exp(-j omega input_delay_s)``."""
+        w = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
+        if self.form == "tf":
+            s = 1j * w
+            out = np.polyval(self.num, s) / np.polyval(self.den, s)
+        else:
+            out = self._ss.freq_response(w)
+        if self.input_delay_s > 0.0:
+            out = out * np.exp(-1j * w * self.input_delay_s)
+        return out
 
     def dc_gain(self) -> float:
-        return float(np.polyval(self.num, 0.0) / np.polyval(self.den, 0.0))
+        """P(0) (infinite or NaN for a plant with a pole at the origin)."""
+        num, den = self._tf
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return float(np.float64(np.polyval(num, 0.0)) / np.float64(np.polyval(den, 0.0)))
+
+    def gain_ref_freq_hz(self) -> float:
+        """The frequency at which :meth:`reference_gain` reads the plant (0 = DC)."""
+        if self.gain_ref_hz is not None:
+            return self.gain_ref_hz
+        return 0.0 if self.integrators == 0 else DEFAULT_GAIN_REF_HZ
+
+    def feedback_sign(self) -> float:
+        """+1 or -1: the sign of controller gain giving negative feedback
+        (:func:`resetfx.model.plant_forms.feedback_sign`)."""
+        return feedback_sign(*self._tf, self.poles())
+
+    def reference_gain(self) -> float:
+        """The plant's gain as users read it: ``|P(j 2 pi f_ref)|`` with ``f_ref =``
+        :meth:`gain_ref_freq_hz`, signed by :meth:`feedback_sign` (for a stable plant read at DC:
+        exactly :meth:`dc_gain`).  Scales plant-input noise (:mod:`resetfx.emulation.signals`).
+
+        Returns
+        -------
+        float
+            Plant-output units per plant-input unit.
+        """
+        f = self.gain_ref_freq_hz()
+        if f == 0.0:
+            dc = self.dc_gain()
+            return dc if not self.unstable() else self.feedback_sign() * abs(dc)
+        mag = float(np.abs(self.freq_response(2 * math.pi * f)[0]))
+        return self.feedback_sign() * mag
+
+    def describe(self) -> str:
+        """One line for reports: the form and its numbers, the delay."""
+        if self.form == "tf":
+            s = f"P(s) = {list(self.num)} / {list(self.den)}"
+        else:
+            s = f"state space of order {self.order} (A, B, C, D = {self.d:g})"
+        if self.input_delay_s > 0.0:
+            s += f" with an input delay of {self.input_delay_s:g} s"
+        return s
 
     # -- units ---------------------------------------------------------------------------------
     def input_per_code(self, dac_lsb_v: float) -> float:
@@ -236,12 +359,45 @@ def zoh_matrices(A, B, tau_s: float) -> tuple[np.ndarray, np.ndarray]:
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
+def delay_split(period_s: float, split_s: float, delay_s: float) -> tuple[int, float]:
+    """Where the plant input switches within a period: ``split_s + delay_s = q T + r``, ``0 <= r < T``.
+
+    Parameters
+    ----------
+    period_s : float
+        The loop period T.
+    split_s : float
+        The DAC update instant within the period (``0 <= split_s < T``).
+    delay_s : float
+        The plant's input delay (>= 0).
+
+    Returns
+    -------
+    tuple
+        ``(q, r)``: within period ``k`` the plant input is code ``u[k-q-1]`` on ``[0, r)`` and
+        ``u[k-q]`` on ``[r, T)``.  ``delay_s = 0`` gives ``(0, split_s)`` exactly.
+    """
+    if delay_s == 0.0:
+        return 0, split_s
+    total = split_s + delay_s
+    q = int(math.floor(total / period_s))
+    r = total - q * period_s
+    if r < 0.0:
+        q, r = q - 1, r + period_s
+    elif r >= period_s:
+        q, r = q + 1, r - period_s
+    return q, min(max(r, 0.0), math.nextafter(period_s, 0.0))
+
+
 @dataclass(frozen=True)
 class SplitZoh:
-    """Exact plant stepping over one loop period split at the DAC update instant.
+    """Exact plant stepping over one loop period split where the plant input changes.
 
-    ``phi1, gam1`` propagate over ``[0, split_s)`` (input: previous code), ``phi2, gam2`` over
-    ``[split_s, period_s)`` (input: new code).  ``c, d`` read the output ``y = C x + D u``.
+    The plant input changes ``split_s + input_delay_s = q T + r`` after the period start
+    (:func:`delay_split`): ``phi1, gam1`` propagate over ``[0, r)`` (input: code ``u[k-q-1]``),
+    ``phi2, gam2`` over ``[r, T)`` (input: code ``u[k-q]``); ``delay_periods`` is ``q`` (0 without
+    an input delay, when ``r`` is the DAC update instant and the inputs are the previous and the
+    new code).  ``c, d`` read the output ``y = C x + D u``.
     """
 
     phi1: np.ndarray
@@ -252,9 +408,25 @@ class SplitZoh:
     d: float
     period_s: float
     split_s: float
+    delay_periods: int = 0
 
     @staticmethod
     def from_plant(plant: PlantSpec, period_s: float, split_s: float) -> "SplitZoh":
+        """The split ZOH of ``plant`` (with its input delay) for a DAC update ``split_s`` into each period.
+
+        Parameters
+        ----------
+        plant : PlantSpec
+            The plant.
+        period_s : float
+            The loop period.
+        split_s : float
+            The DAC update instant, ``0 <= split_s < period_s``.
+
+        Returns
+        -------
+        SplitZoh
+        """
         T = _check_pos("loop.period_s", period_s)
         try:
             s = float(split_s)
@@ -263,17 +435,22 @@ class SplitZoh:
         if not (0.0 <= s < T):
             raise SpecError("loop.latency_ticks", f"DAC update at {s:g} s is outside the period [0, {T:g}) s",
                             "0 <= latency ticks < ticks per period")
+        q, r = delay_split(T, s, plant.input_delay_s)
+        if q > MAX_DELAY_PERIODS:
+            raise SpecError("plant.input_delay_s", f"{plant.input_delay_s:g} s is {q} loop periods of {T:g} s",
+                            f"at most {MAX_DELAY_PERIODS} loop periods ({MAX_DELAY_PERIODS * T:g} s)")
         A, B, C, D = plant.ss().matrices()
-        phi1, gam1 = zoh_matrices(A, B, s)
-        phi2, gam2 = zoh_matrices(A, B, T - s)
-        return SplitZoh(phi1, gam1[:, 0].copy(), phi2, gam2[:, 0].copy(), C[0].copy(), float(D[0, 0]), T, s)
+        phi1, gam1 = zoh_matrices(A, B, r)
+        phi2, gam2 = zoh_matrices(A, B, T - r)
+        return SplitZoh(phi1, gam1[:, 0].copy(), phi2, gam2[:, 0].copy(), C[0].copy(), float(D[0, 0]), T, r, q)
 
     @property
     def order(self) -> int:
         return self.c.shape[0]
 
     def step(self, x: np.ndarray, u_prev: float, u_new: float) -> np.ndarray:
-        """State at the next period start from ``x`` with ``u_prev`` on [0, split), ``u_new`` after."""
+        """State at the next period start from ``x`` with ``u_prev`` on [0, r), ``u_new`` on [r, T)
+        (``u[k-q-1]`` and ``u[k-q]``)."""
         xm = self.phi1 @ x + self.gam1 * u_prev
         return self.phi2 @ xm + self.gam2 * u_new
 
@@ -284,8 +461,8 @@ class SplitZoh:
         """Discrete transfer function from the code sequence u_k (written at the split instant of
         period k) to the output sampled at period starts, y_k = y(k T):
 
-        ``x[k+1] = Phi x[k] + Phi2 Gam1 u[k-1] + Gam2 u[k]``,  ``y[k] = C x[k] + D u[k-1]``, so
-        ``P_d(z) = C (zI - Phi)^-1 (Gam2 + Phi2 Gam1 z^-1) + D z^-1``.
+        ``x[k+1] = Phi x[k] + Phi2 Gam1 u[k-q-1] + Gam2 u[k-q]``,  ``y[k] = C x[k] + D u[k-q-1]``, so
+        ``P_d(z) = z^-q (C (zI - Phi)^-1 (Gam2 + Phi2 Gam1 z^-1) + D z^-1)``.
         """
         w = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
         phi = self.phi2 @ self.phi1
@@ -295,4 +472,33 @@ class SplitZoh:
         for i, wi in enumerate(w):
             z = np.exp(1j * wi * self.period_s)
             out[i] = self.c @ np.linalg.solve(z * eye - phi, self.gam2 + g1 / z) + self.d / z
+            if self.delay_periods:
+                out[i] = out[i] * z ** (-self.delay_periods)
         return out
+
+    def discrete_ss(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The sampled plant as a discrete state space from the code ``u[k]`` to ``y[k]``.
+
+        The state is ``[x[k]; u[k-1]; ...; u[k-q-1]]`` (the plant state and the ``q + 1`` codes still
+        to reach it), so ``y[k]`` does not depend on ``u[k]`` (``D = 0``).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(Ad, Bd, Cd, Dd)``: (n+q+1, n+q+1), (n+q+1, 1), (1, n+q+1), (1, 1).
+        """
+        n, q = self.order, self.delay_periods
+        m = n + q + 1
+        Ad, Bd, Cd = np.zeros((m, m)), np.zeros((m, 1)), np.zeros((1, m))
+        Ad[:n, :n] = self.phi2 @ self.phi1
+        Ad[:n, n + q] = self.phi2 @ self.gam1          # u[k-q-1] on [0, r)
+        if q == 0:
+            Bd[:n, 0] = self.gam2                       # u[k] on [r, T)
+        else:
+            Ad[:n, n + q - 1] += self.gam2              # u[k-q] on [r, T)
+        Bd[n, 0] = 1.0                                  # the delay line shifts: u[k] -> slot u[k-1]
+        for i in range(q):
+            Ad[n + i + 1, n + i] = 1.0
+        Cd[0, :n] = self.c
+        Cd[0, n + q] = self.d
+        return Ad, Bd, Cd, np.zeros((1, 1))
