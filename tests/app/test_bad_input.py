@@ -151,8 +151,9 @@ SPEC_CASES = [
     ("tf_coefficients_overflow_to_nan", custom('[controller.blocks.x]\nkind = "tf"\nnum = [1e308, 1e308]\nden = [1e-308, 1]\n', '["x"]'),
      [r"^controller\.blocks\.x(\.num|\.den)?: .*finite"]),
     # -- unstable plant
-    ("unstable_plant", "[plant]\nden = [1.0, -1.0]\n", [r"^plant\.den: the plant has a pole in the closed right half plane", r"a stable plant"]),
-    ("plant_with_integrator", "[plant]\nden = [1.0, 0.0]\n", [r"^plant\.den: the plant has a pole in the closed right half plane"]),
+    # -- an open-loop unstable plant the controller does not stabilise (integrators are accepted: docs/plants.md)
+    ("unstable_plant_not_stabilised", custom('[controller.blocks.k]\nkind = "gain"\nk = 0.5\n', '["k"]') + "[plant]\nden = [1.0, -1.0]\n",
+     [r"^plant: the plant is open-loop unstable \(1 pole\(s\) with Re > 0\) and the linear closed loop", r"stabilises the loop"]),
     ("plant_zero_denominator", "[plant]\nden = [0]\n", [r"^plant: denominator is zero"]),
     # -- loop timing (checked at load)
     ("rate_not_dividing_clock", "[loop]\nrate_hz = 30000\n", [r"^loop\.rate_hz: clock 4e\+07 Hz / rate 30000 Hz = 1333\.33 is not a whole number of ticks"]),

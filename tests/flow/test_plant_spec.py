@@ -114,7 +114,7 @@ def test_mat_file_transfer_function_and_state_space(tmp_path):
     ({"num": np.array([[np.inf]]), "den": np.array([[1.0, 1.0]])}, r"variable num .* non-finite"),
     ({"num": np.ones((1, 40)), "den": np.array([[1.0, 1.0]])}, r"variable num .* has shape \(1, 40\)"),
     ({"num": np.ones((2, 2)), "den": np.array([[1.0, 1.0]])}, r"row vectors"),
-    ({"num": np.array([[1.0, 0.0, 0.0]]), "den": np.array([[1.0, 1.0]])}, r"refused: num improper plant"),
+    ({"num": np.array([[1.0, 0.0, 0.0]]), "den": np.array([[1.0, 1.0]])}, r"refused: improper transfer function"),
     ({"A": np.array([[1.0, 2.0]]), "B": np.array([[1.0]]), "C": np.array([[1.0]])}, r"refused: a is an array of shape"),
     ({"num": "abc", "den": np.array([[1.0, 1.0]])}, r"variable num .* is of class char"),
 ])

@@ -165,11 +165,12 @@ def test_low_frequency_form_and_sign():
     ({"a": [[-1.0]], "b": [1.0], "c": [1.0], "d": [1.0, 2.0]}, "plant.d"),
     ({"a": np.eye(MAX_PLANT_ORDER + 1), "b": np.ones(33), "c": np.ones(33)}, "plant.a"),
     ({"num": (1.0,), "den": (1.0,) + (0.0,) * (MAX_PLANT_ORDER + 1)}, "plant.den"),
-    ({"num": (1.0, 0.0, 0.0), "den": (1.0, 1.0)}, "plant.num"),
+    ({"num": (1.0, 0.0, 0.0), "den": (1.0, 1.0)}, "plant"),
+    ({"num": (1.0,), "den": (0.0, 0.0)}, "plant"),
+    ({"num": (1.0,), "den": (0.0, 1.0)}, "plant.den"),
     ({"num": (1.0,), "den": (1.0, 0.0), "gain_ref_hz": 0.0}, "plant.gain_ref_hz"),
     ({"input_delay_s": -1e-6}, "plant.input_delay_s"),
     ({"input_delay_s": 2.0}, "plant.input_delay_s"),
-    ({"num": (1.0,)}, "plant.den"),
 ])
 def test_plant_refusals_name_the_field(kwargs, field):
     with pytest.raises(SpecError) as exc:

@@ -145,7 +145,7 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     an = analyse(spec, out.sub("analysis"))
     sections.append(Section(SECTION_TITLES[0], [
         f"Spec: {spec.source}. Controller {spec.controller.sequence_name}; plant "
-        f"P(s) = {list(spec.plant.num)} / {list(spec.plant.den)} with input in {spec.plant.input_unit} "
+        f"{spec.plant.describe()} with input in {spec.plant.input_unit} "
         f"and output in {spec.plant.output_unit} (units gain to counts -> DAC codes: {spec.units_gain:.6g}).",
         *an.lines, *_in("analysis", an.images)]))
     prog.step("analysis")

@@ -2,7 +2,8 @@
 units, input delay and gain reference, turned into a :class:`resetfx.model.plant.PlantSpec`.
 
 Owns the keys of ``[plant]`` (:data:`PLANT_KEYS`), the rule "exactly one form" (``num``/``den``, or
-``A``/``B``/``C``/``D``, or ``mat``; none: the paper's stage), and the loading of a ``.mat`` file
+``A``/``B``/``C``/``D``, or ``mat``; none: the paper's stage; ``num`` alone is over the paper's
+denominator and ``den`` alone under 1, as before), and the loading of a ``.mat`` file
 (:func:`load_plant_mat`): the path is relative to the spec file's folder; the file must exist, be a
 regular file of at most :data:`MAX_MAT_BYTES`; its variables are listed with ``scipy.io.whosmat``
 (headers only) and their shapes checked before any is loaded; the variables must be real, finite,
@@ -163,13 +164,9 @@ def plant_from_table(pt: dict, base_dir: Path | None) -> tuple[PlantSpec, bool]:
             raise SpecError("plant.A", f"is {n} x {len(A[0])}", "a square n x n matrix")
         kw = {"a": A, "b": vector(pt["B"], "plant.B", n, limit=MAX_PLANT_ORDER),
               "c": vector(pt["C"], "plant.C", n, limit=MAX_PLANT_ORDER), "d": float(_num(pt, "D", "plant", 0.0))}
-    elif "num" in pt or "den" in pt:
-        for k in ("num", "den"):
-            if k not in pt:
-                raise SpecError(f"plant.{k}", "is required with plant." + ("den" if k == "num" else "num"),
-                                "both num and den")
-        kw = {"num": num_list(pt["num"], "plant.num", MAX_PLANT_ORDER + 1),
-              "den": num_list(pt["den"], "plant.den", MAX_PLANT_ORDER + 1)}
+    else:
+        # num alone: over the paper's denominator; den alone: 1 over it (PlantSpec's defaults)
+        kw = {k: num_list(pt[k], f"plant.{k}", MAX_PLANT_ORDER + 1) for k in ("num", "den") if k in pt}
     kw["input_unit"] = _str(pt, "input_unit", "plant", "dac_code", INPUT_UNITS)
     kw["output_unit"] = _str(pt, "output_unit", "plant", "counts", OUTPUT_UNITS)
     kw["input_delay_s"] = float(_num(pt, "input_delay_s", "plant", 0.0, lo=0.0, hi=MAX_INPUT_DELAY_S))
@@ -181,8 +178,9 @@ def plant_from_table(pt: dict, base_dir: Path | None) -> tuple[PlantSpec, bool]:
         # the model names its state-space fields a, b, c, d; the spec writes them A, B, C, D (and a
         # .mat file's variables are the file's: the refusal names plant.mat)
         f = exc.field
-        if "mat" in pt and f in ("plant.num", "plant.den", "plant.a", "plant.b", "plant.c", "plant.d"):
-            raise _mat_error(f"the plant in {pt['mat']!r} is refused: {f[6:]} {exc.message}", exc.allowed) from None
+        if "mat" in pt and f in ("plant", "plant.num", "plant.den", "plant.a", "plant.b", "plant.c", "plant.d"):
+            what = f"{f[6:]} " if f != "plant" else ""
+            raise _mat_error(f"the plant in {pt['mat']!r} is refused: {what}{exc.message}", exc.allowed) from None
         if f in ("plant.a", "plant.b", "plant.c", "plant.d"):
             raise SpecError("plant." + f[6:].upper(), exc.message, exc.allowed) from None
         raise

@@ -24,6 +24,13 @@ num = [1.0]
 den = [1.077e-4, 0.0049, 4.2218]
 input_unit = "dac_code"         # what P(s) takes: "dac_code" or "V"
 output_unit = "counts"          # what P(s) gives: "counts" (encoder), "m", "mm" or "um" (see docs/units.md)
+# den = [1.0, 0.0, 0.0]         # a free mass: integrators, resonances, unstable poles (docs/plants.md)
+# A = [[0.0, 1.0], [0.0, 0.0]]  # or a state space A, B, C, D (instead of num/den) ...
+# B = [0.0, 1.0]
+# C = [1.0, 0.0]
+# mat = "stage.mat"             # ... or a MATLAB file with num/den or A, B, C, D (next to this spec)
+# input_delay_s = 25e-6         # amplifier/computation delay, modelled exactly (<= 100 loop periods)
+# gain_ref_hz = 100.0           # where the plant's gain is read (default: DC; wc_hz for integrators)
 
 [discretisation]
 method = "tustin"               # "tustin", "zoh" or "matched"

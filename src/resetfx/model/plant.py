@@ -1,6 +1,9 @@
 """The continuous plant of the closed loop: its transfer function, its units, and exact ZOH stepping.
 
-This module owns *what the plant is and in which units it is written*.  The paper identifies the
+This module owns *what the plant is and in which units it is written*: a transfer function or a
+state space (:mod:`resetfx.model.plant_forms` validates both), possibly with poles at the origin or
+open-loop unstable, with an optional input delay, its reference gain and feedback sign
+(``docs/plants.md``).  The paper identifies the
 positioning stage as ``P(s) = 1/(1.077e-4 s^2 + 0.0049 s + 4.2218)`` (section CLOSED-LOOP
 PERFORMANCE) but never states the units of its input and output.  :class:`PlantSpec` therefore
 carries them explicitly:
@@ -29,7 +32,9 @@ period of ``N`` ticks the plant input is piecewise constant: the previous code o
 new one on ``[L, N)``.  :func:`zoh_matrices` gives the exact transition over any interval ``tau``
 from one matrix exponential of the augmented matrix ``[[A, B], [0, 0]] * tau``; :class:`SplitZoh`
 precomputes the two sub-intervals of a period and steps ``x[k+1] = Phi2 (Phi1 x + Gam1 u_prev) +
-Gam2 u_new`` with no approximation beyond float64 rounding.  :meth:`SplitZoh.freq_response` is the
+Gam2 u_new`` with no approximation beyond float64 rounding.  An input delay moves the switching
+instant to ``r`` with ``L/f_clk + delay = q T + r`` and the inputs to codes ``u[k-q-1]``, ``u[k-q]``
+(:func:`resetfx.model.plant_forms.delay_split`).  :meth:`SplitZoh.freq_response` is the
 matching discrete transfer function from the DAC code sequence to the sampled plant output
 (needed for the linear-loop sensitivity check).
 """
@@ -44,7 +49,7 @@ from scipy import linalg
 from resetfx.core.errors import SpecError, check_positive as _check_pos
 from resetfx.model.paper import PAPER_PLANT_DEN
 from resetfx.model.plant_forms import (DEFAULT_GAIN_REF_HZ, MAX_DELAY_PERIODS, check_delay, check_ss_form,
-                                       check_tf_form, feedback_sign, low_frequency_form, tf_of_ss)
+                                       check_tf_form, delay_split, feedback_sign, low_frequency_form, tf_of_ss)
 from resetfx.model.statespace import StateSpace
 
 INPUT_UNITS = ("V", "dac_code")
@@ -84,7 +89,8 @@ class PlantSpec:
     Parameters
     ----------
     num, den : tuple of float or None
-        Transfer-function coefficients, highest power first (the paper's P(s) when no form is given).
+        Transfer-function coefficients, highest power first; a missing ``num`` is ``(1.0,)``, a missing
+        ``den`` the paper's (so no form at all is the paper's P(s)).
     input_unit : {"V", "dac_code"}
         What the plant input means.  ``"V"``: volts at the DAC output (code x DAC LSB);
         ``"dac_code"``: the raw 16-bit DAC code itself.
@@ -152,13 +158,11 @@ class PlantSpec:
                                 "finite matrices of moderate range")
             object.__setattr__(self, "_tf", tf_of_ss(ss))
         else:
-            if self.num is None and self.den is None:
+            # a missing numerator is 1, a missing denominator the paper's (as the spec has always read them)
+            if self.num is None:
                 object.__setattr__(self, "num", (1.0,))
+            if self.den is None:
                 object.__setattr__(self, "den", PAPER_PLANT_DEN)
-            elif self.num is None or self.den is None:
-                miss = "num" if self.num is None else "den"
-                raise SpecError(f"plant.{miss}", "is required with plant." + ("den" if miss == "num" else "num"),
-                                "both num and den (or A, B, C, D)")
             num, den = check_tf_form(self.num, self.den)
             object.__setattr__(self, "num", num)
             object.__setattr__(self, "den", den)
@@ -357,36 +361,6 @@ def zoh_matrices(A, B, tau_s: float) -> tuple[np.ndarray, np.ndarray]:
     M[:n, n:] = B
     E = linalg.expm(M * tau)
     return E[:n, :n].copy(), E[:n, n:].copy()
-
-
-def delay_split(period_s: float, split_s: float, delay_s: float) -> tuple[int, float]:
-    """Where the plant input switches within a period: ``split_s + delay_s = q T + r``, ``0 <= r < T``.
-
-    Parameters
-    ----------
-    period_s : float
-        The loop period T.
-    split_s : float
-        The DAC update instant within the period (``0 <= split_s < T``).
-    delay_s : float
-        The plant's input delay (>= 0).
-
-    Returns
-    -------
-    tuple
-        ``(q, r)``: within period ``k`` the plant input is code ``u[k-q-1]`` on ``[0, r)`` and
-        ``u[k-q]`` on ``[r, T)``.  ``delay_s = 0`` gives ``(0, split_s)`` exactly.
-    """
-    if delay_s == 0.0:
-        return 0, split_s
-    total = split_s + delay_s
-    q = int(math.floor(total / period_s))
-    r = total - q * period_s
-    if r < 0.0:
-        q, r = q - 1, r + period_s
-    elif r >= period_s:
-        q, r = q + 1, r - period_s
-    return q, min(max(r, 0.0), math.nextafter(period_s, 0.0))
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,9 @@ This module owns the plant's *numbers* before they become a :class:`resetfx.mode
 * :func:`low_frequency_form`: the plant's low-frequency asymptote ``P(s) ~ K s^-n`` (``n`` poles at
   the origin net of zeros there, ``K`` the leading low-frequency coefficient), from which the
   plant's *reference gain* and *feedback sign* are defined (``docs/plants.md``);
-* :func:`feedback_sign`: the sign of controller gain that gives negative feedback.
+* :func:`feedback_sign`: the sign of controller gain that gives negative feedback;
+* :func:`check_delay` and :func:`delay_split`: the input delay, and where it moves the switching
+  instant of the plant input within a loop period.
 
 The feedback sign
 -----------------
@@ -101,6 +103,8 @@ def check_tf_form(num, den) -> tuple[tuple[float, ...], tuple[float, ...]]:
         above :data:`MAX_PLANT_ORDER`.
     """
     num_t, den_t = check_poly(num, "plant.num"), check_poly(den, "plant.den")
+    if all(v == 0.0 for v in den_t):
+        raise SpecError("plant", "denominator is zero", "a non-zero polynomial")
     if den_t[0] == 0.0:
         raise SpecError("plant.den", "leading denominator coefficient is zero", "den[0] != 0")
     if len(den_t) == 1:
@@ -109,8 +113,8 @@ def check_tf_form(num, den) -> tuple[tuple[float, ...], tuple[float, ...]]:
         raise SpecError("plant.num", "is zero: the plant has no effect", "a non-zero numerator")
     lead = next(i for i, v in enumerate(num_t) if v != 0.0)
     if len(num_t) - lead > len(den_t):
-        raise SpecError("plant.num", f"improper plant (numerator degree {len(num_t) - lead - 1} > denominator "
-                        f"degree {len(den_t) - 1})", "deg(num) <= deg(den)")
+        raise SpecError("plant", f"improper transfer function (numerator degree {len(num_t) - lead - 1} > "
+                        f"denominator degree {len(den_t) - 1})", "proper plants: deg(num) <= deg(den)")
     return num_t, den_t
 
 
@@ -263,3 +267,33 @@ def check_delay(value, field_name: str = "plant.input_delay_s") -> float:
         raise SpecError(field_name, f"{value!r:.60} is out of range", f"0 .. {MAX_INPUT_DELAY_S:g} s "
                         f"(and at most {MAX_DELAY_PERIODS} loop periods)")
     return v
+
+
+def delay_split(period_s: float, split_s: float, delay_s: float) -> tuple[int, float]:
+    """Where the plant input switches within a period: ``split_s + delay_s = q T + r``, ``0 <= r < T``.
+
+    Parameters
+    ----------
+    period_s : float
+        The loop period T.
+    split_s : float
+        The DAC update instant within the period (``0 <= split_s < T``).
+    delay_s : float
+        The plant's input delay (>= 0).
+
+    Returns
+    -------
+    tuple
+        ``(q, r)``: within period ``k`` the plant input is code ``u[k-q-1]`` on ``[0, r)`` and
+        ``u[k-q]`` on ``[r, T)``.  ``delay_s = 0`` gives ``(0, split_s)`` exactly.
+    """
+    if delay_s == 0.0:
+        return 0, split_s
+    total = split_s + delay_s
+    q = int(math.floor(total / period_s))
+    r = total - q * period_s
+    if r < 0.0:
+        q, r = q - 1, r + period_s
+    elif r >= period_s:
+        q, r = q + 1, r - period_s
+    return q, min(max(r, 0.0), math.nextafter(period_s, 0.0))
