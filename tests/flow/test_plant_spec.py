@@ -58,6 +58,17 @@ def test_unstable_plant_accepted_with_stabilising_controllers():
     parse_spec({"plant": {**UNSTABLE, "output_unit": "counts", "input_unit": "dac_code"}, "controller": lead})
 
 
+def test_unstable_plant_accepted_design_settles_in_the_fixed_point_loop():
+    """The DF check is an approximation: the accepted PI+CgLp on 1/(s^2 - 100) also settles in the
+    cycle-accurate fixed-point loop (a small step, the DAC far from saturation)."""
+    spec = parse_spec({"plant": UNSTABLE})
+    design = design_from_spec(spec)           # checked again at the IR's latency
+    cfg = loop_config_from_spec(spec)
+    sc = Scenario(reference="step", amplitude_m=5e-6, duration_s=0.4, t_ss_s=0.3, step_time_s=0.01)
+    s = simulate(design.ir, cfg, sc).summary
+    assert s["diverged"] == 0 and s["max_abs_e_counts"] <= 3 and s["dac_saturated"] == 0, s
+
+
 def test_unstable_plant_refused_with_destabilising_controllers():
     weak = {"type": "custom", "sequence": ["ld", "k"],
             "blocks": {"ld": {"kind": "lead", "wd_hz": 2.0, "wt_hz": 60.0}, "k": {"kind": "gain", "k": 5.0}}}

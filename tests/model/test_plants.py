@@ -18,7 +18,7 @@ from scipy import signal
 
 from resetfx.core.errors import SpecError
 from resetfx.model.plant import PlantSpec, SplitZoh, delay_split
-from resetfx.model.plant_forms import MAX_PLANT_ORDER, feedback_sign, low_frequency_form
+from resetfx.model.plant_forms import MAX_PLANT_ORDER, feedback_sign, is_unstable, low_frequency_form
 
 T = 50e-6
 
@@ -151,9 +151,19 @@ def test_low_frequency_form_and_sign():
     assert low_frequency_form([1.0], [1.0, 2.0, 0.0]) == (1, 0.5)
     assert low_frequency_form([1.0, 0.0], [1.0, 2.0]) == (-1, 0.5)
     # 1/(s^2 - a^2): DC gain negative, one real unstable pole: positive feedback gain
-    assert feedback_sign([1.0], [1.0, 0.0, -4.0], [2.0, -2.0]) == 1.0
+    assert feedback_sign([1.0], [1.0, 0.0, -4.0]) == 1.0
+    assert feedback_sign([1.0], [1.0, -2.0]) == 1.0 and feedback_sign([-1.0], [1.0, -2.0]) == -1.0
     # (1 - s)/(s + 1): non-minimum phase zero, stable: the DC gain's sign
-    assert feedback_sign([-1.0, 1.0], [1.0, 1.0], [-1.0]) == 1.0
+    assert feedback_sign([-1.0, 1.0], [1.0, 1.0]) == 1.0
+    # poles at the origin and undamped modes are marginally stable, never "unstable" by rounding
+    num, den = mass_two_modes()
+    assert not is_unstable(den) and not is_unstable(np.polymul([1.0, 0.0, 1e6], [1.0, 0.0, 0.0]))
+    assert is_unstable([1.0, 0.0, -4.0]) and is_unstable([1.0, -1e-3, 1e6])
+    # a state-space free mass whose A is not in companion form
+    rot = np.array([[math.cos(0.3), -math.sin(0.3)], [math.sin(0.3), math.cos(0.3)]])
+    a = rot @ np.array([[0.0, 1.0], [0.0, 0.0]]) @ rot.T
+    p = PlantSpec(a=a, b=rot @ np.array([0.0, 1.0]), c=np.array([1.0, 0.0]) @ rot.T)
+    assert p.integrators == 2 and not p.unstable() and p.feedback_sign() == 1.0
 
 
 @pytest.mark.parametrize("kwargs, field", [
@@ -195,3 +205,14 @@ def test_nyquist_count_matches_eigenvalues_for_linear_controllers():
         assert df_loop_unstable_poles(c, dc, z, 1.0, 1.0) == n_eig, k
         seen.add(n_eig == 0)
     assert seen == {True, False}          # both stable and unstable gains were tried
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.4 * T, 2.6 * T])
+def test_discrete_ss_matches_the_frequency_response(delay):
+    """The state space the closed-loop check uses is the sampled plant of SplitZoh.freq_response."""
+    from resetfx.model.statespace import transfer_at
+    p = PlantSpec(num=(2.0, 1.0), den=(1e-3, 0.2, 0.0), input_delay_s=delay)
+    z = SplitZoh.from_plant(p, T, 0.3 * T)
+    w = 2 * math.pi * np.array([3.0, 80.0, 2500.0])
+    Ad, Bd, Cd, Dd = z.discrete_ss()
+    np.testing.assert_allclose(transfer_at((Ad, Bd, Cd, Dd), np.exp(1j * w * T)), z.freq_response(w), rtol=1e-9)

@@ -32,7 +32,7 @@ from resetfx.model.controller import Controller
 from resetfx.model.discretise import DiscreteController
 from resetfx.model.loop_check import STABILITY_MARGIN, linear_closed_loop_poles
 from resetfx.model.plant import PlantSpec, SplitZoh
-from resetfx.model.statespace import transfer_at
+from resetfx.model.plant_forms import unstable_pole_count
 
 #: Grid of the Nyquist contour: angles per half circle (log-spaced towards z = rho).
 NYQUIST_POINTS = 8_000
@@ -49,6 +49,17 @@ def _df_correction(reset, w: np.ndarray, T: float) -> np.ndarray:
     lw = np.log(np.clip(w, grid[0], grid[-1]))
     lg = np.log(grid)
     return np.interp(lw, lg, corr.real) + 1j * np.interp(lw, lg, corr.imag)
+
+
+def _transfer(matrices, z: np.ndarray) -> np.ndarray:
+    """C (zI - A)^-1 B + D at every point of ``z`` in one batched solve."""
+    A, B, C, D = matrices
+    n = A.shape[0]
+    if n == 0:
+        return np.full(z.shape, D[0, 0], dtype=complex)
+    M = z[:, None, None] * np.eye(n)[None, :, :] - A[None, :, :]
+    x = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (z.size, n, 1)))
+    return (C[None, :, :] @ x)[:, 0, 0] + D[0, 0]
 
 
 def _contour(T: float, unstable_z: np.ndarray) -> tuple[float, np.ndarray]:
@@ -85,14 +96,14 @@ def df_loop_unstable_poles(controller: Controller, dc: DiscreteController, zoh: 
     p_out_plant = zpoles[np.abs(zpoles) > 1.0 + 1e-12]
     rho, theta = _contour(T, p_out_plant)
     z = rho * np.exp(1j * theta)
-    L = transfer_at((Ap, Bp * in_per_code, Cp * out_to_counts, Dp), z)
+    L = _transfer((Ap, Bp * in_per_code, Cp * out_to_counts, Dp), z)
     cont = {b.name: b for b in controller.blocks}
     p_out = int(p_out_plant.size)
     for blk in dc.blocks:
         if blk.ss.order == 0:
             L = L * blk.ss.Dd
             continue
-        L = L * transfer_at(blk.ss.matrices(), z)
+        L = L * _transfer(blk.ss.matrices(), z)
         cp = blk.ss.poles()
         p_out += int(np.sum(np.abs(cp) > rho))
         if blk.is_reset:
@@ -131,7 +142,7 @@ def check_closed_loop(controller: Controller, dc: DiscreteController, plant: Pla
         closed loop is unstable.
     """
     zoh = SplitZoh.from_plant(plant, period_s, split_s)
-    n_rhp = int(np.sum(plant.poles().real > 0))
+    n_rhp = unstable_pole_count(plant.tf()[1])
     if not any(b.is_reset for b in dc.blocks):
         rho = float(np.max(np.abs(linear_closed_loop_poles(dc, zoh, in_per_code, out_to_counts)), initial=0.0))
         if not (math.isfinite(rho) and rho <= STABILITY_MARGIN):

@@ -49,7 +49,8 @@ from scipy import linalg
 from resetfx.core.errors import SpecError, check_positive as _check_pos
 from resetfx.model.paper import PAPER_PLANT_DEN
 from resetfx.model.plant_forms import (DEFAULT_GAIN_REF_HZ, MAX_DELAY_PERIODS, check_delay, check_ss_form,
-                                       check_tf_form, delay_split, feedback_sign, low_frequency_form, tf_of_ss)
+                                       check_tf_form, delay_split, feedback_sign, is_unstable, low_frequency_form,
+                                       tf_of_ss)
 from resetfx.model.statespace import StateSpace
 
 INPUT_UNITS = ("V", "dac_code")
@@ -215,10 +216,9 @@ class PlantSpec:
         return low_frequency_form(*self._tf)[0]
 
     def unstable(self) -> bool:
-        """True when a pole has ``Re > 0`` (poles on the imaginary axis are marginally stable)."""
-        p = self.poles()
-        tol = 1e-9 * (1.0 + float(np.max(np.abs(p), initial=0.0)))
-        return bool(np.any(p.real > tol))
+        """True when a pole has ``Re > 0`` (poles on the imaginary axis, at the origin included, are
+        marginally stable: :func:`resetfx.model.plant_forms.is_unstable`)."""
+        return is_unstable(self._tf[1])
 
     def freq_response(self, omega_rad_s) -> np.ndarray:
         """P(j omega) (vectorised), including the input delay ``exp(-j omega input_delay_s)``."""
@@ -247,7 +247,7 @@ class PlantSpec:
     def feedback_sign(self) -> float:
         """+1 or -1: the sign of controller gain giving negative feedback
         (:func:`resetfx.model.plant_forms.feedback_sign`)."""
-        return feedback_sign(*self._tf, self.poles())
+        return feedback_sign(*self._tf)
 
     def reference_gain(self) -> float:
         """The plant's gain as users read it: ``|P(j 2 pi f_ref)|`` with ``f_ref =``

@@ -192,7 +192,61 @@ def low_frequency_form(num, den) -> tuple[int, float]:
     return zd - zn, k
 
 
-def feedback_sign(num, den, poles) -> float:
+def nonzero_poles(den) -> np.ndarray:
+    """The poles away from the origin: the roots of ``den`` with its exact trailing zeros (the poles
+    at the origin, counted exactly by :func:`low_frequency_form`) removed first, so that a double
+    integrator is never split by rounding into a pole pair at +-1e-8.
+
+    Parameters
+    ----------
+    den : sequence of float
+        Denominator coefficients, highest power first.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex roots (rad/s).
+    """
+    de = np.asarray(den, dtype=float)
+    zd = _trailing_zeros(de)
+    de = np.trim_zeros(de[: de.size - zd], "f")
+    return np.roots(de) if de.size > 1 else np.array([], dtype=complex)
+
+
+def unstable_pole_count(den) -> int:
+    """Poles with ``Re > 0`` (relative tolerance 1e-9 of the largest pole, so undamped modes
+    ``s^2 + w^2`` and poles at the origin count as marginally stable).
+
+    Parameters
+    ----------
+    den : sequence of float
+        Denominator coefficients, highest power first.
+
+    Returns
+    -------
+    int
+    """
+    p = nonzero_poles(den)
+    tol = 1e-9 * (1.0 + float(np.max(np.abs(p), initial=0.0)))
+    return int(np.sum(p.real > tol))
+
+
+def is_unstable(den) -> bool:
+    """True when :func:`unstable_pole_count` is not zero.
+
+    Parameters
+    ----------
+    den : sequence of float
+        Denominator coefficients, highest power first.
+
+    Returns
+    -------
+    bool
+    """
+    return unstable_pole_count(den) > 0
+
+
+def feedback_sign(num, den, poles=None) -> float:
     """The sign of controller gain that closes a negative-feedback loop around this plant (module
     docstring): the sign of the low-frequency coefficient ``K``, flipped once per real pole with
     ``Re > 0``.
@@ -201,8 +255,8 @@ def feedback_sign(num, den, poles) -> float:
     ----------
     num, den : sequence of float
         The transfer function.
-    poles : array_like of complex
-        Its poles.
+    poles : array_like of complex or None
+        Its poles away from the origin (None: :func:`nonzero_poles` of ``den``).
 
     Returns
     -------
@@ -211,14 +265,14 @@ def feedback_sign(num, den, poles) -> float:
 
     Examples
     --------
-    >>> feedback_sign([1.0], [1.0, 0.0, -4.0], [2.0, -2.0])
+    >>> feedback_sign([1.0], [1.0, 0.0, -4.0])
     1.0
     """
     _, k = low_frequency_form(num, den)
     s = -1.0 if k < 0 else 1.0
-    p = np.asarray(poles, dtype=complex)
-    scale = 1.0 + float(np.max(np.abs(p), initial=0.0))
-    n_real_rhp = int(np.sum((p.real > 0) & (np.abs(p.imag) <= 1e-9 * scale)))
+    p = np.asarray(nonzero_poles(den) if poles is None else poles, dtype=complex)
+    tol = 1e-9 * (1.0 + float(np.max(np.abs(p), initial=0.0)))
+    n_real_rhp = int(np.sum((p.real > tol) & (np.abs(p.imag) <= tol)))
     return s * (-1.0) ** n_real_rhp
 
 
