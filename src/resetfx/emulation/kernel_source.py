@@ -42,8 +42,9 @@ from resetfx.core.templates import render
 
 #: Template of the generated kernel module.
 KERNEL_TEMPLATE = "python/kernel.py.j2"
-#: Bumped when the generated module's interface changes (part of the cache key).
-KERNEL_ABI = 1
+#: Bumped when the generated module's interface changes (part of the cache key); 2: PlantMatrices carries the
+#: whole periods of the plant's input delay (qdelay).
+KERNEL_ABI = 2
 
 
 def comment_text(text) -> str:
