@@ -48,6 +48,10 @@ def test_state_space_spec_keys_and_gain_reference():
     assert spec.plant.form == "ss" and spec.plant.integrators == 1 and spec.plant.gain_ref_hz == 20.0
     w = 2 * math.pi * 20.0
     assert abs(spec.plant.reference_gain()) == pytest.approx(1 / abs(1j * w * (1j * w + 2)), rel=1e-9)
+    d_matlab = parse_spec({"plant": {"A": [[-1.0]], "B": [1.0], "C": [1.0], "D": [[0.5]]}})
+    assert d_matlab.plant.d == 0.5
+    with pytest.raises(SpecError, match=r"^plant\.D: has 2 entries"):
+        parse_spec({"plant": {"A": [[-1.0]], "B": [1.0], "C": [1.0], "D": [0.5, 1.0]}})
 
 
 def test_unstable_plant_accepted_with_stabilising_controllers():
