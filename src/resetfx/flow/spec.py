@@ -99,8 +99,9 @@ class Spec:
     shaping : bool
         Whether the shaping filter C_s decides the reset instants.
     plant : PlantSpec
-        The plant P(s) and its input/output units (counts of the paper's 100 nm encoder; the loop's own
-        encoder is set by :func:`resetfx.flow.loop_setup.loop_config_from_spec`).
+        The plant P(s) (transfer function or state space, input delay, gain reference: ``docs/plants.md``)
+        and its input/output units (counts of the paper's 100 nm encoder; the loop's own encoder is set
+        by :func:`resetfx.flow.loop_setup.loop_config_from_spec`).
     method : str
         Discretisation method: ``"tustin"``, ``"zoh"`` or ``"matched"``.
     prewarp_hz : float or None
