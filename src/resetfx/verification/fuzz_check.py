@@ -27,6 +27,7 @@ from typing import Sequence
 import numpy as np
 
 from resetfx.toolchain.tools import cc_command, verilator_command
+from resetfx.verification.fuzz_plant import ClosedLoopCheck, closed_loop_check
 from resetfx.verification.mismatch import first_mismatch, format_mismatch
 from resetfx.core.errors import FormatError, ResetfxError, SpecError
 from resetfx.emulation import emulate
@@ -370,6 +371,7 @@ def check_designs(designs: Sequence[FuzzDesign], n_samples: int = 20_000, target
     """
     built: list[tuple[int, ControllerIR, np.ndarray]] = []
     narrowed: dict[int, QFormat | None] = {}
+    loops: dict[int, ClosedLoopCheck] = {}
     results: list[FuzzResult | None] = [None] * len(designs)
     for i, d in enumerate(designs):
         t0 = time.perf_counter()
@@ -383,10 +385,34 @@ def check_designs(designs: Sequence[FuzzDesign], n_samples: int = 20_000, target
             results[i] = FuzzResult(d, "error", reason=f"IR builder crashed: {error_text(exc)}",
                                     seconds=time.perf_counter() - t0)
             continue
-        built.append((i, ir, d.inputs(n_samples)))
+        vec = d.inputs(n_samples)
+        if d.plant is not None:
+            # the closed loop around the drawn plant: compiled loop vs plain-Python loop, and its
+            # error trace joins the input every target is checked on
+            try:
+                loops[i] = closed_loop_check(ir, d.plant, seed=d.input_seed % (2 ** 31))
+            except (SpecError, FormatError) as exc:
+                results[i] = FuzzResult(d, "rejected", reason=f"{type(exc).__name__}: {exc}",
+                                        seconds=time.perf_counter() - t0)
+                continue
+            except Exception as exc:  # the loop must refuse cleanly, never crash
+                results[i] = FuzzResult(d, "error", reason=f"closed loop crashed: {error_text(exc)}",
+                                        seconds=time.perf_counter() - t0)
+                continue
+            vec = np.concatenate([vec, loops[i].errors])
+        built.append((i, ir, vec))
     checked = check_irs([(ir, v) for _, ir, v in built], targets, workdir, reference_prefix, keep) if built else []
     for (i, _, _), r in zip(built, checked):
-        results[i] = replace(r, design=designs[i], narrow_format=narrowed.get(i))
+        r = replace(r, design=designs[i], narrow_format=narrowed.get(i))
+        loop = loops.get(i)
+        if loop is not None:
+            compared = dict(r.samples_compared, **{"closed loop": loop.n_compared})
+            if loop.ok:
+                r = replace(r, samples_compared=compared)
+            else:
+                r = replace(r, status="mismatch", samples_compared=compared,
+                            failures=dict(r.failures, **{"closed loop": loop.text}))
+        results[i] = r
     return results  # type: ignore[return-value]
 
 

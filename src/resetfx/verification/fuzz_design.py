@@ -16,7 +16,9 @@ random but valid one is drawn (:func:`random_design`):
   and discretisation method;
 * optionally one register forced to a deliberately too-narrow format (``narrow``) so that the
   saturate and wrap paths really run;
-* a random input family of :mod:`resetfx.verification.inputs`.
+* a random input family of :mod:`resetfx.verification.inputs`;
+* with probability ``plant_prob``, a plant to close the loop around (:mod:`resetfx.verification.fuzz_plant`:
+  integrators, free and damped masses, a mass with a lightly damped mode, input delays).
 
 Blocks are made by the model's own factories (:func:`resetfx.model.blocks.block_from_params`, the
 factories a spec's blocks use too), never by code of the fuzzer.  The generator draws through a
@@ -41,6 +43,7 @@ from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.model import blocks
 from resetfx.model.controller import Controller
 from resetfx.model.discretise import discretise
+from resetfx.verification.fuzz_plant import PlantDraw, random_plant
 from resetfx.verification.inputs import INPUT_KINDS, make_input
 
 FS_HZ = 20_000.0
@@ -194,6 +197,7 @@ class FuzzDesign:
     narrow: tuple[str, int, int] | None = None
     input_kind: str = "mixed"
     input_seed: int = 0
+    plant: PlantDraw | None = None
 
     # -- the pipeline ------------------------------------------------------------------------
     def controller(self) -> Controller:
@@ -268,8 +272,9 @@ class FuzzDesign:
     # -- JSON ----------------------------------------------------------------------------------
     def to_dict(self) -> dict:
         """JSON-able form; floats as ``float.hex`` text, so the round trip is exact."""
-        d = {k: v for k, v in asdict(self).items() if k not in ("blocks",)}
+        d = {k: v for k, v in asdict(self).items() if k not in ("blocks", "plant")}
         d["blocks"] = [b.to_dict() for b in self.blocks]
+        d["plant"] = self.plant.to_dict() if self.plant is not None else None
         d["fs_hz"] = float(self.fs_hz).hex()
         d["integrator_headroom"] = float(self.integrator_headroom).hex()
         d["narrow"] = list(self.narrow) if self.narrow is not None else None
@@ -284,6 +289,7 @@ class FuzzDesign:
         kw["fs_hz"] = float.fromhex(d["fs_hz"])
         kw["integrator_headroom"] = float.fromhex(d["integrator_headroom"])
         kw["narrow"] = tuple(d["narrow"]) if d.get("narrow") is not None else None
+        kw["plant"] = PlantDraw.from_dict(d["plant"]) if d.get("plant") is not None else None
         return FuzzDesign(**kw)
 
     def describe(self) -> str:
@@ -298,7 +304,8 @@ class FuzzDesign:
         narrow = f", narrow {self.narrow}" if self.narrow else ""
         return (f"{self.name}: {' -> '.join(parts)}; {self.method}, s{self.signal_bits}x{self.state_bits}"
                 f"c{self.coef_bits} {self.rounding}/{self.overflow}, in {self.input_bits} b, dac {self.dac_bits} b, "
-                f"zeno {self.zeno_guard}{narrow}; input {self.input_kind} seed {self.input_seed}")
+                f"zeno {self.zeno_guard}{narrow}; input {self.input_kind} seed {self.input_seed}"
+                + (f"; closed loop with {self.plant.describe()}" if self.plant is not None else ""))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -371,7 +378,7 @@ def _reset_block(src: Source, kind: str, name: str) -> BlockSpec:
 
 def random_design(src: Source | np.random.Generator | int, name: str = "fz0", *, narrow_prob: float = 0.25,
                   force_narrow: str | None = None, input_kind: str | None = None, method: str | None = None,
-                  fs_hz: float = FS_HZ) -> FuzzDesign:
+                  fs_hz: float = FS_HZ, plant_prob: float = 0.5) -> FuzzDesign:
     """A random valid design (see the module docstring).
 
     Parameters
@@ -388,6 +395,9 @@ def random_design(src: Source | np.random.Generator | int, name: str = "fz0", *,
         Fix the input family and the discretisation method instead of drawing them.
     fs_hz : float
         Sampling rate.
+    plant_prob : float
+        Probability that the design is also closed around a drawn plant
+        (:mod:`resetfx.verification.fuzz_plant`).
 
     Returns
     -------
@@ -430,6 +440,8 @@ def random_design(src: Source | np.random.Generator | int, name: str = "fz0", *,
             cands = list(design.register_names)
         reg = src.choice(cands)
         design = replace(design, narrow=(reg, src.integer(6, 16), src.integer(4, 10)))
+    if plant_prob > 0 and src.boolean(plant_prob):
+        design = replace(design, plant=random_plant(src))
     return design
 
 

@@ -39,6 +39,7 @@ from resetfx.fixedpoint.ir_load import ir_from_dict
 from resetfx.model.discretise import METHODS
 from resetfx.verification.fuzz_check import TARGETS
 from resetfx.verification.fuzz_design import BLOCK_PARAMS, LINEAR_KINDS, RESET_KINDS, BlockSpec, FuzzDesign
+from resetfx.verification.fuzz_plant import PLANT_KINDS, PLANT_PARAMS, PlantDraw
 from resetfx.verification.inputs import INPUT_KINDS
 
 REPRODUCER_FORMAT = "resetfx-fuzz-reproducer"
@@ -109,7 +110,7 @@ def _block(x, path: str, linear_only: bool = False) -> BlockSpec:
 
 def design_from_dict(x, path: str = "design") -> FuzzDesign:
     """A :class:`~resetfx.verification.fuzz_design.FuzzDesign` from reproducer JSON, every field checked."""
-    d = jc.obj(x, path, _DESIGN_KEYS)
+    d = jc.obj(x, path, _DESIGN_KEYS, ("plant",))
     blocks = tuple(_block(b, f"{path}.blocks[{i}]")
                    for i, b in enumerate(jc.array(d["blocks"], f"{path}.blocks", MAX_DESIGN_BLOCKS, 1)))
     names = [b.name for b in blocks]
@@ -134,7 +135,27 @@ def design_from_dict(x, path: str = "design") -> FuzzDesign:
         integrator_headroom=jc.real(d["integrator_headroom"], f"{path}.integrator_headroom", 0.0, 1e6, positive=True),
         zeno_guard=jc.boolean(d["zeno_guard"], f"{path}.zeno_guard"), narrow=narrow,
         input_kind=jc.choice(d["input_kind"], f"{path}.input_kind", INPUT_KINDS),
-        input_seed=jc.integer(d["input_seed"], f"{path}.input_seed", 0, (1 << 64) - 1))
+        input_seed=jc.integer(d["input_seed"], f"{path}.input_seed", 0, (1 << 64) - 1),
+        plant=_plant(d.get("plant"), f"{path}.plant"))
+
+
+def _plant(x, path: str) -> PlantDraw | None:
+    """A fuzz plant: a known kind with exactly its parameters, finite and bounded (the delay within
+    0 .. 100 loop periods, every other parameter positive)."""
+    if x is None:
+        return None
+    d = jc.obj(x, path, ("kind", "params"))
+    kind = jc.choice(d["kind"], f"{path}.kind", PLANT_KINDS)
+    want = PLANT_PARAMS[kind]
+    params = []
+    for i, kv in enumerate(jc.array(d["params"], f"{path}.params", len(want), len(want))):
+        jc.array(kv, f"{path}.params[{i}]", 2, 2)
+        key = jc.choice(kv[0], f"{path}.params[{i}][0]", want)
+        lo, hi = (0.0, 100.0) if key == "delay_periods" else (1e-12, 1e12)
+        params.append((key, jc.real(kv[1], f"{path}.params[{i}][1]", lo, hi)))
+    if len({k for k, _ in params}) != len(want):
+        raise SpecError(f"{path}.params", "a parameter is given twice", ", ".join(want))
+    return PlantDraw(kind, tuple(params))
 
 
 def input_vector(x, path: str = "input") -> np.ndarray:
