@@ -12,6 +12,7 @@ import pytest
 
 from resetfx.flow.spec import parse_spec
 from resetfx.model import blocks
+from resetfx.model import block_factories
 
 
 def one_block(table: dict):
@@ -71,7 +72,7 @@ def test_ss_table_of_order_8_is_accepted():
 def test_every_block_kind_has_a_table_and_every_new_kind_a_factory():
     from resetfx.flow.spec_controller import BLOCK_KINDS
     for kind in ("notch", "lowpass2", "tf", "ss"):
-        assert kind in BLOCK_KINDS and kind in blocks.BLOCK_FACTORIES
+        assert kind in BLOCK_KINDS and kind in block_factories.BLOCK_FACTORIES
 
 
 def test_analyse_reports_the_tuned_gain_of_a_custom_controller(tmp_path, capsys):

@@ -15,6 +15,7 @@ import pytest
 
 from resetfx.core.errors import SpecError
 from resetfx.model import blocks
+from resetfx.model import block_factories
 from resetfx.model.notch import MAX_DAMPING
 
 
@@ -204,16 +205,16 @@ def test_ss_block_refusals_name_the_field(args, field):
     ("ss", {"A": [[0.0, 1.0], [-1e6, -300.0]], "B": [0.0, 1.0], "C": [1e6, 0.0], "D": 0.0}),
 ])
 def test_new_kinds_are_built_through_the_factory_table(kind, params):
-    factory, keys = blocks.BLOCK_FACTORIES[kind]
+    factory, keys = block_factories.BLOCK_FACTORIES[kind]
     assert set(keys) == set(params)
-    blk = blocks.block_from_params(kind, "b", params)
+    blk = block_factories.block_from_params(kind, "b", params)
     assert blk.name == "b" and not blk.is_reset
     assert np.any(np.abs(blk.ss.poles().imag) > 0)        # each example has complex poles
     if blk.params:                                          # parametrised kinds round-trip their params
-        again = blocks.block_from_params(kind, "b", dict(blk.params))
+        again = block_factories.block_from_params(kind, "b", dict(blk.params))
         assert again.ss == blk.ss
     with pytest.raises(SpecError, match="has no shaping filter"):
-        blocks.block_from_params(kind, "b", params, shaping=blocks.lowpass(100.0))
+        block_factories.block_from_params(kind, "b", params, shaping=blocks.lowpass(100.0))
     with pytest.raises(SpecError) as exc:
-        blocks.block_from_params(kind, "b", {**params, "extra": 1.0})
+        block_factories.block_from_params(kind, "b", {**params, "extra": 1.0})
     assert exc.value.field == "b.params"

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Callable, Mapping, Sequence, Union
+from typing import Sequence, Union
 
 import numpy as np
 
@@ -297,7 +297,7 @@ def notch(freq_hz: float, zero_damping: float | None = None, pole_damping: float
     -------
     LinearBlock
         Role ``notch``, params ``freq_hz``, ``zero_damping`` and ``pole_damping`` (the
-        :data:`BLOCK_FACTORIES` parameters, whichever pair was given).
+        :data:`resetfx.model.block_factories.BLOCK_FACTORIES` parameters, whichever pair was given).
     """
     zz, zp = notch_dampings(freq_hz, depth_db=depth_db, zero_damping=zero_damping, width_hz=width_hz,
                             pole_damping=pole_damping, name=name)
@@ -457,67 +457,3 @@ def sore(wn_hz: float, zeta: float, gamma: float = 0.0, shaping: LinearBlock | N
     g = _check_gamma(f"{name}.gamma", gamma)
     ss = StateSpace(((0.0, 1.0), (-wn * wn, -2.0 * z * wn)), (0.0, 1.0), (wn * wn, 0.0), 0.0)
     return ResetElement(name, "sore", ss, g, shaping, (("wn_hz", float(wn_hz)), ("zeta", z), ("gamma", g)))
-
-
-#: The block kinds that named numbers describe, each with its one factory and the factory's numeric
-#: parameters in order (a fuzz design's blocks are built through this table; a spec's block tables
-#: call the same factories).  Reset kinds also take a ``shaping`` filter.  The parameters are numbers,
-#: except those of ``tf`` (coefficient lists) and ``ss`` (matrices).
-BLOCK_FACTORIES: dict[str, tuple[Callable[..., Block], tuple[str, ...]]] = {
-    "lead": (lead, ("wd_hz", "wt_hz")),
-    "lag": (lag, ("wi_hz",)),
-    "pi": (pi, ("kp", "wi_hz")),
-    "lowpass": (lowpass, ("wf_hz",)),
-    "gain": (gain, ("k",)),
-    "shaping": (shaping_filter, ("wc_hz", "wf_hz", "a")),
-    "tf2": (second_order_lowpass, ("wn_hz", "zeta", "k")),
-    "lowpass2": (lowpass2, ("freq_hz", "damping")),
-    "notch": (notch, ("freq_hz", "zero_damping", "pole_damping")),
-    "tf": (custom_tf, ("num", "den")),
-    "ss": (linear_ss, ("A", "B", "C", "D")),
-    "fore": (fore, ("wr_hz", "gamma")),
-    "clegg": (clegg, ("gamma", "ki")),
-    "sore": (sore, ("wn_hz", "zeta", "gamma")),
-}
-#: Kinds of :data:`BLOCK_FACTORIES` that make a reset element.
-RESET_FACTORY_KINDS = ("fore", "clegg", "sore")
-
-
-def block_from_params(kind: str, name: str, params: Mapping[str, object],
-                      shaping: LinearBlock | None = None) -> Block:
-    """The block of ``kind`` made by its factory in :data:`BLOCK_FACTORIES`.
-
-    Parameters
-    ----------
-    kind : str
-        A key of :data:`BLOCK_FACTORIES`.
-    name : str
-        Block name (also the prefix of the fields the factory's errors name).
-    params : Mapping[str, float or array_like]
-        Exactly the kind's parameters (lists for ``tf`` and ``ss``).
-    shaping : LinearBlock or None
-        Shaping filter of a reset element; refused for a linear kind.
-
-    Returns
-    -------
-    Block
-        What the factory returns.
-
-    Raises
-    ------
-    SpecError
-        Unknown kind, missing or extra parameters, a shaping filter on a linear kind, or a value the
-        factory refuses.
-    """
-    if kind not in BLOCK_FACTORIES:
-        raise SpecError(f"{name}.kind", f"unknown block kind {kind!r}", ", ".join(BLOCK_FACTORIES))
-    factory, keys = BLOCK_FACTORIES[kind]
-    if set(params) != set(keys):
-        raise SpecError(f"{name}.params", f"a {kind} block takes {', '.join(keys)}, got {', '.join(params) or 'none'}",
-                        ", ".join(keys))
-    kw = {k: params[k] for k in keys}
-    if shaping is not None:
-        if kind not in RESET_FACTORY_KINDS:
-            raise SpecError(f"{name}.shaping", f"a {kind} block has no shaping filter", "shaping on " + ", ".join(RESET_FACTORY_KINDS) + " only")
-        kw["shaping"] = shaping
-    return factory(**kw, name=name)

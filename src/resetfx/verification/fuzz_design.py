@@ -20,7 +20,7 @@ random but valid one is drawn (:func:`random_design`):
 * with probability ``plant_prob``, a plant to close the loop around (:mod:`resetfx.verification.fuzz_plant`:
   integrators, free and damped masses, a mass with a lightly damped mode, input delays).
 
-Blocks are made by the model's own factories (:func:`resetfx.model.blocks.block_from_params`, the
+Blocks are made by the model's own factories (:func:`resetfx.model.block_factories.block_from_params`, the
 factories a spec's blocks use too), never by code of the fuzzer.  The generator draws through a
 tiny :class:`Source` interface, so the same code serves a ``numpy.random.Generator``
 (:class:`RngSource`, the CLI run) and Hypothesis (:class:`DrawSource`, :func:`design_strategy`;
@@ -41,6 +41,7 @@ from resetfx.emulation import emulate
 from resetfx.fixedpoint.arithmetic import Overflow, QFormat, Rounding, int_bits_for
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.model import blocks
+from resetfx.model import block_factories
 from resetfx.model.controller import Controller
 from resetfx.model.discretise import discretise
 from resetfx.verification.fuzz_plant import PlantDraw, random_plant
@@ -53,7 +54,7 @@ LINEAR_KINDS = ("lead", "lag", "pi", "lowpass", "gain", "shaping", "tf2", "lowpa
 RESET_KINDS = ("fore", "clegg", "sore")
 SHAPING_KINDS = ("shaping", "lowpass", "lead")
 #: Parameters of each block kind, in order: those of its model factory (what :meth:`BlockSpec.build` passes).
-BLOCK_PARAMS = {kind: blocks.BLOCK_FACTORIES[kind][1] for kind in LINEAR_KINDS + RESET_KINDS}
+BLOCK_PARAMS = {kind: block_factories.BLOCK_FACTORIES[kind][1] for kind in LINEAR_KINDS + RESET_KINDS}
 #: Samples of a design's input on which the peak of a ``narrow`` register is measured.
 NARROW_PROBE_SAMPLES = 20_000
 
@@ -149,13 +150,13 @@ class BlockSpec:
         return dict(self.params)[key]
 
     def build(self) -> blocks.Block:
-        """The model block, made by the kind's factory in :data:`resetfx.model.blocks.BLOCK_FACTORIES`."""
+        """The model block, made by the kind's factory in :data:`resetfx.model.block_factories.BLOCK_FACTORIES`."""
         shp = self.shaping.build() if self.shaping is not None else None
         if self.kind not in BLOCK_PARAMS:
             raise SpecError(f"fuzz.blocks.{self.name}.kind", f"unknown kind {self.kind!r}",
                             ", ".join(LINEAR_KINDS + RESET_KINDS))
         # a linear block has no shaping filter: the loader refuses one, a hand-made spec's is ignored
-        return blocks.block_from_params(self.kind, self.name, dict(self.params), shp if self.is_reset else None)
+        return block_factories.block_from_params(self.kind, self.name, dict(self.params), shp if self.is_reset else None)
 
     def to_dict(self) -> dict:
         """JSON-able form; numbers as ``float.hex`` text, so the round trip is exact."""
