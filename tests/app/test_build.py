@@ -70,3 +70,23 @@ def test_report_html_opens_in_headless_chromium_with_images(tmp_path):
     m = re.search(r'data-images-loaded="(\d+)/(\d+)"', dom.stdout)
     assert m, dom.stderr[-2000:]
     assert m.group(1) == m.group(2) == str(n_img)
+
+
+@pytest.mark.tools
+def test_free_mass_notch_builds_range_proven_and_its_step_settles(tmp_path):
+    """Issue 12's 'done when': a free mass with a resonance, PI + lead + FORE + notch + low-pass:
+    C and Verilog bit-exact, every register range-proven (no bound exceeded under attack, every
+    register but the clamped integrator with a finite proven bound), and a step that settles."""
+    r = run_build([str(ROOT / "examples" / "free_mass_notch.toml"), "-o", "out", "--samples-c", "100000",
+                   "--samples-verilog", "20000", "-q"], tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = tmp_path / "out"
+    check_report(out)
+    v = json.loads((out / "verify" / "verify.json").read_text())
+    assert {x["target"] for x in v["results"]} >= {"C (gcc -O2)", "Verilog (Verilator)"}
+    names = {c["register"] for c in v["range_checks"]}
+    assert {"notch_x0", "notch_x1", "lp2_x0", "lp2_x1", "reset_x0"} <= names
+    assert all(c["holds"] and c["bound_lsb"] > 0 for c in v["range_checks"])
+    step = json.loads((out / "experiments" / "own_step.json").read_text())
+    fixed = next(s for s in step if s["controller"].startswith("fixed"))
+    assert fixed["settling_time_2pct_s"] < 0.15 and abs(fixed["tail_mean_error_pct"]) < 2.0
