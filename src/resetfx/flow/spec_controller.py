@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from resetfx.model.blocks import (MAX_LINEAR_ORDER, Block, clegg, custom_tf, fore, gain, lag, lead, linear_ss,
-                                  lowpass, lowpass2, notch, pi, reset_element, shaping_filter)
+                                  lowpass, lowpass2, notch, pi, reset_element, shaping_filter, sore)
 from resetfx.model.controller import SEQUENCES, Controller, build_controller, parse_sequence
 from resetfx.model.paper import PiCgLpDesign
 from resetfx.model.statespace import StateSpace
@@ -38,6 +38,7 @@ BLOCK_KINDS = {
     "ss": {"kind", "A", "B", "C", "D"},
     "fore": {"kind", "wr_hz", "gamma", "shaping"},
     "clegg": {"kind", "gamma", "shaping", "ki"},
+    "sore": {"kind", "wn_hz", "zeta", "gamma", "shaping"},
     "reset": {"kind", "A", "B", "C", "D", "gamma", "shaping"},
 }
 #: The gain key of each block kind that may be ``"auto"`` in a custom controller.
@@ -187,6 +188,8 @@ def block_from_table(kind: str, name: str, t: dict, where: str) -> Block:
         return fore(_freq(t, "wr_hz", where), gamma, name=name)
     if kind == "clegg":
         return clegg(gamma, name=name, ki=float(_num(t, "ki", where, 1.0)))
+    if kind == "sore":
+        return sore(_freq(t, "wn_hz", where), _num(t, "zeta", where, positive=True, hi=2.0), gamma, name=name)
     return reset_element(*_matrices(t, where, "a general reset element", None), gamma, name=name)
 
 
