@@ -109,6 +109,10 @@ ROWS = [
     ("reset_B_too_long", "analyse", custom('[controller.blocks.r]\nkind = "reset"\nA = [[-1.0]]\nB = [1.0, 2.0]\nC = [1.0]\n', '["r"]'),
      (), "controller.blocks.r.B", r"has 2 entries \(allowed: 1 numbers"),
     # -- second-order and state-space blocks (issue 12)
+    ("sore_zeta_zero", "analyse", custom('[controller.blocks.r]\nkind = "sore"\nwn_hz = 300\nzeta = 0\n', '["r"]'), (),
+     "controller.blocks.r.zeta", r"must be positive, got 0 \(allowed: > 0\)"),
+    ("sore_no_wn", "analyse", custom('[controller.blocks.r]\nkind = "sore"\nzeta = 0.5\n', '["r"]'), (),
+     "controller.blocks.r.wn_hz", r"is required|expected a frequency|missing"),
     ("notch_no_depth", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\nwidth_hz = 50\n', '["n"]'), (),
      "controller.blocks.n.depth_db", r"a notch needs depth_db or zero_damping"),
     ("notch_no_width", "analyse", custom('[controller.blocks.n]\nkind = "notch"\nfreq_hz = 500\ndepth_db = 20\n', '["n"]'), (),
