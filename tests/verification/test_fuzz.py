@@ -35,6 +35,7 @@ from resetfx.fixedpoint import ir as irmod
 from resetfx.model.discretise import DiscreteController, FloatController
 from resetfx.core.errors import FormatError, OutputDirError, SpecError
 from resetfx.fixedpoint.quantise import prove_bounds
+from resetfx.verification import fuzz_plant
 
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
@@ -53,6 +54,12 @@ except ImportError as exc:
 
 COMMON = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
                                                                        HealthCheck.data_too_large])
+
+
+def _n(design) -> int:
+    """Samples a target compares for ``design``: its N input samples, and the closed-loop error trace
+    when it is closed around a plant (resetfx.verification.fuzz_plant)."""
+    return N + (fuzz_plant.LOOP_SAMPLES if design.plant is not None else 0)
 
 
 def _overflows(trace_events: dict, reg: str) -> int:
@@ -147,7 +154,7 @@ def test_random_designs_c_is_bit_exact(design, tmp_path_factory):
     r = fuzz_check.check_design(design, N, ("c",), workdir=tmp_path_factory.mktemp("fz"))
     assume(r.status != "rejected")
     assert r.status == "equal", r.describe()
-    assert r.samples_compared["c"] == N
+    assert r.samples_compared["c"] == _n(design)
     assert r.samples_compared["reference"] == fuzz_check.REFERENCE_PREFIX
 
 
@@ -166,7 +173,7 @@ def test_too_narrow_formats_overflow_and_c_agrees_sample_for_sample(design, tmp_
     # the whole state (every persisting register) and the DAC agree on every sample, so C wraps or
     # saturates at exactly the samples the emulator does
     assert r.status == "equal", r.describe()
-    assert r.samples_compared["c"] == N
+    assert r.samples_compared["c"] == _n(design)
 
 
 @needs_gcc
@@ -225,7 +232,7 @@ def test_random_designs_verilog_and_c_are_bit_exact(data, tmp_path_factory):
     results = fuzz_check.check_designs(designs, N, ("c", "verilog"), workdir=tmp_path_factory.mktemp("fzv"))
     for r in results:
         assert r.status == "equal", r.describe()
-        assert r.samples_compared["verilog"] == N and r.samples_compared["c"] == N
+        assert r.samples_compared["verilog"] == _n(r.design) and r.samples_compared["c"] == _n(r.design)
     narrowed = [r for r in results[:4] if r.narrow_format is not None]
     assert narrowed and all(_overflows(r.overflow_events, r.design.narrow[0]) > 0 for r in narrowed)
 
@@ -367,7 +374,9 @@ def test_fuzz_cli_run_summary_and_output_folder_rules(tmp_path, capsys):
     assert rc == 0
     s = json.loads((out / "fuzz_summary.json").read_text())
     assert s["designs"] == 4 and s["failed"] == 0 and s["checked"] + s["rejected"] == 4
-    assert s["samples_compared"]["c"] == 3000 * s["checked"]
+    # each checked design: its 3000 input samples, plus the closed-loop trace of a design with a plant
+    extra = s["samples_compared"]["c"] - 3000 * s["checked"]
+    assert extra >= 0 and extra % fuzz_plant.LOOP_SAMPLES == 0
     assert s["designs_per_s"] > 0
     assert "designs/s" in capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == [".resetfx", "fuzz_summary.json"]
