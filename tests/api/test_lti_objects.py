@@ -64,11 +64,12 @@ def test_control_tf_block_gives_the_spec_dicts_ir(custom_digest):
         == custom_digest
 
 
-def test_state_space_objects_are_read_through_ss2tf():
+def test_tf_coefficients_of_a_state_space_is_ss2tf_and_a_spec_keeps_the_state_space():
     num, den = tf_coefficients(control.ss(control.tf([1], DEN)), "plant")
     assert np.allclose(np.array(num) / den[0], [0, 0, 1 / DEN[0]], rtol=1e-12)
     assert np.allclose(np.array(den) / den[0], np.array(DEN) / DEN[0], rtol=1e-12)
     spec = resetfx.spec(plant=signal.lti([1], DEN).to_ss())
+    assert spec.plant.form == "ss"
     assert spec.plant.ss().poles() == pytest.approx(StateSpace.from_tf([1], DEN).poles(), rel=1e-9)
 
 

@@ -27,7 +27,7 @@ from resetfx.flow.loop_setup import closed_loop_error_trace, loop_config_from_sp
 from resetfx.flow.pipeline import Design, design_from_spec
 from resetfx.flow.spec import Spec, parse_spec
 from resetfx.model.discretise import DiscreteController, parse_method
-from resetfx.model.lti_objects import block_fields, is_lti, plant_fields
+from resetfx.model.lti_objects import block_fields, is_lti, plant_fields, spec_plant_keys
 from resetfx.model.plant import PlantSpec
 
 __all__ = ["spec", "plant", "design", "build_ir", "load_ir", "analyse", "verify", "simulate", "compare", "as_design"]
@@ -40,7 +40,7 @@ DEFAULT_RATE_HZ = 20_000.0
 
 
 def plant(system, den=None, *, input_unit: str = "dac_code", output_unit: str = "counts",
-          period_s: float | None = None) -> PlantSpec:
+          input_delay_s: float = 0.0, gain_ref_hz: float | None = None, period_s: float | None = None) -> PlantSpec:
     """A plant from a python-control / scipy.signal system, or from its coefficients.
 
     Parameters
@@ -55,6 +55,11 @@ def plant(system, den=None, *, input_unit: str = "dac_code", output_unit: str = 
         What the plant input means (``docs/units.md``).
     output_unit : {"counts", "m", "mm", "um"}
         What the plant output means.
+    input_delay_s : float
+        A pure delay at the plant input, seconds (``[plant] input_delay_s``, ``docs/plants.md``).
+    gain_ref_hz : float, optional
+        Where the plant's gain is read (``[plant] gain_ref_hz``); None: DC, or for an integrating plant
+        the default of :class:`~resetfx.model.plant.PlantSpec` (a spec sets it to its ``wc_hz``).
     period_s : float, optional
         The loop period: a discrete-time ``system`` sampled at it is converted to continuous time by
         the inverse zero-order hold; any other discrete system is refused.
@@ -62,28 +67,46 @@ def plant(system, den=None, *, input_unit: str = "dac_code", output_unit: str = 
     Returns
     -------
     PlantSpec
-        The plant (coefficients as given for a transfer function; ``scipy.signal.ss2tf`` of a state space).
+        The plant in the form given: a transfer function keeps its coefficients, a state space its
+        matrices (``PlantSpec(a=, b=, c=, d=)``).
 
     Raises
     ------
     SpecError
-        Not a SISO linear system, or discrete at another sampling time (names ``plant``).
+        Not a SISO linear system, discrete at another sampling time (names ``plant``), or a bad delay
+        or gain reference.
     """
-    return PlantSpec(**_plant_keys(system, den, period_s), input_unit=input_unit, output_unit=output_unit)
+    return PlantSpec(**_plant_keys(system, den, period_s), input_unit=input_unit, output_unit=output_unit,
+                     input_delay_s=input_delay_s, gain_ref_hz=gain_ref_hz)
 
 
 def _plant_keys(system, den, period_s) -> dict:
-    # the one place a plant object becomes spec keys: num/den today; a state-space object keeps its
-    # matrices here once PlantSpec takes a, b, c, d (model.lti_objects.ss_matrices)
+    # the one place a plant object becomes PlantSpec keys: num/den for a transfer function, a/b/c/d
+    # for a state space (model.lti_objects.plant_fields keeps the form the object was given in)
     return plant_fields(system, den, "plant", period_s=period_s)
 
 
+#: The [plant] keys that say what the plant *is*: a new plant replaces all of them.
+_FORM_KEYS = ("num", "den", "A", "B", "C", "D", "mat")
+
+
 def _plant_table(p, period_s) -> dict:
+    """The ``[plant]`` table (spec keys) of a PlantSpec, a dict or a system object."""
     if isinstance(p, PlantSpec):
-        return {"num": list(p.num), "den": list(p.den), "input_unit": p.input_unit, "output_unit": p.output_unit}
+        if p.counts_resolution_m != PlantSpec().counts_resolution_m:
+            raise SpecError("plant.counts_resolution_m", f"{p.counts_resolution_m:g} m is not expressible in a spec",
+                            "the default (the spec's [plant] has no such key)")
+        if p.form == "ss":
+            t = spec_plant_keys({"a": [list(r) for r in p.a], "b": list(p.b), "c": list(p.c), "d": p.d})
+        else:
+            t = {"num": list(p.num), "den": list(p.den)}
+        t.update(input_unit=p.input_unit, output_unit=p.output_unit, input_delay_s=p.input_delay_s)
+        if p.gain_ref_hz is not None:
+            t["gain_ref_hz"] = p.gain_ref_hz
+        return t
     if isinstance(p, dict):
         return dict(p)
-    return _plant_keys(p, None, period_s)
+    return spec_plant_keys(_plant_keys(p, None, period_s))
 
 
 def _period_s(data: dict) -> float | None:
@@ -108,7 +131,7 @@ def _controller_table(ct, data: dict, period_s) -> dict:
     out = {}
     for name, b in blocks.items():
         if is_lti(b) or isinstance(b, tuple):
-            # a system object is a "tf" block (a state-space object through ss2tf)
+            # a system object is a "tf" block, a state-space object an "ss" block
             b = block_fields(b, f"controller.blocks.{name}", period_s=period_s, method=method, prewarp_hz=prewarp)
         out[name] = b
     return {**ct, "blocks": out}
@@ -126,10 +149,13 @@ def spec(source=None, *, plant=None, controller=None, **tables) -> Spec:
     plant : object, optional
         The plant: a :class:`~resetfx.model.plant.PlantSpec` (:func:`plant`), a python-control or
         scipy.signal system, ``(num, den)`` / ``(A, B, C, D)``, or the ``[plant]`` table as a dict.
-        A system object replaces ``num``/``den`` and keeps the units of ``source``'s plant table.
+        A system object replaces the plant's form (``num``/``den``, ``A``..``D`` or ``mat``: a transfer
+        function becomes ``num``/``den``, a state space ``A``, ``B``, ``C``, ``D``) and keeps the other
+        keys of ``source``'s plant table (units, ``input_delay_s``, ``gain_ref_hz``).
     controller : dict, optional
         The ``[controller]`` table.  A block of a ``custom`` controller may be a python-control or
-        scipy.signal system (or a ``(num, den)`` tuple): it becomes a ``kind = "tf"`` block.
+        scipy.signal system (or a ``(num, den)`` / ``(A, B, C, D)`` tuple): a transfer function becomes a
+        ``kind = "tf"`` block, a state space a ``kind = "ss"`` block.
     **tables
         Further top-level keys or tables (``name``, ``loop``, ``discretisation``, ``fixed_point``,
         ``experiments``, ...); a table given here updates the keys of ``source``'s table.
@@ -162,9 +188,10 @@ def spec(source=None, *, plant=None, controller=None, **tables) -> Spec:
         data[key] = {**old, **value} if isinstance(old, dict) and isinstance(value, dict) else value
     period_s = _period_s(data)
     if plant is not None:
-        old = data.get("plant") if isinstance(data.get("plant"), dict) else {}
+        # a PlantSpec is the whole table; an object or a dict replaces the form and keeps the rest
+        old = data.get("plant") if isinstance(data.get("plant"), dict) and not isinstance(plant, PlantSpec) else {}
         new = _plant_table(plant, period_s)
-        data["plant"] = {**{k: v for k, v in old.items() if k not in ("num", "den")}, **new}
+        data["plant"] = {**{k: v for k, v in old.items() if k not in _FORM_KEYS}, **new}
     if controller is not None:
         data["controller"] = controller
     if isinstance(data.get("controller"), dict):

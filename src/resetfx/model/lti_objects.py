@@ -318,13 +318,54 @@ def ss_matrices(obj, field_name: str = "system", *, period_s: float | None = Non
             [float(x) for x in np.ravel(C)], float(np.ravel(D)[0]) if np.size(D) else 0.0)
 
 
-def plant_fields(obj, den=None, field_name: str = "plant", *, period_s: float | None = None) -> dict:
-    """The plant keys of a spec (``num``, ``den``) from a system object or from coefficients.
+def system_form(obj, field_name: str = "system", *, period_s: float | None = None, role: str = "plant",
+                method: str = "tustin", prewarp_hz: float | None = None) -> tuple[str, tuple]:
+    """A system object in the form it was given, as spec numbers: a transfer function or a state space.
+
+    A transfer function (python-control ``TransferFunction``, scipy ``TransferFunction`` or
+    ``ZerosPolesGain``, a pair ``(num, den)``) stays a transfer function (:func:`tf_coefficients`); a
+    state space (python-control or scipy ``StateSpace``, a quadruple ``(A, B, C, D)``) stays a state
+    space, its matrices as given (:func:`ss_matrices`).  A discrete object keeps its form too: its
+    continuous equivalent is converted back to it where the inverse discretisation gives the other form.
 
     Parameters
     ----------
     obj : object
-        A system object (:func:`tf_coefficients`), or the numerator (list, tuple or numpy array) when
+        A python-control or scipy.signal system, ``(num, den)`` or ``(A, B, C, D)``.
+    field_name : str
+        The field named in errors.
+    period_s : float, optional
+        The loop period; a discrete-time ``obj`` must be sampled at it.
+    role : {"plant", "block"}
+        Which inverse discretisation a discrete ``obj`` gets.
+    method : str
+        The spec's discretisation method (for a discrete block).
+    prewarp_hz : float, optional
+        The spec's Tustin prewarp frequency (for a discrete block).
+
+    Returns
+    -------
+    tuple
+        ``("tf", (num, den))`` or ``("ss", (A, B, C, D))``, lists as :func:`tf_coefficients` and
+        :func:`ss_matrices` return them.
+
+    Raises
+    ------
+    SpecError
+        As for :func:`tf_coefficients`.
+    """
+    kind = _read(obj, field_name)[0]
+    conv = ss_matrices if kind == "ss" else tf_coefficients
+    return kind, conv(obj, field_name, period_s=period_s, role=role, method=method, prewarp_hz=prewarp_hz)
+
+
+def plant_fields(obj, den=None, field_name: str = "plant", *, period_s: float | None = None) -> dict:
+    """The plant keys of :class:`resetfx.model.plant.PlantSpec` from a system object or from coefficients.
+
+    Parameters
+    ----------
+    obj : object
+        A system object (:func:`system_form`), or the numerator (list, tuple or numpy array) when
         ``den`` is given.
     den : array_like, optional
         The denominator, when ``obj`` is the numerator.
@@ -336,27 +377,45 @@ def plant_fields(obj, den=None, field_name: str = "plant", *, period_s: float | 
     Returns
     -------
     dict
-        ``{"num": [...], "den": [...]}``, lists of float, for :class:`resetfx.model.plant.PlantSpec`
-        or the spec's ``[plant]`` table.
+        ``{"num": [...], "den": [...]}`` for a transfer function, ``{"a": [[...], ...], "b": [...],
+        "c": [...], "d": float}`` for a state space (the spec's ``[plant]`` keys ``A``, ``B``, ``C``,
+        ``D``: :func:`spec_plant_keys`), lists of float.
     """
-    # A state-space object becomes num/den here (ss2tf); once PlantSpec takes a, b, c, d this is where
-    # a state-space object should keep its matrices (ss_matrices) instead.
     if den is not None:
         num = as_array(obj, f"{field_name}.num", 1).reshape(-1)
         dd = as_array(den, f"{field_name}.den", 1).reshape(-1)
         return {"num": [float(x) for x in num], "den": [float(x) for x in dd]}
-    num, dd = tf_coefficients(obj, field_name, period_s=period_s, role="plant")
-    return {"num": num, "den": dd}
+    kind, data = system_form(obj, field_name, period_s=period_s, role="plant")
+    if kind == "ss":
+        return dict(zip(("a", "b", "c", "d"), data))
+    return {"num": data[0], "den": data[1]}
+
+
+def spec_plant_keys(fields: dict) -> dict:
+    """:func:`plant_fields`' keys as the spec's ``[plant]`` table writes them (``a`` -> ``A``, ...).
+
+    Parameters
+    ----------
+    fields : dict
+        Keys of :class:`resetfx.model.plant.PlantSpec` (``num``, ``den``, ``a`` .. ``d``, units, ...).
+
+    Returns
+    -------
+    dict
+        The same values; the state-space keys upper-case, the others unchanged.
+    """
+    return {k.upper() if k in ("a", "b", "c", "d") else k: v for k, v in fields.items()}
 
 
 def block_fields(obj, field_name: str, *, period_s: float | None = None, method: str = "tustin",
                  prewarp_hz: float | None = None) -> dict:
-    """The table of a ``custom`` controller's block (``kind = "tf"``) from a system object.
+    """The table of a ``custom`` controller's block from a system object: ``kind = "tf"`` or ``"ss"``.
 
     Parameters
     ----------
     obj : object
-        A system object (:func:`tf_coefficients`).
+        A system object (:func:`system_form`): a transfer function gives a ``tf`` block, a state space
+        an ``ss`` block with its matrices as given.
     field_name : str
         The block's field (``controller.blocks.<name>``), named in errors.
     period_s : float, optional
@@ -369,7 +428,10 @@ def block_fields(obj, field_name: str, *, period_s: float | None = None, method:
     Returns
     -------
     dict
-        ``{"kind": "tf", "num": [...], "den": [...]}``.
+        ``{"kind": "tf", "num": [...], "den": [...]}`` or ``{"kind": "ss", "A": ..., "B": ..., "C": ...,
+        "D": ...}``.
     """
-    num, den = tf_coefficients(obj, field_name, period_s=period_s, role="block", method=method, prewarp_hz=prewarp_hz)
-    return {"kind": "tf", "num": num, "den": den}
+    kind, data = system_form(obj, field_name, period_s=period_s, role="block", method=method, prewarp_hz=prewarp_hz)
+    if kind == "ss":
+        return {"kind": "ss", **dict(zip(("A", "B", "C", "D"), data))}
+    return {"kind": "tf", "num": data[0], "den": data[1]}
