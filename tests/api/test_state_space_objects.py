@@ -93,3 +93,21 @@ def test_bad_plant_delay_is_refused_naming_the_field():
         resetfx.plant(control.tf([1], [1.0, 0.0, 0.0]), input_delay_s=-1.0)
     with pytest.raises(SpecError, match=r"^plant\.gain_ref_hz"):
         resetfx.plant(control.tf([1], [1.0, 0.0, 0.0]), gain_ref_hz=0.0)
+
+
+def test_numpy_arrays_in_state_space_tables_are_the_lists():
+    """MATLAB shapes as numpy arrays (B n x 1, C 1 x n, D 1 x 1) read as the spec's lists."""
+    ref = resetfx.spec({"plant": {"A": A, "B": B, "C": C, "D": D}})
+    for d_value in (np.array([[D]]), np.array([D]), np.float64(D), [[D]]):
+        s = resetfx.spec({"plant": {"A": np.array(A), "B": _col(B), "C": _col(C).T, "D": d_value}})
+        assert s.plant == ref.plant
+    blocks = {"ci": {"kind": "clegg", "ki": 200.0, "gamma": 0.3}}
+    lists = {"kind": "ss", "A": [[-100.0]], "B": [1.0], "C": [100.0], "D": 0.5}
+    arrays = {"kind": "ss", "A": np.array([[-100.0]]), "B": np.array([[1.0]]), "C": np.array([[100.0]]),
+              "D": np.array([[0.5]])}
+    specs = [resetfx.spec(controller={"type": "custom", "sequence": ["b", "ci"], "blocks": {"b": b, **blocks}})
+             for b in (lists, arrays)]
+    assert specs[0].controller.blocks == specs[1].controller.blocks
+    with pytest.raises(SpecError, match=r"^controller\.blocks\.b\.D"):
+        resetfx.spec(controller={"type": "custom", "sequence": ["b", "ci"],
+                                 "blocks": {"b": {**lists, "D": np.array([0.5, 1.0])}, **blocks}})

@@ -165,6 +165,8 @@ ROWS = [
      (), "controller.blocks.s.A", r"is 1 x 2"),
     ("ss_D_400_digits", "analyse", custom(f'[controller.blocks.s]\nkind = "ss"\nA = [[-1.0]]\nB = [1.0]\nC = [1.0]\nD = {BIG}\n',
                                           '["s"]'), (), "controller.blocks.s.D", r"is too large"),
+    ("ss_D_two_entries", "analyse", custom('[controller.blocks.s]\nkind = "ss"\nA = [[-1.0]]\nB = [1.0]\nC = [1.0]\nD = [1.0, 2.0]\n',
+                                            '["s"]'), (), "controller.blocks.s.D", r"has 2 entries \(allowed: 1 numbers"),
     # -- a custom controller's gain "auto" (issue 12)
     ("auto_gain_without_wc", "analyse", custom('[controller.blocks.g]\nkind = "gain"\nk = "auto"\n'
                                                '[controller.blocks.r]\nkind = "fore"\nwr_hz = 50\n', '["g", "r"]'), (),

@@ -18,7 +18,7 @@ from resetfx.model.statespace import StateSpace
 from resetfx.core.errors import SpecError, SpecTypeError
 from resetfx.core.identifiers import check_identifier
 from resetfx.core.spec_values import (boolean as _bool, freq as _freq, key_path, matrix, num as _num, num_list
-                                      as _num_list, string as _str, table_of as _table,
+                                      as _num_list, plain, string as _str, table_of as _table,
                                       unknown_keys as _unknown_keys, vector)
 from resetfx.model.plant import PlantSpec
 
@@ -131,7 +131,9 @@ def _matrices(t: dict, where: str, what: str, max_order: int | None):
     n = len(A)
     if len(A[0]) != n:
         raise SpecError(f"{where}.A", f"is {n} x {len(A[0])}", "a square n x n matrix")
-    return A, vector(t["B"], f"{where}.B", n), vector(t["C"], f"{where}.C", n), _num(t, "D", where, 0.0)
+    # D as a number, or as MATLAB (or a numpy 1 x 1 array) writes it: [d] or [[d]]
+    D = vector(t["D"], f"{where}.D", 1)[0] if isinstance(plain(t.get("D")), list) else _num(t, "D", where, 0.0)
+    return A, vector(t["B"], f"{where}.B", n), vector(t["C"], f"{where}.C", n), D
 
 
 def _opt(t: dict, key: str, where: str, **kw):

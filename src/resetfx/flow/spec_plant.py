@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from resetfx.core.errors import SpecError
-from resetfx.core.spec_values import matrix, num as _num, num_list, string as _str, unknown_keys, vector
+from resetfx.core.spec_values import matrix, num as _num, num_list, plain, string as _str, unknown_keys, vector
 from resetfx.model.plant import PlantSpec
 from resetfx.model.plant_forms import DEFAULT_GAIN_REF_HZ, MAX_INPUT_DELAY_S, MAX_PLANT_ORDER
 
@@ -164,8 +164,9 @@ def plant_from_table(pt: dict, base_dir: Path | None) -> tuple[PlantSpec, bool]:
             raise SpecError("plant.A", f"is {n} x {len(A[0])}", "a square n x n matrix")
         kw = {"a": A, "b": vector(pt["B"], "plant.B", n, limit=MAX_PLANT_ORDER),
               "c": vector(pt["C"], "plant.C", n, limit=MAX_PLANT_ORDER),
-              # D as a number, or as MATLAB writes it, [0.0] or [[0.0]]
-              "d": vector(pt["D"], "plant.D", 1)[0] if isinstance(pt.get("D"), list) else float(_num(pt, "D", "plant", 0.0))}
+              # D as a number, or as MATLAB writes it, [0.0] or [[0.0]] (a list or a numpy array)
+              "d": vector(pt["D"], "plant.D", 1)[0] if isinstance(plain(pt.get("D")), list)
+              else float(_num(pt, "D", "plant", 0.0))}
     else:
         # num alone: over the paper's denominator; den alone: 1 over it (PlantSpec's defaults)
         kw = {k: num_list(pt[k], f"plant.{k}", MAX_PLANT_ORDER + 1) for k in ("num", "den") if k in pt}
