@@ -111,3 +111,21 @@ def test_numpy_arrays_in_state_space_tables_are_the_lists():
     with pytest.raises(SpecError, match=r"^controller\.blocks\.b\.D"):
         resetfx.spec(controller={"type": "custom", "sequence": ["b", "ci"],
                                  "blocks": {"b": {**lists, "D": np.array([0.5, 1.0])}, **blocks}})
+
+
+def test_discrete_state_space_objects_keep_their_form():
+    """At the loop period a discrete state space is inverted (ZOH for a plant, the spec's Tustin for a
+    block) and stays a state space, with the continuous object's response."""
+    T = 1 / 20_000.0
+    G = control.ss(A, _col(B), _col(C).T, D)
+    p = resetfx.plant(control.c2d(G, T), period_s=T)
+    assert p.form == "ss"
+    w = 2 * np.pi * np.array([10.0, 100.0, 1000.0])
+    assert np.allclose(p.freq_response(w), resetfx.plant(G).freq_response(w), rtol=1e-6)
+    lead = control.ss(*LEAD_SS)
+    blk = block_fields(control.c2d(lead, T, "tustin"), "controller.blocks.lead", period_s=T)
+    assert blk["kind"] == "ss"
+    s = resetfx.spec(controller={**CUSTOM, "blocks": {"lead": blk, **CUSTOM["blocks"]}})
+    ref = resetfx.spec(controller={**CUSTOM, "blocks": {"lead": lead, **CUSTOM["blocks"]}})
+    assert np.allclose(s.controller.blocks[0].ss.freq_response(w), ref.controller.blocks[0].ss.freq_response(w),
+                       rtol=1e-8)
