@@ -4,11 +4,10 @@ The design of ``examples/free_mass_notch.toml``, written with the Python API (``
 of a spec file:
 
 * the plant, a 2 kg Lorentz-actuated free mass with a lightly damped 1.2 kHz mode, volts -> metres,
-  with a 5 us amplifier delay, as a python-control ``TransferFunction``
-  P(s) = 1 / (m s^2 (s^2/w^2 + 2 z s/w + 1));
-* the controller, a ``custom`` chain lead -> FORE (the paper's CgLp, sequence 1) -> PI -> notch ->
-  second-order low-pass, the PI gain ``"auto"``: tuned for the describing-function crossover at
-  ``wc_hz = 100``.
+  with a 5 us amplifier delay, as a python-control ``TransferFunction``: the rigid body 1/(m s^2)
+  plus the mode 0.125/(s^2 + 2 z w s + w^2), summed by python-control;
+* the controller, a ``custom`` chain PI -> lead -> FORE (a CgLp) -> notch -> second-order low-pass,
+  the PI gain ``"auto"``: tuned for the describing-function crossover at ``wc_hz = 100``.
 
 Which blocks are python-control objects.  The API takes both: a python-control ``TransferFunction``
 block becomes a ``kind = "tf"`` block, or a block is one of resetfx's own kinds (a dict, as the spec's
@@ -35,7 +34,6 @@ bit-exact, the step settles and the control.tf blocks are realised as the kinds 
 from __future__ import annotations
 
 import math
-import shutil
 import sys
 import tempfile
 import time
@@ -44,26 +42,29 @@ from pathlib import Path
 import control
 
 import resetfx
+from resetfx.core.errors import ToolError
+from resetfx.toolchain.tools import verilator_command
 
 # -- the plant -----------------------------------------------------------------------------------
 MASS_KG = 2.0
 MODE_HZ = 1200.0          # the structural mode
 MODE_DAMPING = 0.02
+MODE_GAIN = 0.125         # residue of the mode, m/V s^2
 INPUT_DELAY_S = 5e-6      # amplifier delay, modelled exactly in the loop emulator
 
 # -- the controller ------------------------------------------------------------------------------
 WC_HZ = 100.0             # DF crossover the PI gain is tuned for
-NOTCH_ZERO_DAMPING, NOTCH_POLE_DAMPING = 0.017, 0.17       # -20 dB at MODE_HZ
-LOWPASS_HZ, LOWPASS_DAMPING = 3000.0, 0.7
+NOTCH_DEPTH_DB, NOTCH_POLE_DAMPING = 30.0, 0.3
+LOWPASS_HZ, LOWPASS_DAMPING = 3500.0, 0.5
 
 #: |e| (encoder counts) at or below which the step counts as settled: the encoder's own quantisation
 SETTLED_COUNTS = 2
 
 
 def plant_tf() -> control.TransferFunction:
-    """P(s) = 1 / (m s^2 (s^2/w^2 + 2 z s/w + 1)), metres per volt."""
+    """P(s) = 1/(m s^2) + r/(s^2 + 2 z w s + w^2), metres per volt: python-control sums the two."""
     w = 2 * math.pi * MODE_HZ
-    return control.tf([1.0], [MASS_KG / w**2, 2 * MODE_DAMPING * MASS_KG / w, MASS_KG, 0.0, 0.0])
+    return control.tf([1.0], [MASS_KG, 0.0, 0.0]) + control.tf([MODE_GAIN], [1.0, 2 * MODE_DAMPING * w, w * w])
 
 
 def notch_tf(freq_hz: float, zeta_z: float, zeta_p: float) -> control.TransferFunction:
@@ -81,20 +82,21 @@ def lowpass2_tf(freq_hz: float, zeta: float) -> control.TransferFunction:
 def controller(control_blocks: bool = False) -> dict:
     """The ``[controller]`` table; ``control_blocks``: the notch and low-pass as python-control objects."""
     if control_blocks:
-        notch = notch_tf(MODE_HZ, NOTCH_ZERO_DAMPING, NOTCH_POLE_DAMPING)
+        from resetfx.model.notch import notch_dampings
+        zz, zp = notch_dampings(MODE_HZ, depth_db=NOTCH_DEPTH_DB, pole_damping=NOTCH_POLE_DAMPING)
+        notch = notch_tf(MODE_HZ, zz, zp)
         lp2 = lowpass2_tf(LOWPASS_HZ, LOWPASS_DAMPING)
     else:
-        notch = {"kind": "notch", "freq_hz": MODE_HZ, "zero_damping": NOTCH_ZERO_DAMPING,
-                 "pole_damping": NOTCH_POLE_DAMPING}
+        notch = {"kind": "notch", "freq_hz": MODE_HZ, "depth_db": NOTCH_DEPTH_DB, "pole_damping": NOTCH_POLE_DAMPING}
         lp2 = {"kind": "lowpass2", "freq_hz": LOWPASS_HZ, "damping": LOWPASS_DAMPING}
     return {
         "type": "custom",
-        "sequence": ["lead", "reset", "pi", "notch", "lp2"],
+        "sequence": ["pi", "lead", "reset", "notch", "lp2"],
         "wc_hz": WC_HZ,
         "blocks": {
-            "lead": {"kind": "lead", "wd_hz": 12.0, "wt_hz": 800.0},
-            "reset": {"kind": "fore", "wr_hz": 15.43, "gamma": 0.0},
-            "pi": {"kind": "pi", "kp": "auto", "wi_hz": 5.0},
+            "pi": {"kind": "pi", "kp": "auto", "wi_hz": 10.0},
+            "lead": {"kind": "lead", "wd_hz": 10.0, "wt_hz": 1000.0},
+            "reset": {"kind": "fore", "wr_hz": 200.0, "gamma": 0.0},
             "notch": notch,
             "lp2": lp2,
         },
@@ -104,8 +106,7 @@ def controller(control_blocks: bool = False) -> dict:
 def spec_tables(control_blocks: bool = False) -> dict:
     """The keyword arguments of :func:`resetfx.spec` / :func:`resetfx.design` for this design."""
     plant = resetfx.plant(plant_tf(), input_unit="V", output_unit="m", input_delay_s=INPUT_DELAY_S)
-    return {"plant": plant, "controller": controller(control_blocks), "name": "free_mass_notch",
-            "fixed_point": {"error_budget_counts": 2.0}}
+    return {"plant": plant, "controller": controller(control_blocks), "name": "free_mass_notch"}
 
 
 def build_design(control_blocks: bool = False) -> resetfx.Design:
@@ -135,7 +136,11 @@ def main(argv: list[str]) -> int:
     files = resetfx.generate(design, out / "firmware")
     print(f"generated {len(files)} files in {out / 'firmware'}: {', '.join(sorted(files))}")
 
-    verilator = shutil.which("verilator") is not None
+    try:
+        verilator_command()            # resetfx's own rule: RESETFX_VERILATOR, PATH, the verilator wheel
+        verilator = True
+    except ToolError:
+        verilator = False
     report = resetfx.verify(design, n_c=2_000, n_verilog=1_000, verilog=verilator, workdir=out / "verify")
     for row in report.results:
         print(f"  verify {row.target:10s} {row.family:14s} {'bit-exact' if row.ok else row.detail}")

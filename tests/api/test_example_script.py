@@ -1,8 +1,7 @@
 """``examples/api_python_control.py`` runs (design from python-control objects, generate, verify with
 gcc, one closed-loop step) and builds the design of the spec file, bit for bit.
 
-The spec file is ``examples/free_mass_notch.toml``; until it is on this branch the stand-in
-``tests/api/data/free_mass_notch.toml`` (the same design, written for this test) is used.  The script's
+The spec file is ``examples/free_mass_notch.toml``.  The script's
 design uses resetfx's own ``notch`` and ``lowpass2`` kinds for those two blocks, so its IR digest equals
 the spec file's.  With the same blocks given as python-control transfer functions (``kind = "tf"``) the
 digests cannot be equal: the IR records each block's kind as its role (``custom`` instead of
@@ -31,8 +30,6 @@ pytest.importorskip("control")        # the example uses python-control (the tes
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "examples" / "api_python_control.py"
 TOML = ROOT / "examples" / "free_mass_notch.toml"
-if not TOML.is_file():
-    TOML = Path(__file__).resolve().parent / "data" / "free_mass_notch.toml"
 
 
 @pytest.fixture(scope="module")
