@@ -198,8 +198,9 @@ def test_gain_for_crossover_refuses_a_block_that_is_not_in_the_controller():
 def test_pi_cglp_auto_kp_on_a_free_mass(m):
     from resetfx.flow.spec_controller import picglp_from_table
     num, den = [1.0], [m, 0.0, 0.0]
-    design, ctrl, _, auto = picglp_from_table({}, StateSpace.from_tf(num, den), "x")
+    from resetfx.model.plant import PlantSpec
+    design, ctrl, _, auto = picglp_from_table({}, PlantSpec(num=tuple(num), den=tuple(den)), "x")
     assert auto and math.copysign(1.0, design.kp) == math.copysign(1.0, m)
     assert abs(abs(independent_l1(ctrl, num, den, design.wc_hz)) - 1.0) < 1e-6
-    with pytest.raises(SpecError, match=r"opposite sign of the plant's low-frequency gain \(its DC gain is infinite\)"):
-        picglp_from_table({"kp": -math.copysign(40.0, m)}, StateSpace.from_tf(num, den), "x")
+    with pytest.raises(SpecError, match=r"opposite sign of the plant's low-frequency gain \(K/s\^2"):
+        picglp_from_table({"kp": -math.copysign(40.0, m)}, PlantSpec(num=tuple(num), den=tuple(den)), "x")

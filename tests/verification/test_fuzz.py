@@ -351,7 +351,8 @@ def test_one_lsb_fault_in_c_is_caught_stored_and_replayable(monkeypatch, tmp_pat
     assert rep["format"] == fuzz_load.REPRODUCER_FORMAT and rep["seed"] == 5
     assert rep["status"] == "mismatch" and "c" in rep["failures"]
     assert "MISMATCH" in rep["failures"]["c"]
-    assert len(rep["input"]) == 5000
+    d = fuzz_design.FuzzDesign.from_dict(rep["design"])
+    assert len(rep["input"]) == 5000 + (fuzz_plant.LOOP_SAMPLES if d.plant is not None else 0)
     ir = ir_load.from_dict(rep["ir"])
     assert ir.digest() == rep["ir_digest"]
     assert fuzz_design.FuzzDesign.from_dict(rep["design"]) == fuzz_design.random_design(

@@ -42,8 +42,9 @@ def _check(label, ir, n=20_000):
     assert not bad, f"{label}: registers exceed their proven bound: " + ", ".join(
         f"{c.name} {c.max_seen} > {c.bound:.1f} ({c.worst_input})" for c in bad)
     by = {c.name: c for c in checks}
-    # the attack reaches the bound of the first block's first state (the l1 bound is attained there)
-    first = ir.blocks[0].states[0] if ir.blocks[0].states else None
+    # the attack reaches the bound of the first block's first state (the l1 bound is attained there,
+    # unless the first block is a reset element: its resets cut the worst-case input's charge short)
+    first = ir.blocks[0].states[0] if ir.blocks[0].states and not ir.blocks[0].is_reset else None
     if first and not ir.reg(first).can_saturate:
         assert by[first].tightness >= 0.99, f"{label}: the worst-case input reaches only {by[first].tightness:.3f} of {first}'s bound"
     return checks
