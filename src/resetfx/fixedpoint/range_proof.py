@@ -51,14 +51,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from resetfx.fixedpoint.arithmetic import Rounding
 from resetfx.fixedpoint.ir import ControllerIR, Node
 
-#: The longest impulse response the proof sums (poles at most ~1e-5 inside the unit circle).
-MAX_TERMS = 4_000_000
+#: The longest impulse response the proof sums (poles down to ~1e-4 inside the unit circle: a 10 Hz
+#: resonance with 2 % damping at 20 kHz; slower groups are refused, their formats must be given).
+MAX_TERMS = 600_000
 #: The series is summed until its rest is below this fraction of the sum.
 TAIL_REL = 1e-12
 _U = 2.0 ** -53
@@ -117,7 +119,25 @@ def group_series(A, B, P) -> GroupSeries:
     -------
     GroupSeries
         Upper bounds (inf when the series does not converge within :data:`MAX_TERMS` terms).
+
+    Notes
+    -----
+    Cached on the exact gains: the IR builder proves the same groups again on each attempt.
     """
+    def tup(M):
+        return tuple(tuple(float(v) for v in np.atleast_1d(r)) for r in np.atleast_2d(np.asarray(M, dtype=float)))
+    A = np.asarray(A, dtype=float)
+    return _series_cached(tup(A), tup(np.asarray(B, dtype=float).reshape(A.shape[0], -1)),
+                          tup(np.asarray(P, dtype=float).reshape(-1, A.shape[0])))
+
+
+@lru_cache(maxsize=4096)
+def _series_cached(A, B, P) -> GroupSeries:
+    return _group_series(np.array(A), np.array(B), np.array(P))
+
+
+def _group_series(A, B, P) -> GroupSeries:
+    """The uncached sums of :func:`group_series`."""
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     P = np.asarray(P, dtype=float).reshape(-1, A.shape[0])
