@@ -118,7 +118,7 @@ SPEC_CASES = [
     ("zero_encoder_resolution", "[sensor]\nresolution_m = 0\n", [r"^sensor\.resolution_m: 0 is out of range", r"1e-12 \.\. 0\.01"]),
     # -- unknown block kind / sequence / structure
     ("unknown_block_kind", custom('[controller.blocks.x]\nkind = "leed"\n', '["x"]'),
-     [r"^controller\.blocks\.x\.kind: unknown value 'leed'", r"allowed: lead, pi, lag, lowpass, lowpass2, notch, gain, shaping, tf, ss, fore, clegg, reset"]),
+     [r"^controller\.blocks\.x\.kind: unknown value 'leed'", r"allowed: lead, pi, lag, lowpass, lowpass2, notch, gain, shaping, tf, ss, fore, clegg, sore, reset"]),
     ("unknown_controller_type", '[controller]\ntype = "pid"\n', [r"^controller\.type: unknown value 'pid'", r"pi_cglp, custom"]),
     ("unknown_sequence_number", "[controller]\nsequence = 7\n", [r"^controller\.sequence: unknown sequence number 7", r"1, 2, 3, 4, 'Lead-Reset-Lag'"]),
     ("unknown_sequence_part", '[controller]\nsequence = "Lead-Reset-Lagg"\n', [r"^controller\.sequence\[2\]: unknown part 'lagg' of a PI\+CgLp", r"lead, lag, reset"]),

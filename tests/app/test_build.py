@@ -12,7 +12,8 @@ import pytest
 from resetfx.app.build import SECTION_TITLES
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+# free_mass_notch has its own test below (the same report checks, and the issue-12 points)
+EXAMPLES = sorted(p for p in (ROOT / "examples").glob("*.toml") if p.stem != "free_mass_notch")
 ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
 
 

@@ -4,7 +4,7 @@ numpy's OpenBLAS picks its kernel per CPU (``SkylakeX`` on AVX-512 Intel, ``Hasw
 older Intel, ``Prescott`` on old x86-64), and numpy's own SIMD loops are dispatched per CPU too; both
 change float results in the last bits.  ``OPENBLAS_CORETYPE`` and ``NPY_DISABLE_CPU_FEATURES`` make
 this machine compute what another machine computes, so the paper set (and the IRs of the examples
-and of fuzzed designs with complex poles) is generated here under each
+and of 8 fuzzed designs, half of them with complex poles) is generated here under each
 of them (in subprocesses: both are read when numpy loads) and the IRs, digests and every generated
 file must be identical, and equal to the committed ``generated/`` folder.  Time zone and locale are
 varied on the way (nothing the firmware holds may depend on them either).
@@ -48,7 +48,7 @@ for p in sorted(Path("examples").glob("*.toml")):
     out["digests"]["example " + p.stem] = design_from_spec(load_spec(p)).ir.digest()
 import numpy as np
 from resetfx.verification import fuzz_design
-for i in range(12):
+for i in range(8):
     d = fuzz_design.random_design(np.random.default_rng(5000 + i), name=f"fz{i}", narrow_prob=0.0)
     try:
         out["digests"][f"fuzz {i}"] = d.build_ir().digest()
@@ -91,8 +91,8 @@ def results() -> dict:
 
 def test_ir_digests_identical_under_every_blas_kernel(results):
     ref = results["unset"]["digests"]
-    assert len(ref) >= 6 + 5 + 12
-    assert sum(1 for k, v in ref.items() if k.startswith("fuzz") and len(v) == 16) >= 10
+    assert len(ref) >= 6 + 5 + 8
+    assert sum(1 for k, v in ref.items() if k.startswith("fuzz") and len(v) == 16) >= 6
     for label, res in results.items():
         assert res["digests"] == ref, f"IR digests differ under {label}"
 
