@@ -54,3 +54,33 @@ def test_output_folder_with_user_files_is_refused(tmp_path):
     assert r.returncode == 2 and "--force" in r.stderr and "Traceback" not in r.stderr
     assert (tmp_path / "mine.txt").read_text() == "precious"
     assert not any(p.suffix == ".c" for p in tmp_path.iterdir())
+
+
+def test_version_names_resetfx_its_libraries_and_the_tools_found(capsys):
+    """``resetfx --version`` exits 0 and prints resetfx's version, numpy/scipy/numba and each tool as
+    resetfx finds it (gcc is on every machine the suite runs on)."""
+    import numpy
+    import scipy
+    from resetfx.core.version import VERSION
+    with pytest.raises(SystemExit) as exc:
+        cli.build_parser().parse_args(["--version"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[0] == f"resetfx {VERSION}"
+    assert f"numpy       {numpy.__version__}" in out and f"scipy       {scipy.__version__}" in out
+    assert "C compiler" in out and "gcc" in out and "Verilator" in out and "Yosys" in out
+
+
+def test_every_option_has_help_text():
+    """No subcommand option is undocumented in --help."""
+    import argparse
+    ap = cli.build_parser()
+    sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+    missing = [f"{name} {'/'.join(a.option_strings) or a.dest}" for name, p in sub.choices.items()
+               for a in p._actions if not a.help and not isinstance(a, argparse._HelpAction)]
+    assert not missing, missing
+
+
+def test_init_quiet_prints_nothing(tmp_path, capsys):
+    assert cli.main(["init", str(tmp_path / "s.toml"), "-q"]) == 0
+    assert capsys.readouterr().out == "" and (tmp_path / "s.toml").is_file()

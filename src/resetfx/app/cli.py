@@ -25,6 +25,19 @@ __all__ = ["COMMANDS", "build_parser", "main"]
 COMMANDS = commands.COMMANDS + experiment_commands.COMMANDS + (commands.FUZZ,)
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the versions of resetfx, its libraries and the tools it would use (looked up
+    only when asked, so that no other command pays for starting the tools)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from resetfx.app.about import version_text
+        print(version_text())
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``resetfx`` parser: one subparser per entry of :data:`COMMANDS`.
 
@@ -34,6 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
         Parsing sets ``command`` (the name) and ``func`` (the command's run function).
     """
     ap = ArgumentParser(prog="resetfx", description="Reset controllers to bit-exact fixed-point C and Verilog firmware.")
+    ap.add_argument("--version", action=_VersionAction,
+                    help="print the resetfx version and those of numpy, scipy, numba and every tool found, and exit")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
     for cmd in COMMANDS:
         p = sub.add_parser(cmd.name, help=cmd.help)

@@ -45,7 +45,8 @@ def cmd_compare(args) -> int:
 
 def _init_arguments(p):
     p.add_argument("path", help="where to write the spec (refused if it exists unless --force)")
-    p.add_argument("--force", action="store_true")
+    p.add_argument("--force", action="store_true", help="overwrite an existing file at PATH")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
 
 def cmd_init(args) -> int:
@@ -55,7 +56,7 @@ def cmd_init(args) -> int:
     # the checks (empty path, a folder, below a file, exists) and the atomic write live with the
     # other output rules; the temporary file has a fresh name, never the user's <name>.tmp
     p = write_new_file(args.path, STARTER_SPEC, force=args.force, what="init")
-    print(f"wrote starter spec {p}")
+    say(args, f"wrote starter spec {p}")
     return EXIT_OK
 
 
@@ -107,7 +108,7 @@ def _generate_paper_set(args) -> int:
 def _verify_arguments(p):
     add_common(p)
     add_sample_options(p)
-    p.add_argument("--no-verilog", action="store_true")
+    p.add_argument("--no-verilog", action="store_true", help="verify the C only (skip the Verilator simulation)")
 
 
 def cmd_verify(args) -> int:

@@ -24,8 +24,10 @@ def _paper_spec(args, why: str):
 
 def _optimise_arguments(p):
     add_common(p)
-    p.add_argument("--band", nargs=2, type=float, default=(1.0, 1000.0), metavar=("F_LO_HZ", "F_HI_HZ"))
-    p.add_argument("--harmonics", nargs="+", type=int, default=(3, 5, 7))
+    p.add_argument("--band", nargs=2, type=float, default=(1.0, 1000.0), metavar=("F_LO_HZ", "F_HI_HZ"),
+                   help="band in Hz of the score J = mean of sum_n |L_n| / |L_1| over log-spaced frequencies (default: 1 1000)")
+    p.add_argument("--harmonics", nargs="+", type=int, default=(3, 5, 7),
+                   help="odd harmonics of the HOSIDF to rank by, 3..99, at most 20 (default: 3 5 7)")
     p.add_argument("--no-plant", action="store_true", help="rank by the controller's harmonics alone")
     p.add_argument("--simulate", action="store_true",
                    help="also rank by closed-loop simulation (pseudo-sensitivity on the fixed-point loop emulator)")
@@ -113,7 +115,7 @@ def cmd_sweep(args) -> int:
 
 def _step_arguments(p):
     add_common(p)
-    p.add_argument("--amplitude-um", type=float, default=10.0)
+    p.add_argument("--amplitude-um", type=float, default=10.0, help="step height in micrometres, 0 < A <= 10000 (default: 10)")
 
 
 def cmd_step(args) -> int:
