@@ -128,7 +128,8 @@ def run_compare(spec: Spec, out: OutputDir, quiet: bool = False, design=None) ->
         "budget_counts": spec.fixed_point.error_budget_counts,
     }, sort_keys=True, newline=True, default=str)
     deviation = deviation_table(rep)
-    blocks = Table(["block", "max pole shift", "max zero shift", "DC gain error"],
+    blocks = Table(["block", "max pole shift (absolute, z-plane)", "max zero shift (absolute, z-plane)",
+                    "DC gain error (relative)"],
                    [[b.block, f"{b.max_pole_shift:.3g}", f"{b.max_zero_shift:.3g}", f"{b.dc_gain_error_rel:.3g}"]
                     for b in rep.blocks], align="lrrr")
     doc = Document(f"float vs fixed point: {spec.name}",

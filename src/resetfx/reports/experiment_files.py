@@ -10,6 +10,8 @@ resetfx did not make) and writes through it.
 """
 from __future__ import annotations
 
+import math
+
 from resetfx.reports import plots
 from resetfx.reports.data_files import as_output_dir, write_csv, write_json
 from resetfx.reports.document import Document, Table, to_markdown
@@ -115,11 +117,14 @@ def write_orderings(outdir, design_name: str, band_hz, harmonics, scores, parts,
         The ranking table (what ``ranking.md`` shows).
     """
     out = as_output_dir(outdir)
-    table = Table(["rank", "ordering", "paper No.", "J (higher harmonics / DF)", "|L_3| at band centre"],
+    mid_hz = math.sqrt(band_hz[0] * band_hz[1])
+    table = Table(["rank", "ordering", "paper No.", "J (higher harmonics / DF)", f"|L_3| at {mid_hz:.3g} Hz (band centre)"],
                   [[str(i), s.name, str(s.paper_number or ""), f"{s.score:.4g}", f"{s.l3_at_band_mid:.4g}"]
                    for i, s in enumerate(scores, 1)], align="rlrrr")
     doc = Document(f"orderings of {design_name} ranked by the HOSIDF criterion",
-                   (f"band {band_hz[0]:g}-{band_hz[1]:g} Hz, harmonics {list(harmonics)}", table))
+                   (f"band {band_hz[0]:g}-{band_hz[1]:g} Hz, harmonics {list(harmonics)}.  J is the mean, over "
+                    "log-spaced frequencies of the band, of sum_n |L_n(j w)| / |L_1(j w)| for those harmonics n "
+                    "(L_n: the n-th HOSIDF of the open loop); lower is better, rank 1 is the lowest.", table))
     out.write_text("ranking.md", to_markdown(doc))
     write_json(out, "ranking.json", [vars(s) for s in scores], newline=True, default=str)
     plots.plot_orderings(parts, plant, scores, tuple(band_hz), out)
