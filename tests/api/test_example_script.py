@@ -25,7 +25,7 @@ from resetfx.fixedpoint.ir import to_json
 from resetfx.flow.pipeline import design_from_spec
 from resetfx.flow.spec import load_spec
 
-pytest.importorskip("control")        # the example uses python-control (the test extra has it)
+import control  # noqa: E402,F401  the example uses python-control: the test extra installs it; missing is a failure
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "examples" / "api_python_control.py"

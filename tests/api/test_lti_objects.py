@@ -12,7 +12,7 @@ from resetfx.core.errors import SpecError, SpecTypeError
 from resetfx.model.lti_objects import tf_coefficients
 from resetfx.model.statespace import StateSpace
 
-control = pytest.importorskip("control")   # the "control" extra; the test extra has it
+import control  # noqa: E402  the "control" extra; the test extra installs it, so missing is a failure, not a skip
 
 DEN = [1.077e-4, 0.0049, 4.2218]
 T = 1 / 20_000.0

@@ -11,7 +11,7 @@ import resetfx
 from resetfx.core.errors import SpecError
 from resetfx.model.lti_objects import block_fields, plant_fields
 
-control = pytest.importorskip("control")   # the "control" extra; the test extra has it
+import control  # noqa: E402  the "control" extra; the test extra installs it, so missing is a failure, not a skip
 
 #: the paper's stage, x = (y, y'), as a state space written by hand
 M, C_, K_ = 1.077e-4, 0.0049, 4.2218

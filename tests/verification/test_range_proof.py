@@ -68,8 +68,8 @@ def test_fuzzed_designs_registers_never_exceed_their_proven_bound(seed):
     design = fuzz_design.random_design(np.random.default_rng(1000 + seed), name=f"fzp{seed}", narrow_prob=0.0)
     try:
         ir = design.build_ir()
-    except (SpecError, FormatError) as exc:
-        pytest.skip(f"design refused: {exc}")   # counted below: most designs must build
+    except (SpecError, FormatError):
+        return        # a clean refusal has no IR to attack; test_most_fuzzed_designs_build counts them
     _check(f"fuzz seed {seed}: {design.describe()}", ir, 8_000)
 
 
