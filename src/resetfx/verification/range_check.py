@@ -26,6 +26,7 @@ import numpy as np
 from resetfx.emulation.emulate import run_controller
 from resetfx.fixedpoint import arithmetic
 from resetfx.fixedpoint.ir import ControllerIR, Node
+from resetfx.fixedpoint.range_proof import gain
 
 #: Roles whose registers the proof bounds and the adversary attacks.
 CHECKED_ROLES = ("input", "state", "signal", "trigger", "output")
@@ -96,7 +97,8 @@ def linear_impulse_responses(ir: ControllerIR, n: int) -> dict[str, np.ndarray]:
         st = []
         for op in step.ops:
             if isinstance(op, Node) and not op.when:
-                st.append((idx[op.dst], [(idx[t.src], math.ldexp(float(t.coef), t.align - op.shift)) for t in op.terms]))
+                # the exact gains the range proof uses (range_proof.gain), one per source register
+                st.append((idx[op.dst], [(idx[src], gain(op, src)) for src in dict.fromkeys(t.src for t in op.terms)]))
         ops.append(st)
     x = np.zeros(len(names))
     out = np.zeros((n, len(names)))
