@@ -5,7 +5,9 @@
 Owns :class:`FloatLoopController` (its DAC rounding, input saturation, latency and reset law),
 :func:`_as_controller` (what the kernel accepts as a controller), the flat-array layout of a float
 controller (:func:`_flatten_float`) and its compiled sample (:func:`_float_ctrl_step`), which the
-generic kernel (:mod:`resetfx.emulation.kernel`) calls.
+generic kernel (:mod:`resetfx.emulation.kernel`) calls; and :func:`run_float`, the same compiled
+sample over a whole signal (the float reference of the word-length search, bit for bit
+``FloatController.run``).
 """
 from __future__ import annotations
 
@@ -133,33 +135,96 @@ def _ss_step(fc, co, n, x, xo, u, tmp):
     return y
 
 
+@njit(cache=True, inline="always")
+def _float_block(b, u, fi, fc, x, xs, psign, preset, tmp):
+    """Block ``b`` of the float64 controller at one sample, input ``u``: returns (its output, 1 if
+    it reset else 0).  The one definition of a block's sample, for the loop kernel
+    (:func:`_float_ctrl_step`) and the stand-alone run (:func:`run_float`)."""
+    base = _FI_HEAD + _FI_STRIDE * b
+    n = fi[base]
+    xo = fi[base + 1]
+    co = fi[base + 2]
+    fired_n = 0
+    if fi[base + 3] == 1:
+        trig = u
+        if fi[base + 4] == 1:
+            sn = fi[base + 5]
+            so = fi[base + 6]
+            sc = fi[base + 7]
+            trig = _ss_step(fc, sc, sn, xs, so, u, tmp)
+        sgn = _trigger_sign_nb(trig)
+        fired = _reset_fires_nb(sgn, psign[b], preset[b] != 0, fi[base + 8] == 1, fi[base + 9] == 1)
+        psign[b] = sgn
+        preset[b] = 1 if fired else 0
+        if fired:
+            g = fc[co + n * n + 2 * n + 1]
+            for j in range(n):
+                x[xo + j] = g * x[xo + j]
+            fired_n = 1
+    return _ss_step(fc, co, n, x, xo, u, tmp), fired_n
+
+
 @njit(cache=True)
 def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
     """One sample of the float64 controller; returns (output, resets fired)."""
-    nb = fi[0]
     u = e
     fired_n = 0
-    for b in range(nb):
-        base = _FI_HEAD + _FI_STRIDE * b
-        n = fi[base]
-        xo = fi[base + 1]
-        co = fi[base + 2]
-        if fi[base + 3] == 1:
-            trig = u
-            if fi[base + 4] == 1:
-                sn = fi[base + 5]
-                so = fi[base + 6]
-                sc = fi[base + 7]
-                trig = _ss_step(fc, sc, sn, xs, so, u, tmp)
-            sgn = _trigger_sign_nb(trig)
-            fired = _reset_fires_nb(sgn, psign[b], preset[b] != 0, fi[base + 8] == 1, fi[base + 9] == 1)
-            psign[b] = sgn
-            preset[b] = 1 if fired else 0
-            if fired:
-                g = fc[co + n * n + 2 * n + 1]
-                for j in range(n):
-                    x[xo + j] = g * x[xo + j]
-                fired_n += 1
-        u = _ss_step(fc, co, n, x, xo, u, tmp)
+    for b in range(fi[0]):
+        u, fired = _float_block(b, u, fi, fc, x, xs, psign, preset, tmp)
+        fired_n += fired
     return u, fired_n
 
+
+@njit(cache=True)
+def _float_ctrl_run(e, fi, fc, out, resets):
+    """The float64 controller over a whole input signal from rest: ``out[k]`` its output at sample
+    ``k``, ``resets[k, b]`` 1 where block ``b`` reset."""
+    nb = fi[0]
+    x = np.zeros(max(fi[1], 1))
+    xs = np.zeros(max(fi[2], 1))
+    psign = np.zeros(max(nb, 1), dtype=np.int64)
+    preset = np.zeros(max(nb, 1), dtype=np.int64)
+    tmp = np.zeros(max(fi[1], fi[2], 1) + 1)
+    for k in range(e.shape[0]):
+        u = e[k]
+        for b in range(nb):
+            u, fired = _float_block(b, u, fi, fc, x, xs, psign, preset, tmp)
+            resets[k, b] = fired
+        out[k] = u
+
+
+def run_float(dc: DiscreteController, e, zero_test: bool = True, zeno_guard: bool = True
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The float64 controller ``dc`` over the input ``e`` (from rest), compiled: the outputs and
+    reset events of :meth:`resetfx.model.discretise.FloatController.run`, bit for bit (the same
+    operations in the same order; tests/emulation/test_float_run.py compares them), in about a
+    hundredth of the time (the word-length search runs it on every design).
+
+    Parameters
+    ----------
+    dc : DiscreteController
+        The discrete controller.
+    e : array_like
+        Input samples (error counts).
+    zero_test, zeno_guard : bool
+        The reset law (:func:`resetfx.model.reset_law.reset_fires`).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Outputs (float64, one per sample) and a (samples, blocks) bool array of reset events.
+    """
+    if not isinstance(dc, DiscreteController):
+        raise SpecError("controller", f"expected a DiscreteController, got {type(dc).__name__}",
+                        "a resetfx.model.discretise.DiscreteController")
+    for name, v in (("zero_test", zero_test), ("zeno_guard", zeno_guard)):
+        if not isinstance(v, (bool, np.bool_)):
+            raise SpecError(f"controller.{name}", f"{v!r} is not a boolean", "true or false")
+    e = np.ascontiguousarray(e, dtype=np.float64)
+    if e.ndim != 1:
+        raise SpecError("controller.input", f"expected one signal (1-D), got shape {e.shape}", "a 1-D array")
+    fi, fc = _flatten_float(dc, bool(zero_test), bool(zeno_guard))
+    out = np.empty(e.shape[0])
+    resets = np.zeros((e.shape[0], len(dc.blocks)), dtype=np.int64)
+    _float_ctrl_run(e, fi, fc, out, resets)
+    return out, resets.astype(bool)

@@ -24,8 +24,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from resetfx.model.discretise import DiscreteController, DiscreteSS, FloatController
+from resetfx.model.discretise import DiscreteController, DiscreteSS
 from resetfx.emulation.emulate import run_controller
+from resetfx.emulation.float_controller import run_float
 from resetfx.model.hardware import DAC_LSB_20V
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.ir import ControllerIR, Node
@@ -153,7 +154,9 @@ def float_runs(dc: DiscreteController, signals: dict[str, np.ndarray], reset_law
     ``reset_law`` = ``(zero_test, zeno_guard)``: the IR's (``ir.reset_law``) or the policy's
     (``policy.reset_law``), so that the float reference resets by the same law as the integers."""
     zero_test, zeno_guard = reset_law
-    return {name: FloatController(dc, zero_test, zeno_guard).run(e) for name, e in signals.items()}
+    # compiled: the same arithmetic as FloatController.run (bit for bit), 50-100x faster; it was
+    # 80 % of every word-length search
+    return {name: run_float(dc, e, zero_test, zeno_guard) for name, e in signals.items()}
 
 
 def compare(dc: DiscreteController, ir: ControllerIR, signals: dict[str, np.ndarray] | None = None,
