@@ -190,6 +190,7 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     BuildResult
     """
     from resetfx.app.build_experiments import closed_loop_blocks, reproduce_blocks
+    from resetfx.experiments.paper import setup_from_spec
     from resetfx.flow.generate import generated_files
     from resetfx.flow.pipeline import design_from_spec
     from resetfx.reports.analysis_report import analyse
@@ -265,10 +266,11 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     cmp = run_compare(spec, out.sub("compare"), quiet=True, design=design)
     sections.append(Section(SECTION_TITLES[4], [cmp.verdict, cmp.deviation, *_in("compare", cmp.images)]))
 
-    # 6. closed loop
+    # 6. closed loop (one setup for 6 and 7: each sequence's firmware is searched once)
+    setup = setup_from_spec(spec, design)
     if ex.step_response or ex.float_vs_fixed:
         prog.phase("closed-loop experiments")
-        blocks = closed_loop_blocks(spec, design, out.sub("experiments"), "experiments")
+        blocks = closed_loop_blocks(spec, design, out.sub("experiments"), "experiments", setup)
     else:
         blocks = ["not requested (experiments.step_response / float_vs_fixed = false)"]
     sections.append(Section(SECTION_TITLES[5], blocks))
@@ -276,7 +278,7 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     # 7. reproduce
     if ex.reproduce:
         prog.phase("the paper's tables")
-        blocks = reproduce_blocks(spec, out.sub("reproduce"), "reproduce")
+        blocks = reproduce_blocks(spec, out.sub("reproduce"), "reproduce", setup=setup)
     else:
         blocks = ["not requested (set experiments.reproduce = true, or run `resetfx reproduce -o DIR`)"]
     sections.append(Section(SECTION_TITLES[6], blocks))

@@ -3,7 +3,8 @@ the paper's tables, for the spec's own design on the spec's own stage.
 
 Owns which experiments the build runs for a spec (its ``[experiments]`` switches) and what of them
 the build report shows: each study of :mod:`resetfx.experiments` runs with the spec's setup
-(:func:`resetfx.experiments.paper.setup_from_spec`), its files are written by
+(:func:`resetfx.experiments.paper.setup_from_spec`: the firmware ``generate`` writes, per sequence;
+one setup for both sections, so each sequence's word-length search runs once), its files are written by
 :mod:`resetfx.reports.experiment_files` and :mod:`resetfx.reports.paper_report`, and its results
 become the blocks (paragraphs, then tables, then images) of the report's sections.
 """
@@ -26,7 +27,7 @@ def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def closed_loop_blocks(spec, design, out: OutputDir, folder: str) -> list[Block]:
+def closed_loop_blocks(spec, design, out: OutputDir, folder: str, setup=None) -> list[Block]:
     """The closed-loop section: the design's own step response, and for a PI+CgLp the four
     sequences' step responses, float vs fixed in the loop and the sweep (as the spec asks).
 
@@ -40,6 +41,9 @@ def closed_loop_blocks(spec, design, out: OutputDir, folder: str) -> list[Block]
         The experiments' folder.
     folder : str
         ``out`` relative to the report (for the images' paths).
+    setup : PaperSetup, optional
+        The experiments' setup (default :func:`resetfx.experiments.paper.setup_from_spec` of the
+        spec and design).
 
     Returns
     -------
@@ -55,7 +59,7 @@ def closed_loop_blocks(spec, design, out: OutputDir, folder: str) -> list[Block]
     tables = [Table(headers(["controller"] + keys), rows, "step response of this design: fixed point vs float64",
                     alignment(rows))]
     images = [Image(f"{folder}/own_step.png", "step response, fixed point vs float64")]
-    setup = setup_from_spec(spec, design)
+    setup = setup if setup is not None else setup_from_spec(spec, design)
     ex = spec.experiments
     if setup is not None and ex.step_response:
         st = closed_loop.step_responses(setup, quiet=True)
@@ -83,7 +87,7 @@ def closed_loop_blocks(spec, design, out: OutputDir, folder: str) -> list[Block]
     return paragraphs + tables + images
 
 
-def reproduce_blocks(spec, out: OutputDir, folder: str, fast: bool = False) -> list[Block]:
+def reproduce_blocks(spec, out: OutputDir, folder: str, fast: bool = False, setup=None) -> list[Block]:
     """The paper-reproduction section: the paper's tables and claims (the tables of the
     reproduction report, captioned with their headings) and its figures.
 
@@ -97,6 +101,8 @@ def reproduce_blocks(spec, out: OutputDir, folder: str, fast: bool = False) -> l
         ``out`` relative to the report.
     fast : bool
         Fewer seeds, shorter runs.
+    setup : PaperSetup, optional
+        The experiments' setup (default :func:`resetfx.experiments.paper.setup_from_spec`).
 
     Returns
     -------
@@ -105,7 +111,7 @@ def reproduce_blocks(spec, out: OutputDir, folder: str, fast: bool = False) -> l
     """
     from resetfx.experiments.reproduce import reproduce
     from resetfx.reports.paper_report import reproduction_document, reproduction_figures, write_reproduction
-    res = reproduce(setup=setup_from_spec(spec), fast=fast, quiet=True)
+    res = reproduce(setup=setup if setup is not None else setup_from_spec(spec), fast=fast, quiet=True)
     write_reproduction(out, res)
     doc = reproduction_document(res)
     tables = [replace(t, caption=s.title) for s in doc.sections for t in s.tables]

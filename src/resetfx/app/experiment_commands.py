@@ -145,24 +145,17 @@ def _sweep_arguments(p):
     p.add_argument("--shaping", action="store_true", help="also the shaping-filter sweep of sequences 1 and 4 at 3 %% noise (paper Fig. 10)")
 
 
-def _searched_setup(spec):
-    """The experiments' setup with the word lengths of the firmware ``generate`` would write: the
-    design's policy (its word-length search when the spec says ``auto``), not the spec's base."""
-    from resetfx.experiments.paper import setup_from_spec
-    from resetfx.flow.pipeline import design_from_spec
-    return setup_from_spec(spec, design_from_spec(spec))
-
-
 def cmd_sweep(args) -> int:
     """``resetfx sweep``: the pseudo-sensitivity sweep (and the shaping comparison); returns the exit status."""
     from resetfx.experiments import closed_loop
+    from resetfx.experiments.paper import setup_from_spec
     from resetfx.reports.experiment_files import write_shaping, write_sweep
     from resetfx.reports.outputs import OutputDir
     spec = _paper_spec(args, "the sweep compares the four sequences of a PI+CgLp")
     if not 2 <= args.freqs <= 200:
         raise SpecError("--freqs", f"{args.freqs} is out of range", "2..200")
     out = OutputDir(args.out, args.force)
-    setup = _searched_setup(spec)
+    setup = setup_from_spec(spec)
     freqs = closed_loop.default_freqs_hz(args.freqs)
     write_sweep(out, closed_loop.sensitivity_sweep(setup, freqs, quiet=args.quiet))
     if args.shaping:
@@ -181,13 +174,14 @@ def _step_arguments(p):
 def cmd_step(args) -> int:
     """``resetfx step``: the four sequences' step responses; returns the exit status."""
     from resetfx.experiments import closed_loop
+    from resetfx.experiments.paper import setup_from_spec
     from resetfx.reports.experiment_files import write_steps
     from resetfx.reports.outputs import OutputDir
     spec = _paper_spec(args, "step compares the four sequences of a PI+CgLp; use build for custom designs")
     if not (0 < args.amplitude_um <= 1e4):
         raise SpecError("--amplitude-um", f"{args.amplitude_um} is out of range", "0 < A <= 10000 um")
     out = OutputDir(args.out, args.force)
-    st = closed_loop.step_responses(_searched_setup(spec), amplitude_m=args.amplitude_um * 1e-6, quiet=args.quiet)
+    st = closed_loop.step_responses(setup_from_spec(spec), amplitude_m=args.amplitude_um * 1e-6, quiet=args.quiet)
     write_steps(out, st)
     for r in st.rows:
         say(args, "  " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()))
@@ -204,6 +198,7 @@ def _fvf_arguments(p):
 def cmd_fvf(args) -> int:
     """``resetfx float-vs-fixed``: fixed point against float64 in the loop; returns the exit status."""
     from resetfx.experiments import closed_loop
+    from resetfx.experiments.paper import setup_from_spec
     from resetfx.model.controller import sequence_number
     from resetfx.reports.experiment_files import write_float_vs_fixed
     from resetfx.reports.outputs import OutputDir
@@ -217,7 +212,7 @@ def cmd_fvf(args) -> int:
         raise SpecError("--noise", f"{args.noise:g} % is out of range", "0 .. 100 %")
     out = OutputDir(args.out, args.force)
     n = sequence_number(spec.sequence) or 1
-    res = closed_loop.float_vs_fixed(_searched_setup(spec), freqs_hz=tuple(args.freqs), sequences=(n,),
+    res = closed_loop.float_vs_fixed(setup_from_spec(spec), freqs_hz=tuple(args.freqs), sequences=(n,),
                                      noise_level=args.noise / 100, quiet=args.quiet, shaping=spec.shaping)
     write_float_vs_fixed(out, res)
     for r in res.rows:

@@ -276,6 +276,7 @@ def calibrate(setup: PaperSetup, measured: Measured, fit: tuple | None = None, h
     seeds = tuple(measured.seeds if seeds is None else seeds)
     # a variation the plant cannot take (a lag on a state-space plant) is refused before any run
     ModelPoint.of({n: hi for n, (lo, hi) in fit}).loop(setup.cfg)
+    setup.prepare(sorted({(e.sequence, e.shaping) for e in measured.experiments}), quiet)
     evaluate = Evaluator(setup, measured, seeds, settings)
     held = np.array([measured.experiments[c.experiment].freq_hz in hz for c in measured.cells])
     p = len(fit)

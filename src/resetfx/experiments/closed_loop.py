@@ -145,7 +145,7 @@ def sensitivity_sweep(setup: PaperSetup | None = None, freqs_hz=None, sequences=
                     "overflow_events": float(np.sum(a[:, F["overflow_events"]])),
                     "df_sensitivity_abs": float(sdf[i]), "seeds": len(seeds)})
     return SweepResult(tuple(rows), freqs, tuple(sequences), tuple(float(x) for x in noise_levels), shaping, sdf,
-                       br.wall_s, br.samples, setup.describe(), amplitude_m, disturbance_level, noise_model,
+                       br.wall_s, br.samples, setup.describe([(s, shaping) for s in sequences]), amplitude_m, disturbance_level, noise_model,
                        tuple(seeds))
 
 
@@ -253,7 +253,7 @@ def step_responses(setup: PaperSetup | None = None, amplitude_m: float = 10e-6, 
                      "dac_saturated_samples": int(np.sum(np.abs(tr.dac) >= setup.cfg.dac_max)),
                      "resets": int(np.sum(tr.resets))})
     return StepResult(tuple(rows), {j.tag[0]: tr for j, tr in zip(jobs, br.traces)}, amplitude_m, duration_s,
-                      setup.describe())
+                      setup.describe([(s, False) for s in sequences]))
 
 
 @dataclass(frozen=True)
@@ -362,6 +362,6 @@ def float_vs_fixed(setup: PaperSetup | None = None, freqs_hz=(1.0, 10.0, 100.0),
     # only the first case's traces are kept (the figure's): the others could be large
     example = (jobs[0].tag[0], jobs[0].tag[1], br.traces[0], br.traces[1]) if jobs else None
     # which firmware ran: the digest of each fixed-point IR (the generated code's, for the spec's own)
-    described = {**setup.describe(), "shaping": bool(shaping),
+    described = {**setup.describe([(s, shaping) for s in sequences]), "shaping": bool(shaping),
                  "ir_digests": {str(s): setup.ir(s, shaping).digest() for s in sequences}}
     return FloatVsFixedResult(tuple(rows), noise_level, example, described)

@@ -2,8 +2,9 @@
 
 Owns :class:`PaperSetup` (the loop configuration, the proportional gain in counts -> codes and the
 word-length policy of a run of the paper's PI+CgLp; it builds and caches the IRs and float
-controllers of the four sequences), :func:`setup_from_spec` (the same for a spec's own stage and
-design) and :func:`run_jobs` (:func:`resetfx.emulation.batch.run_batch` in chunks, with progress and
+controllers of the four sequences, or takes them from a :class:`~resetfx.experiments.firmware.Firmware`),
+:func:`setup_from_spec` (the same for a spec's own stage, with the firmware ``generate`` writes for
+each sequence) and :func:`run_jobs` (:func:`resetfx.emulation.batch.run_batch` in chunks, with progress and
 within the memory budget; on the current runner of :mod:`resetfx.experiments.tasks`, e.g. a
 Dask cluster).  The studies that use them are in :mod:`resetfx.experiments.closed_loop`
 and :mod:`resetfx.experiments.reproduce`; nothing here writes a file.
@@ -23,6 +24,7 @@ from resetfx.model import discretise
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.emulation import batch, float_controller, loop_blocks
 from resetfx.experiments import tasks
+from resetfx.experiments.firmware import Firmware
 from resetfx.flow import loop_setup
 from resetfx.fixedpoint import quantise
 from resetfx.core.errors import SpecError
@@ -51,6 +53,11 @@ class PaperSetup:
     plant-output unit); None means "tuned for the 100 Hz DF crossover" (43.48 with P numerically
     as written, identical in every units reading).  :attr:`kp_counts_codes` converts it to the
     FPGA's DAC codes per encoder count with :meth:`resetfx.model.plant.PlantSpec.gain_to_counts_codes`.
+
+    ``firmware``, when given, decides the controllers: :meth:`ir` and :meth:`discrete` are its designs'
+    (the word lengths ``generate`` writes, per sequence), and ``kp_native``, ``policy``, ``method`` and
+    ``design`` only describe them; ``cfg`` is then the emulated stage alone (a calibration varies it,
+    the controllers stay).
     """
 
     cfg: LoopConfig = field(default_factory=LoopConfig)
@@ -58,6 +65,7 @@ class PaperSetup:
     policy: quantise.WordLengthPolicy = field(default_factory=lambda: quantise.POLICIES["default"])
     method: str = "tustin"
     design: PiCgLpDesign = field(default_factory=PiCgLpDesign)
+    firmware: Firmware | None = None
     _cache: dict = field(default=None, init=False, compare=False, hash=False, repr=False)
 
     def __post_init__(self):
@@ -98,16 +106,41 @@ class PaperSetup:
 
     def discrete(self, sequence: int, shaping: bool = False) -> discretise.DiscreteController:
         key = ("dc", sequence, shaping)
-        if key not in self._cache:
+        if key not in self._cache and self.firmware is not None:
+            self._cache[key] = self.firmware.design(sequence, shaping).dc
+        elif key not in self._cache:
             ctrl = self.counts_design().controller(sequence, shaping=shaping)
             self._cache[key] = discretise.discretise(ctrl, self.cfg.rate_hz, self.method)
         return self._cache[key]
 
     def ir(self, sequence: int, shaping: bool = False) -> ControllerIR:
         key = ("ir", sequence, shaping)
-        if key not in self._cache:
+        if key not in self._cache and self.firmware is not None:
+            self._cache[key] = self.firmware.ir(sequence, shaping)
+        elif key not in self._cache:
             self._cache[key] = quantise.build_ir(self.discrete(sequence, shaping), self.policy)
         return self._cache[key]
+
+    def prepare(self, keys, quiet: bool = True) -> None:
+        """Build the IRs of ``keys`` ((sequence, shaping) pairs) now, with progress: with a
+        :class:`Firmware` each may be a word-length search (about a second)."""
+        keys = [k for k in dict.fromkeys((int(s), bool(h)) for s, h in keys) if ("ir",) + k not in self._cache]
+        prog = Progress("designs", len(keys), quiet or self.firmware is None or not keys, unit="designs")
+        for s, h in keys:
+            self.ir(s, h)
+            prog.step(f"sequence {s}{' with shaping' if h else ''}")
+        prog.done()
+
+    def ran(self) -> dict[str, dict[str, str]]:
+        """The IRs this setup has built so far (the ones its studies ran), by ``"N"`` or
+        ``"N shaping"``: their digest and word-length policy."""
+        irs = sorted((k[1], k[2], v) for k, v in self._cache.items() if k[0] == "ir")
+        return {f"{s}{' shaping' if h else ''}": {"digest": ir.digest(), "policy": ir.meta_dict().get("policy", "")}
+                for s, h, ir in irs}
+
+    def ir_digests(self) -> dict[str, str]:
+        """The digests of :meth:`ran`, as ``float_vs_fixed.json`` writes them."""
+        return {k: v["digest"] for k, v in self.ran().items()}
 
     def float_controller(self, sequence: int, shaping: bool = False) -> float_controller.FloatLoopController:
         key = ("fl", sequence, shaping)
@@ -117,12 +150,26 @@ class PaperSetup:
                                                         self.policy.input_bits, ir.latency_cycles, *ir.reset_law)
         return self._cache[key]
 
-    def describe(self) -> dict:
+    def describe(self, ran=None) -> dict:
+        """The setup as plain data for a result's JSON: the loop, the gain, the word lengths and
+        ``ir_digests``/``ir_policies`` of the IRs that ran (``ran``: the (sequence, shaping) pairs of
+        a study; None: every IR this setup has built)."""
         c = self.cfg
+        built = self.ran()
+        if ran is not None:
+            want = {f"{int(s)}{' shaping' if h else ''}" for s, h in ran}
+            built = {k: v for k, v in built.items() if k in want}
+        policy = self.policy.label()
+        if self.firmware is not None:
+            # the word lengths are each design's own (its search), not one policy for all
+            policy = "the design's per sequence (ir_policies)"
         return {"plant_units": c.plant.label(), "kp_native": self.kp_native_value,
                 "kp_counts_codes": self.kp_counts_codes, "encoder_resolution_m": c.encoder_resolution_m,
                 "encoder_rounding": c.encoder_rounding, "dac_bits": c.dac_bits, "dac_lsb_v": c.dac_lsb_v,
-                "clock_hz": c.clock_hz, "rate_hz": c.rate_hz, "policy": self.policy.label(), "method": self.method}
+                "clock_hz": c.clock_hz, "rate_hz": c.rate_hz, "policy": policy, "method": self.method,
+                "firmware": "as generate writes it (each sequence's design)" if self.firmware is not None
+                else "rebuilt with this policy", "ir_digests": {k: v["digest"] for k, v in built.items()},
+                "ir_policies": {k: v["policy"] for k, v in built.items()}}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -198,15 +245,18 @@ def _run_on(runner, jobs: list[Job], cfg: LoopConfig, prog: Progress) -> batch.B
 
 
 def setup_from_spec(spec, design=None) -> PaperSetup | None:
-    """The experiments' setup for a PI+CgLp spec: the spec's loop hardware, plant units, controller
-    gain, word-length policy (the design's, when given) and discretisation method.
+    """The experiments' setup for a PI+CgLp spec: the spec's loop hardware and plant units, and the
+    firmware ``generate`` writes (:class:`~resetfx.experiments.firmware.Firmware`): in each sequence,
+    with or without the shaping filter, the IR of the spec's design with its own word-length search,
+    made on first use.  Every experiment command and ``resetfx build`` run these (the one helper).
 
     Parameters
     ----------
     spec : resetfx.flow.spec.Spec
         The design spec.
     design : resetfx.flow.pipeline.Design, optional
-        The built design; its policy is used (the spec's may be "auto").
+        The spec's own design, already built: reused for its own sequence (no second search); its
+        policy is the one :meth:`PaperSetup.describe` names.
 
     Returns
     -------
@@ -217,4 +267,4 @@ def setup_from_spec(spec, design=None) -> PaperSetup | None:
         return None
     cfg = loop_setup.loop_config_from_spec(spec)
     policy = design.policy if design is not None else spec.fixed_point.policy
-    return PaperSetup(cfg, spec.design.kp, policy, spec.method, spec.design)
+    return PaperSetup(cfg, spec.design.kp, policy, spec.method, spec.design, Firmware(spec, design))

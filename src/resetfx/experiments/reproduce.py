@@ -25,7 +25,7 @@ from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.experiments import closed_loop
 from resetfx.experiments.claims import Claim, step_claims, sweep_claims, table_claims
 from resetfx.experiments.closed_loop import ShapingResult, StepResult, SweepResult
-from resetfx.experiments.paper import PaperSetup, _kp_native_100hz
+from resetfx.experiments.paper import PAPER_SEQUENCES, PaperSetup, _kp_native_100hz
 from resetfx.experiments.paper_tables import (PAPER_EXPERIMENT_NOISE_M, PAPER_KP, PAPER_NOISE_LEVEL_PCT,
                                               PAPER_REFERENCE_AMPLITUDE_01UM, PAPER_TABLE1_ERROR_01UM,
                                               PAPER_TABLE2_DAC, PAPER_TABLE3_ERROR_01UM, TABLE3_SEQUENCES,
@@ -83,6 +83,10 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     setup = setup or PaperSetup()
     settings = settings or (ReproSettings.fast() if fast else ReproSettings())
     timings = {}
+    t0 = time.perf_counter()
+    # the firmware of every sequence (a word-length search each, with the spec's firmware), up front
+    setup.prepare([(s, False) for s in PAPER_SEQUENCES] + [(s, True) for s in TABLE3_SEQUENCES], quiet)
+    timings["designs_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     tables = run_tables(setup, settings, quiet)
     timings["tables_s"] = time.perf_counter() - t0

@@ -168,6 +168,12 @@ def _output_units_per_count(unit: str, loop: LoopSection) -> float:
 
 TOP_KEYS = {"name", "controller", "plant", "discretisation", "loop", "sensor", "actuator", "fixed_point", "hardware",
             "experiments"}
+def picglp_default_name(sequence: int | None, shaping: bool) -> str:
+    """The name of a PI+CgLp spec that gives none: ``picglp_seq<N>`` (``picglp`` for an ordering
+    that is not one of the paper's), ``_shaping`` appended with the shaping filter."""
+    return (f"picglp_seq{sequence}" if sequence else "picglp") + ("_shaping" if shaping else "")
+
+
 def default_spec() -> Spec:
     """The embedded default: the paper's PI+CgLp in sequence 1 on the paper's stage.
 
@@ -238,9 +244,7 @@ def parse_spec(data: dict, source: str = "<dict>", base_dir: str | Path | None =
             n = sequence_number(parse_sequence(ct0.get("sequence", 1)))
         except SpecError:
             n = None
-        default_name = f"picglp_seq{n}" if n else "picglp"
-        if ct0.get("shaping") is True:
-            default_name += "_shaping"
+        default_name = picglp_default_name(n, ct0.get("shaping") is True)
     name = check_identifier(data.get("name", default_name), "name")
 
     # --- plant (needed to tune Kp): one form of num/den, A/B/C/D or a .mat file (flow/spec_plant.py)
