@@ -115,7 +115,7 @@ class Evaluator:
         self.samples = 0
         self.wall_s = 0.0
         self._irs = {(e.sequence, e.shaping): setup.ir(e.sequence, e.shaping) for e in measured.experiments}
-        self._prepared = False
+        self._prepared: set[int] = set()
 
     def jobs(self, point: ModelPoint) -> list[Job]:
         st = point.settings(self.settings)
@@ -131,10 +131,14 @@ class Evaluator:
         if hit is not None:
             return hit
         cfg = point.loop(self.setup.cfg)
-        if not self._prepared:
+        order = cfg.plant.ss().order
+        if order not in self._prepared:
+            # the batched kernels are specialised per plant order (an actuator lag adds a state): without
+            # this, an evaluation's few jobs per IR would not pay for a compile and run in the generic
+            # kernel, 3-4x the CPU of the batched one
             from resetfx.emulation import batch
-            batch.prepare_fast_kernels(list(set(self._irs.values())), cfg, scalar=False)
-            self._prepared = True
+            batch.prepare_fast_kernels(sorted(set(self._irs.values()), key=lambda ir: ir.digest()), cfg, scalar=False)
+            self._prepared.add(order)
         jobs = self.jobs(point)
         br = run_jobs(jobs, cfg, "calibrate", quiet=True)
         res = self.setup.cfg.encoder_resolution_m

@@ -25,7 +25,8 @@ from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.experiments import closed_loop
 from resetfx.experiments.claims import Claim, step_claims, sweep_claims, table_claims
 from resetfx.experiments.closed_loop import ShapingResult, StepResult, SweepResult
-from resetfx.experiments.paper import PAPER_SEQUENCES, PaperSetup, _kp_native_100hz
+from resetfx.experiments.paper import PAPER_SEQUENCES, PaperSetup, _kp_native_100hz, setup_from_spec
+from resetfx.flow.spec import default_spec
 from resetfx.experiments.paper_tables import (PAPER_EXPERIMENT_NOISE_M, PAPER_KP, PAPER_NOISE_LEVEL_PCT,
                                               PAPER_REFERENCE_AMPLITUDE_01UM, PAPER_TABLE1_ERROR_01UM,
                                               PAPER_TABLE2_DAC, PAPER_TABLE3_ERROR_01UM, TABLE3_SEQUENCES,
@@ -64,7 +65,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     Parameters
     ----------
     setup : PaperSetup, optional
-        Loop, gain and word lengths (default: the paper's).
+        Loop, gain and word lengths (default: the embedded default spec's
+        :func:`~resetfx.experiments.paper.setup_from_spec`, the firmware ``generate --paper-set`` writes).
     settings : ReproSettings, optional
         Seeds, timing, signal models (default :class:`ReproSettings`, or its ``fast()`` variant).
     fast : bool
@@ -80,7 +82,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     Reproduction
     """
     t_start = time.perf_counter()
-    setup = setup or PaperSetup()
+    # default: what `resetfx reproduce` runs, the firmware generate writes for the paper's design
+    setup = setup or setup_from_spec(default_spec())
     settings = settings or (ReproSettings.fast() if fast else ReproSettings())
     timings = {}
     t0 = time.perf_counter()

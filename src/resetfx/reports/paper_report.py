@@ -60,6 +60,15 @@ def comparison_section(title: str, sim: dict, paper: dict, cols: tuple, fmt: str
     return Section(title, (table, summary), level=3)
 
 
+def _setup_item(key: str, value) -> str:
+    """``key = value`` of the setup line; the per-IR tables (``ir_digests``) as ``1: ..., 2: ...``."""
+    if isinstance(value, float):
+        return f"{key} = {value:.6g}"
+    if isinstance(value, dict):
+        return f"{key} = " + ("; ".join(f"{k}: {v}" for k, v in value.items()) or "-")
+    return f"{key} = {value}"
+
+
 def reproduction_document(res) -> Document:
     """The reproduction report of a :class:`resetfx.experiments.reproduce.Reproduction`.
 
@@ -74,8 +83,7 @@ def reproduction_document(res) -> Document:
         Setup and settings, one section per table of the paper, and the claims.
     """
     st, t = res.settings, res.tables
-    intro = ("Setup: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
-                                   for k, v in res.setup.items()),
+    intro = ("Setup: " + ", ".join(_setup_item(k, v) for k, v in res.setup.items()),
              f"Table runs: seeds {list(st.seeds)}, noise {st.noise_model} +-100 nm, disturbance "
              f"{100 * st.disturbance_level:g} %, t_ss = max({st.settle_periods:g} periods, "
              f"{st.settle_min_s:g} s), window max({st.measure_periods:g} periods, "
