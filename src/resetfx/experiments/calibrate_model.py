@@ -6,8 +6,9 @@ emulated plant and the scenario of each measured experiment), the calibration fi
 emulator at a point, with the same noise seeds at every point (common random numbers: the
 objective of the fit is then a deterministic, nearly continuous function of the unknowns).
 
-The controller is never redesigned: the IRs are those of the spec's design (the firmware that ran
-on the hardware); only the emulated stage and the signals change.  Plant variations reuse
+The controller is never redesigned: the IRs are the firmware ``generate`` writes for the spec, each
+sequence's own design (:class:`resetfx.experiments.firmware.Firmware`, shared by the setup's copies
+with a varied plant); only the emulated stage and the signals change.  Plant variations reuse
 :func:`resetfx.experiments.study_fields.vary_plant` (the study engine's ``plant.gain_scale``,
 ``plant.actuator_tau_s``, ``plant.input_delay_s``).  Nothing here writes a file.
 """
@@ -159,13 +160,14 @@ def experiment_key(e: Experiment) -> tuple:
 
 
 #: The paper's calibration, exactly as ``resetfx calibrate builtin:paper examples/paper_measured.toml`` fits it
-#: (docs/reproduce.md): what ``resetfx reproduce --calibrated`` uses without a file, and what
+#: (docs/reproduce.md), on the firmware ``generate`` writes (each sequence's searched word lengths):
+#: what ``resetfx reproduce --calibrated`` uses without a file, and what
 #: tests/experiments/test_calibrate.py pins (cells near x1.5 move with the last digits).
-PAPER_CALIBRATION = ModelPoint((("actuator_tau_ms", 0.3098671537790033), ("noise_scale", 0.7770046289422835),
-                                ("plant_gain", 0.6616243882135755)))
+PAPER_CALIBRATION = ModelPoint((("actuator_tau_ms", 0.3652561048084455), ("noise_scale", 0.5930422781001415),
+                                ("plant_gain", 0.6536416958283326)))
 #: The hold-out fit of the same run (without 5 and 15 Hz); its predictions of those cells are pinned too.
-#: (The full fit, started there, stayed: the two are the same point.)
-PAPER_HOLDOUT = PAPER_CALIBRATION
+PAPER_HOLDOUT = ModelPoint((("actuator_tau_ms", 0.34371925285206106), ("noise_scale", 0.5388546575011831),
+                            ("plant_gain", 0.67682331075311)))
 PAPER_NOISE_MODEL = "uniform"
 
 
