@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from resetfx.core.errors import SpecError
 from resetfx.experiments.calibrate import calibrate
 from resetfx.experiments.calibrate_model import (PAPER_CALIBRATION, PAPER_HOLDOUT, Evaluator, ModelPoint,
                                                  parse_calibration)
@@ -121,3 +122,14 @@ def test_a_calibration_file_reads_back():
         with pytest.raises(Exception) as ei:
             parse_calibration({"calibration": bad})
         assert ei.value.field == field
+
+
+def test_stiffness_moves_the_spring_term_and_a_free_mass_refuses_it(setup):
+    cfg = setup.cfg
+    varied = ModelPoint.of({"stiffness_scale": 0.5}).loop(cfg).plant
+    assert varied.den[:2] == cfg.plant.den[:2] and varied.den[2] == 0.5 * cfg.plant.den[2]
+    free = replace(setup, cfg=replace(cfg, plant=replace(cfg.plant, den=(1e-4, 0.005, 0.0))))
+    shape = parse_measured_text(TINY.format(e10="1, 1", e20="1, 1", u10="1, 1", u20="1, 1"))
+    with pytest.raises(SpecError) as ei:
+        calibrate(free, shape, fit=(("stiffness_scale", (0.5, 2.0)),), holdout_hz=(), seeds=(0,), quiet=True)
+    assert ei.value.field == "calibrate.fit.stiffness_scale"

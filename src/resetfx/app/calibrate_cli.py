@@ -48,7 +48,7 @@ def _arguments(p):
     add_common(p, spec=False)
     p.add_argument("--fit", action="append", default=[], metavar="NAME=LO,HI",
                    help="an unknown to fit and its range (repeatable, at most 3; replaces MEASURED's [calibrate] fit): "
-                        "plant_gain, actuator_tau_ms, loop_delay_samples, noise_scale, disturbance_scale")
+                        "plant_gain, actuator_tau_ms, stiffness_scale, loop_delay_samples, noise_scale, disturbance_scale")
     p.add_argument("--holdout-hz", nargs="+", type=float, default=None, metavar="HZ",
                    help="frequencies the hold-out fit leaves out (default: MEASURED's holdout_hz)")
     p.add_argument("--no-holdout", action="store_true", help="no hold-out fit")

@@ -276,6 +276,11 @@ def calibrate(setup: PaperSetup, measured: Measured, fit: tuple | None = None, h
     seeds = tuple(measured.seeds if seeds is None else seeds)
     # a variation the plant cannot take (a lag on a state-space plant) is refused before any run
     ModelPoint.of({n: hi for n, (lo, hi) in fit}).loop(setup.cfg)
+    plant = setup.cfg.plant
+    if "stiffness_scale" in dict(fit) and plant.form == "tf" and plant.den[-1] == 0.0:
+        # a free mass: the factor would multiply zero, an unknown the cells cannot see
+        raise SpecError("calibrate.fit.stiffness_scale", "the plant has no stiffness (its denominator's s^0 term is 0)",
+                        "a plant with a spring term, or another unknown")
     setup.prepare(sorted({(e.sequence, e.shaping) for e in measured.experiments}), quiet)
     evaluate = Evaluator(setup, measured, seeds, settings)
     held = np.array([measured.experiments[c.experiment].freq_hz in hz for c in measured.cells])

@@ -10,7 +10,7 @@ The controller is never redesigned: the IRs are the firmware ``generate`` writes
 sequence's own design (:class:`resetfx.experiments.firmware.Firmware`, shared by the setup's copies
 with a varied plant); only the emulated stage and the signals change.  Plant variations reuse
 :func:`resetfx.experiments.study_fields.vary_plant` (the study engine's ``plant.gain_scale``,
-``plant.actuator_tau_s``, ``plant.input_delay_s``).  Nothing here writes a file.
+``plant.actuator_tau_s``, ``plant.stiffness_scale``, ``plant.input_delay_s``).  Nothing here writes a file.
 """
 from __future__ import annotations
 
@@ -57,6 +57,8 @@ class ModelPoint:
             var.append(("plant.gain_scale", self.get("plant_gain")))
         if self.get("actuator_tau_ms") > 0.0:
             var.append(("plant.actuator_tau_s", self.get("actuator_tau_ms") * 1e-3))
+        if self.get("stiffness_scale") != 1.0:
+            var.append(("plant.stiffness_scale", self.get("stiffness_scale")))
         delay = self.get("loop_delay_samples") / cfg.rate_hz
         if delay > 0.0:
             var.append(("plant.input_delay_s", cfg.plant.input_delay_s + delay))

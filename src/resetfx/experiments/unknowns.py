@@ -35,6 +35,9 @@ UNKNOWNS = {u.name: u for u in (
             "factor on the plant's gain (amplifier gain, motor force constant, identification error)"),
     Unknown("actuator_tau_ms", 0.0, (0.0, 20.0), "ms", False,
             "time constant of an extra first-order actuator lag 1/(tau s + 1) (current-amplifier or coil bandwidth)"),
+    Unknown("stiffness_scale", 1.0, (0.05, 20.0), "x", True,
+            "factor on the plant's stiffness (the s^0 term of its denominator): moves the stage's resonance by "
+            "its square root and its static gain by its inverse (flexure or guide stiffness, an identification error)"),
     Unknown("loop_delay_samples", 0.0, (0.0, 20.0), "samples", False,
             "pure delay at the plant input in loop periods (I/O conversion, DAC update, computation)"),
     Unknown("noise_scale", 1.0, (0.01, 100.0), "x", True,
