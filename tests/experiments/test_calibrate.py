@@ -96,10 +96,24 @@ def _within(ev, measured, keep=lambda c: True):
 PINNED_WITHIN = {"IV": [20, 20], "V": [19, 20], "VI": [9, 9]}
 
 
+def _rows_out_of_order(ev, measured):
+    """The rows whose model cells are not ordered as the measured ones (ties either way)."""
+    cells = ev.cells()
+    rows: dict = {}
+    for c in measured.cells:
+        rows.setdefault((c.table, c.row), []).append((c.value, cells[c.experiment, c.stat_index]))
+    return {k for k, cs in rows.items() if any(a[0] < b[0] and not a[1] < b[1] for a in cs for b in cs)}
+
+
+#: docs/calibration.md: the two rankings that stay different (No.1/No.4 at 5 Hz, No.2/No.3 at 20 Hz).
+PINNED_OUT_OF_ORDER = {("IV", "5 Hz"), ("IV", "20 Hz")}
+
+
 def test_the_papers_pinned_calibration(setup):
     m = load_measured(EXAMPLE)
     ev = Evaluator(setup, m, m.seeds, ReproSettings())
     assert _within(ev(PAPER_CALIBRATION), m) == PINNED_WITHIN
+    assert _rows_out_of_order(ev(PAPER_CALIBRATION), m) == PINNED_OUT_OF_ORDER
     held = {e for e in range(len(m.experiments)) if m.experiments[e].freq_hz in m.holdout_hz}
     assert all(v[0] == v[1] for v in _within(ev(PAPER_HOLDOUT), m, lambda c: c.experiment in held).values())
 
