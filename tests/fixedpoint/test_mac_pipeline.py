@@ -33,18 +33,16 @@ ROOT = Path(__file__).resolve().parents[2] / "generated"
 PAPER = sorted(p.name for p in ROOT.iterdir() if (p / "ir.json").is_file())
 
 
-def committed(name: str):
-    return ir_load.from_json((ROOT / name / "ir.json").read_text())
-
-
 def multiplying_steps(ir) -> int:
     return sum(any(isinstance(op, Node) and any(is_multiplier(t.coef) for t in op.terms) for op in s.ops)
                for s in ir.steps)
 
 
 @pytest.fixture(scope="module")
-def pairs():
-    return {n: (committed(n), quantise.pipelined(committed(n), 2)) for n in PAPER}
+def pairs(paper_mac_pairs):
+    """name -> (plain, pipelined) IR of each committed design (tests/conftest.py: the shaping designs
+    are committed pipelined, the others plain)."""
+    return paper_mac_pairs
 
 
 @pytest.mark.parametrize("name", PAPER)
@@ -148,10 +146,9 @@ def test_unknown_role_is_refused(pairs):
         ir_load.from_dict(d)
 
 
-def test_a_wrong_product_is_caught():
+def test_a_wrong_product_is_caught(pairs):
     """The check can fail: one product coefficient off by one changes the DAC codes."""
-    plain = committed("picglp_seq2")
-    piped = quantise.pipelined(plain, 2)
+    plain, piped = pairs["picglp_seq2"]
     si = next(i for i, s in enumerate(piped.steps) if s.label.endswith(": products"))
     nd = piped.steps[si].ops[0]
     bad_op = replace(nd, terms=(replace(nd.terms[0], coef=nd.terms[0].coef + 1),))
@@ -162,9 +159,8 @@ def test_a_wrong_product_is_caught():
     assert not np.array_equal(run_controller(plain, e, record_states=True).states, run_controller(bad, e, record_states=True).states)
 
 
-def test_validation_refuses_a_product_read_too_early():
-    plain = committed("picglp_seq3")
-    piped = quantise.pipelined(plain, 2)
+def test_validation_refuses_a_product_read_too_early(pairs):
+    _, piped = pairs["picglp_seq3"]
     si = next(i for i, s in enumerate(piped.steps) if s.label.endswith(": products"))
     steps = list(piped.steps)
     steps[si], steps[si + 1] = steps[si + 1], steps[si]

@@ -32,13 +32,13 @@ import hashlib, json, sys
 from resetfx.flow.generate import paper_set_files
 from resetfx.flow.pipeline import design_from_spec
 from resetfx.flow.spec import parse_spec
-from resetfx.flow.generate import PAPER_SET
+from resetfx.flow.generate import PAPER_SET, paper_spec
 out = {"files": {}, "digests": {}}
 for folder, files in paper_set_files().items():
     for name, text in files.items():
         out["files"][f"{folder}/{name}"] = hashlib.sha256(text.encode()).hexdigest()
 for seq, shaping in PAPER_SET:
-    d = design_from_spec(parse_spec({"controller": {"sequence": seq, "shaping": shaping}}))
+    d = design_from_spec(paper_spec(seq, shaping))
     out["digests"][d.spec.name] = d.ir.digest()
 # the examples (integrating plants, complex-pole blocks in 2x2 modal form, notch, auto gains) and
 # fuzzed designs with complex poles: their realisation and range proof take other paths

@@ -53,6 +53,28 @@ def test_verdict_in_words():
     assert "mac_stages" not in timing_blocks(small_ir(), ok)[0]
 
 
+def test_a_design_that_misses_the_clock_names_the_remedy_in_report_and_manifest():
+    """The manifest's ``timing`` and the report's words say ``mac_stages = 2`` for a design with
+    one-cycle multiply-accumulates that misses the clock, nothing for one that meets it, and that
+    the pipelining is spent for a pipelined design that still misses."""
+    from resetfx.fixedpoint.quantise import pipelined
+    ir, piped = small_ir(), pipelined(small_ir(), 2)
+    assert dict(piped.meta)["mac_stages"] == "2"
+
+    def manifest_timing(design, rep):
+        files = render_all(design, None, True, {"family": "xc7", "lut": 1, "ff": 1, "dsp": 1}, timing_dict(rep, design))
+        return json.loads(files["manifest.json"])["timing"]
+
+    miss, ok = _made_up(), _made_up(fmax_mhz=44.06)
+    t = manifest_timing(ir, miss)
+    assert t["verdict"] == "misses 40 MHz (Fmax 31.2 MHz)" and t["remedy"] == nextpnr.MAC_REMEDY
+    assert "mac_stages = 2" in t["remedy"] and nextpnr.MAC_REMEDY in timing_blocks(ir, miss)[0]
+    assert manifest_timing(ir, ok)["remedy"] is None
+    assert manifest_timing(piped, miss)["remedy"] == nextpnr.PIPELINED_REMEDY
+    words = timing_blocks(piped, miss)[0]
+    assert nextpnr.PIPELINED_REMEDY in words and nextpnr.MAC_REMEDY not in words
+
+
 def test_report_without_a_clk_clock_is_refused():
     with pytest.raises(ToolError, match="one clock named clk"):
         nextpnr._clock_key({"$glbnet$sysclk": {"achieved": 50.0}})

@@ -1,11 +1,13 @@
 """The pipelined paper designs (``[hardware] mac_stages = 2``) in C and Verilog, bit for bit.
 
 Independent truth: the emulator of the pipelined IR, and the compiled C of the *unpipelined* design.
-The six committed paper designs are pipelined; their generated C (gcc, all six) and Verilog (Verilator,
-one build for three of them) must equal the emulator on every output sample and persisting register, the
-Verilog's measured strobe-to-valid latency must be the pipelined IR's (longer than the plain one),
-and the pipelined C must give the same DAC codes and states as the plain C on the same inputs (the
-pipelining changes timing only).  A pipelined C with one product coefficient changed is caught.
+The six committed paper designs, pipelined (the two shaping designs are committed pipelined,
+``PAPER_MAC_STAGES``; tests/conftest.py pairs each design with its plain IR): their generated C (gcc,
+all six) and Verilog (Verilator, one build for three of them) must equal the emulator on every output
+sample and persisting register, the Verilog's measured strobe-to-valid latency must be the pipelined
+IR's (longer than the plain one), and the pipelined C must give the same DAC codes and states as the
+plain C on the same inputs (the pipelining changes timing only).  A pipelined C with one product
+coefficient changed is caught.
 """
 from __future__ import annotations
 
@@ -17,7 +19,6 @@ import numpy as np
 import pytest
 
 from resetfx.codegen import c_lang
-from resetfx.fixedpoint import ir_load, quantise
 from resetfx.verification import inputs
 from resetfx.verification.c_target import build_c, verify_build, verify_c
 from resetfx.verification.hdl_target import verify_verilog_many
@@ -28,12 +29,10 @@ needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not inst
 
 
 @pytest.fixture(scope="module")
-def designs():
-    out = {}
-    for name in PAPER:
-        plain = ir_load.from_json((ROOT / name / "ir.json").read_text())
-        out[name] = (plain, quantise.pipelined(plain, 2))
-    return out
+def designs(paper_mac_pairs):
+    """name -> (plain, pipelined) IR of each committed design (tests/conftest.py)."""
+    assert sorted(paper_mac_pairs) == PAPER
+    return paper_mac_pairs
 
 
 @needs_gcc

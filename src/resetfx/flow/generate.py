@@ -21,8 +21,8 @@ from resetfx.model.hardware import FPGA_CLOCK_HZ
 
 
 #: The keys of a timing figure (:meth:`resetfx.toolchain.nextpnr.TimingReport.to_dict`) the manifest repeats.
-TIMING_KEYS = ("part", "clock_mhz", "fmax_mhz", "meets", "verdict", "seed", "lut4", "ff", "mult18x18d", "ccu2c",
-               "critical_path_ns", "io_flow")
+TIMING_KEYS = ("part", "clock_mhz", "fmax_mhz", "meets", "verdict", "remedy", "seed", "lut4", "ff", "mult18x18d",
+               "ccu2c", "critical_path_ns", "io_flow")
 
 
 def render_all(ir: ControllerIR, name: str | None = None, verilog: bool = True,
@@ -55,11 +55,15 @@ def render_all(ir: ControllerIR, name: str | None = None, verilog: bool = True,
     return files
 
 
-def timing_dict(rep) -> dict:
+def timing_dict(rep, ir: ControllerIR | None = None) -> dict:
     """The figures of a :class:`resetfx.toolchain.nextpnr.TimingReport` that ``synth.json`` and the
-    manifest carry (nothing that varies from run to run), with the verdict in words."""
+    manifest carry (nothing that varies from run to run), with the verdict in words and, for a
+    design ``ir`` that misses the clock, the remedy
+    (:func:`resetfx.toolchain.nextpnr.timing_remedy`: ``mac_stages = 2``)."""
+    from resetfx.toolchain.nextpnr import timing_remedy
     c = rep.cells
-    return {**rep.to_dict(), "meets": rep.meets, "verdict": rep.verdict(), "lut4": c.get("LUT4", 0),
+    remedy = timing_remedy(ir, rep) if ir is not None else None
+    return {**rep.to_dict(), "meets": rep.meets, "verdict": rep.verdict(), "remedy": remedy, "lut4": c.get("LUT4", 0),
             "ff": c.get("TRELLIS_FF", 0), "mult18x18d": c.get("MULT18X18D", 0), "ccu2c": c.get("CCU2C", 0)}
 
 
@@ -133,7 +137,7 @@ def _files_with_figures(ir: ControllerIR, name, verilog: bool, synth: bool, timi
         resources = _synth_dict(synthesise(ir, module=name))
         if timing:
             from resetfx.toolchain.nextpnr import place_and_route
-            tim = timing_dict(place_and_route(ir, module=name, clock_hz=clock_hz))
+            tim = timing_dict(place_and_route(ir, module=name, clock_hz=clock_hz), ir)
     files = render_all(ir, name, verilog, resources, tim, testbench, vhdl)
     if resources is not None:
         figures = {**resources, "timing": tim} if tim is not None else resources
@@ -154,18 +158,48 @@ def _synth_dict(rep) -> dict:
 #: The committed defaults in ``generated/``: the paper's four sequences, and 1 and 4 with the shaping filter.
 PAPER_SET = ((1, False), (2, False), (3, False), (4, False), (1, True), (4, True))
 
+#: ``[hardware] mac_stages`` of the designs of :data:`PAPER_SET`, by ``(sequence, shaping)`` (1 where
+#: not listed).  With one-cycle multiply-accumulates the two shaping designs miss the 40 MHz loop
+#: clock after place and route (LFE5U-45F-6BG256, seed 1: 39.04 and 38.94 MHz); pipelined, they meet
+#: it (PNR_MAC2), so every committed design meets the clock.  The numbers are the same bit for bit;
+#: the latency grows from 8 to 12 cycles of the 2000 per sample (docs/timing.md).
+PAPER_MAC_STAGES = {(1, True): 2, (4, True): 2}
+
+
+def paper_spec(sequence: int, shaping: bool, mac_stages: int | None = None):
+    """The spec of one design of :data:`PAPER_SET`: the embedded default spec with that sequence and
+    shaping filter, and ``[hardware] mac_stages`` (default: :data:`PAPER_MAC_STAGES`).
+
+    Parameters
+    ----------
+    sequence : int
+        The paper's sequence, 1 .. 4.
+    shaping : bool
+        With the shaping filter on the reset input.
+    mac_stages : int, optional
+        Override the committed design's multiply-accumulate stages (1 or 2).
+
+    Returns
+    -------
+    resetfx.flow.spec.Spec
+        The validated spec; its name (``picglp_seq<sequence>[_shaping]``) is the folder of ``generated/``.
+    """
+    from resetfx.flow.spec import parse_spec
+    stages = PAPER_MAC_STAGES.get((sequence, bool(shaping)), 1) if mac_stages is None else mac_stages
+    return parse_spec({"controller": {"sequence": sequence, "shaping": shaping}, "hardware": {"mac_stages": stages}})
+
 
 def paper_set_files(verilog: bool = True, synth: bool = False, timing: bool = False,
                     testbench: int | None = None, vhdl: bool = True) -> dict[str, dict[str, str]]:
-    """folder name -> files, for every design of :data:`PAPER_SET` (embedded default spec otherwise);
+    """folder name -> files, for every design of :data:`PAPER_SET` (:func:`paper_spec`: the embedded
+    default spec otherwise, the shaping designs with pipelined multiply-accumulates);
     with ``synth`` the Yosys figures go into the manifest and ``synth.json``, with ``timing`` the
     placed-and-routed Fmax too (at the default 40 MHz clock); ``testbench`` as for
     :func:`generated_files`."""
     from resetfx.flow.pipeline import design_from_spec
-    from resetfx.flow.spec import parse_spec
     out = {}
     for seq, shaping in PAPER_SET:
-        spec = parse_spec({"controller": {"sequence": seq, "shaping": shaping}})
+        spec = paper_spec(seq, shaping)
         design = design_from_spec(spec)
         out[spec.name] = _files_with_figures(design.ir, spec.name, verilog, synth, timing, spec.loop.clock_hz,
                                              testbench, vhdl)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.reports.document import Table
+from resetfx.toolchain.nextpnr import timing_remedy
 
 __all__ = ["timing_blocks"]
 
@@ -31,11 +32,12 @@ def timing_blocks(ir: ControllerIR, timing, synth=None) -> list:
         A sentence (the verdict in words) and a :class:`~resetfx.reports.document.Table`.
     """
     stages = dict(ir.meta).get("mac_stages", "1")
+    remedy = timing_remedy(ir, timing)
     c = timing.cells
     words = (f"Timing after place and route (Yosys synth_ecp5 + nextpnr-ecp5, {timing.part}, placer seed "
              f"{timing.seed}, {timing.clock_mhz:g} MHz constraint on clk): the datapath **{timing.verdict()}**, "
              f"with {ir.latency_cycles} clock cycles per sample and {stages} cycle(s) per multiply-accumulate"
-             f"{' (set [hardware] mac_stages = 2 to pipeline the multiply-accumulate)' if not timing.meets and stages == '1' else ''}. "
+             f"{f' ({remedy})' if remedy else ''}. "
              f"Critical path {timing.critical_path_ns:.2f} ns ({timing.critical_logic_ns:.2f} ns logic, "
              f"{timing.critical_routing_ns:.2f} ns routing). IO: {timing.io_flow}.")
     rows = [["nextpnr-ecp5 " + timing.part, f"{timing.fmax_mhz:.1f}", str(c.get("LUT4", 0)),

@@ -47,7 +47,8 @@ from resetfx.toolchain.hdl_work import module_of, work_folder, write_sources
 from resetfx.toolchain.tools import nextpnr_ecp5_command, yosys_command
 from resetfx.toolchain.yosys import write_cache
 
-__all__ = ["EcpPart", "DEFAULT_PART", "DEFAULT_SEED", "IO_FLOW", "TimingReport", "place_and_route"]
+__all__ = ["EcpPart", "DEFAULT_PART", "DEFAULT_SEED", "IO_FLOW", "MAC_REMEDY", "TimingReport", "place_and_route",
+           "timing_remedy"]
 
 #: nextpnr-ecp5's device options, by device name.
 _DEVICES = {"LFE5U-12F": "--12k", "LFE5U-25F": "--25k", "LFE5U-45F": "--45k", "LFE5U-85F": "--85k"}
@@ -145,6 +146,38 @@ class TimingReport:
     def to_dict(self) -> dict:
         """The figures without what varies from run to run (time, work folder, cache hit)."""
         return {k: v for k, v in asdict(self).items() if k not in ("seconds", "workdir", "cached")}
+
+
+#: The remedy for a datapath with one-cycle multiply-accumulates that misses the clock (the report's
+#: and the manifest's words): the critical path of such a design is a product, its adders, the
+#: rounding and the fit in one cycle, and ``mac_stages = 2`` cuts it after the product.
+MAC_REMEDY = ("set [hardware] mac_stages = 2 to pipeline the multiply-accumulate (one more clock cycle per "
+              "multiplying step, the same numbers bit for bit)")
+#: What is left when a datapath with pipelined multiply-accumulates still misses the clock.
+PIPELINED_REMEDY = ("the multiply-accumulate is pipelined already (mac_stages = 2): a faster speed grade or a "
+                    "slower clock")
+
+
+def timing_remedy(ir: ControllerIR, report: TimingReport) -> str | None:
+    """What to change so that ``ir``'s datapath meets the clock ``report`` missed.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The design that was placed and routed (its ``mac_stages`` meta says whether its
+        multiply-accumulates are pipelined).
+    report : TimingReport
+        Its placed-and-routed result.
+
+    Returns
+    -------
+    str or None
+        None when the design meets the clock; :data:`MAC_REMEDY` for a design with one-cycle
+        multiply-accumulates, :data:`PIPELINED_REMEDY` otherwise.
+    """
+    if report.meets:
+        return None
+    return MAC_REMEDY if dict(ir.meta).get("mac_stages", "1") == "1" else PIPELINED_REMEDY
 
 
 def _clock_key(fmax: dict) -> str:
