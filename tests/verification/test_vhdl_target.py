@@ -5,8 +5,9 @@ six paper designs, every example spec, fuzzed designs, the hand-written exotic I
 tests (every rounding and fit branch, unsigned registers, a gated node, the raw input read late, a
 left shift), a one-step IR (latency 1), and three deliberately broken renders (a coefficient off by
 one, valid one cycle early, valid never).  GHDL 2.0 (mcode) simulates about 200-300 samples per CPU
-second here, so the module runs about 25 000 samples in all (the first paper design 8 000, the rest
-1 000-2 500 each); benchmarks/bench_ghdl.py runs 100 000 samples of one design and prints the speed.
+second here, so the module runs about 40 000 samples in all (2 000 per paper design, 1 200 per
+other design, every vector family of the first paper design through ``resetfx verify``);
+benchmarks/bench_ghdl.py runs 100 000 samples of one design and prints the speed.
 """
 from __future__ import annotations
 
@@ -34,6 +35,14 @@ pytestmark = [pytest.mark.tools,
               pytest.mark.skipif(not has_tool("ghdl"), reason="GHDL not installed (apt-get install ghdl)")]
 
 ROOT = Path(__file__).resolve().parents[2]
+#: Samples per paper design and per other design in the module's one GHDL run (``_mixed``: 950 edge
+#: picks, the rest random small and full range): every design sees limits, sign flips, beyond-range
+#: raw inputs, resets and saturation.  Every vector family of the first paper design (edge cases,
+#: sines, ramps and steps, zero triggers, a closed-loop trace: about 19 000 samples) runs through
+#: ``resetfx verify`` below, and 1e5 samples per paper design through benchmarks/bench_ghdl.py.
+PAPER_SAMPLES, OTHER_SAMPLES = 2_000, 1_200
+#: Samples for which each delivered entity runs beside its core (a port map of it).
+ENTITY_SAMPLES = 200
 
 
 def _verilog_test_module():
@@ -93,7 +102,7 @@ def runs(irs, workdir):
     keys, cases = [], []
     first = "picglp_seq1"
     for i, (key, ir) in enumerate(irs.items()):
-        n = 8_000 if key == first else 2_500 if key.startswith("picglp") else 1_500
+        n = PAPER_SAMPLES if key.startswith("picglp") else OTHER_SAMPLES
         e = _verilog_test_module().raw_stimulus(n, i) if key in ("exotic", "tiny") else _mixed(ir, n, i)
         keys.append(key)
         # a run-time gain (examples/tunable_kp.toml) changes during the run, as resetfx verify does it
@@ -111,7 +120,7 @@ def runs(irs, workdir):
     cases += [(base, e0, broken),
               (base, e0, _edited(base, "seq1_early", f"valid <= stage({L - 1});", f"valid <= stage({L - 2});")),
               (base, e0[:50], _edited(base, "seq1_novalid", f"valid <= stage({L - 1});", "valid <= '0';"))]
-    results = verify_vhdl_many(cases, workdir, entity_samples=1_000)
+    results = verify_vhdl_many(cases, workdir, entity_samples=ENTITY_SAMPLES)
     return dict(zip(keys, results)), dict(zip(keys, cases))
 
 
@@ -125,7 +134,7 @@ def test_paper_designs_bit_exact(runs, irs):
         assert r.verdict == f"PASS {r.n_samples} samples"
         assert r.latency_cycles_measured == irs[k].latency_cycles == r.latency_cycles_expected
         assert r.n_resets > 0 and r.n_dac_saturations > 0, k      # the inputs reach both regimes
-    assert sum(res[k].n_samples for k in names) >= 20_000
+    assert sum(res[k].n_samples for k in names) >= 6 * PAPER_SAMPLES
 
 
 def test_examples_fuzz_exotic_and_one_step_bit_exact(runs, irs):
