@@ -5,9 +5,9 @@ six paper designs, every example spec, fuzzed designs, the hand-written exotic I
 tests (every rounding and fit branch, unsigned registers, a gated node, the raw input read late, a
 left shift), a one-step IR (latency 1), and three deliberately broken renders (a coefficient off by
 one, valid one cycle early, valid never).  GHDL 2.0 (mcode) simulates about 200-300 samples per CPU
-second here, so the module runs about 40 000 samples in all (2 000 per paper design, 1 200 per
-other design, every vector family of the first paper design through ``resetfx verify``);
-benchmarks/bench_ghdl.py runs 100 000 samples of one design and prints the speed.
+second here, so that run holds about 24 000 samples (1 500 per paper design, 1 200 per other design);
+``resetfx verify``'s VHDL row runs every vector family (19 000 samples) of a small design, and
+benchmarks/bench_ghdl.py every family of a paper design, 100 000 samples, and prints the speed.
 """
 from __future__ import annotations
 
@@ -37,12 +37,12 @@ pytestmark = [pytest.mark.tools,
 ROOT = Path(__file__).resolve().parents[2]
 #: Samples per paper design and per other design in the module's one GHDL run (``_mixed``: 950 edge
 #: picks, the rest random small and full range): every design sees limits, sign flips, beyond-range
-#: raw inputs, resets and saturation.  Every vector family of the first paper design (edge cases,
-#: sines, ramps and steps, zero triggers, a closed-loop trace: about 19 000 samples) runs through
-#: ``resetfx verify`` below, and 1e5 samples per paper design through benchmarks/bench_ghdl.py.
-PAPER_SAMPLES, OTHER_SAMPLES = 2_000, 1_200
+#: raw inputs, resets and saturation.  The sized families (sines, ramps and steps, zero triggers)
+#: run in the ``resetfx verify`` test below, and 1e5 samples of every family per paper design in
+#: benchmarks/bench_ghdl.py.
+PAPER_SAMPLES, OTHER_SAMPLES = 1_500, 1_200
 #: Samples for which each delivered entity runs beside its core (a port map of it).
-ENTITY_SAMPLES = 200
+ENTITY_SAMPLES = 100
 
 
 def _verilog_test_module():
@@ -222,6 +222,24 @@ def test_fuzz_cli_knows_vhdl(tmp_path):
     assert "--vhdl" in h.stdout
 
 
+#: A small custom design for the ``resetfx verify`` test: a low-pass and a Clegg integrator (two
+#: multiplying nodes and a reset), on the embedded default plant.  The row's vector families are a
+#: fixed 13 450 edge-case samples plus the sized ones, whatever ``--samples-vhdl`` says, so a small
+#: datapath keeps the row's GHDL time down (the paper designs' VHDL runs in ``runs`` above).
+SMALL_SPEC = """name = "vhdl_row"
+[controller]
+type = "custom"
+sequence = ["lp", "ci"]
+[controller.blocks.lp]
+kind = "lowpass"
+wf_hz = 2000.0
+[controller.blocks.ci]
+kind = "clegg"
+ki = 200.0
+gamma = 0.3
+"""
+
+
 def test_verify_cli_has_the_vhdl_row(tmp_path):
     """``resetfx verify`` runs the VHDL row when GHDL is found (as ``resetfx build`` does, through
     the same plan): every vector family from power-up, bit-exact, the latency measured."""
@@ -229,17 +247,22 @@ def test_verify_cli_has_the_vhdl_row(tmp_path):
     import subprocess
     import sys
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    p = subprocess.run([sys.executable, "-m", "resetfx", "verify", "-o", str(tmp_path / "out"), "--samples-c", "1000",
-                        "--samples-verilog", "1000", "--samples-vhdl", "1000", "--no-verilog", "--no-icarus", "-q"],
-                       env=env, capture_output=True, text=True, timeout=3000)
+    spec = tmp_path / "small.toml"
+    spec.write_text(SMALL_SPEC)
+    p = subprocess.run([sys.executable, "-m", "resetfx", "verify", str(spec), "-o", str(tmp_path / "out"),
+                        "--samples-c", "1000", "--samples-verilog", "1000", "--samples-vhdl", "1000", "--no-verilog",
+                        "--no-icarus", "-q"], env=env, capture_output=True, text=True, timeout=3000)
     assert p.returncode == 0, p.stdout + p.stderr
-    rows = {r["target"]: r for r in json.loads((tmp_path / "out" / "verify.json").read_text())["results"]}
+    doc = json.loads((tmp_path / "out" / "verify.json").read_text())
+    rows = {r["target"]: r for r in doc["results"]}
     v = rows["VHDL (GHDL)"]
-    assert v["ok"] and v["latency_measured"] == json.loads((tmp_path / "out" / "verify.json").read_text())["latency_cycles"]
-    assert len(v["families"]) >= 3 and sum(f["n_samples"] for f in v["families"]) == v["n_samples"]
-    q = subprocess.run([sys.executable, "-m", "resetfx", "verify", "-o", str(tmp_path / "out2"), "--samples-c", "1000",
-                        "--no-verilog", "--no-vhdl", "-q"], env=env, capture_output=True, text=True,
-                       timeout=3000)
+    assert v["ok"] and v["latency_measured"] == doc["latency_cycles"]
+    assert len(v["families"]) >= 6 and sum(f["n_samples"] for f in v["families"]) == v["n_samples"]
+    # the families of the plan, each from power-up: resets and DAC saturation both reached
+    assert v["n_resets"] > 0 and v["n_dac_saturations"] > 0 and v["n_unsaturated"] > v["n_samples"] // 2
+    q = subprocess.run([sys.executable, "-m", "resetfx", "verify", str(spec), "-o", str(tmp_path / "out2"),
+                        "--samples-c", "1000", "--no-verilog", "--no-vhdl", "-q"], env=env, capture_output=True,
+                       text=True, timeout=3000)
     assert q.returncode == 0, q.stderr
     # --no-vhdl: no GHDL row; --no-verilog: no Verilog simulator at all (Icarus neither)
     targets = {r["target"] for r in json.loads((tmp_path / "out2" / "verify.json").read_text())["results"]}
