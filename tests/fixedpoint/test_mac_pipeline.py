@@ -166,3 +166,24 @@ def test_validation_refuses_a_product_read_too_early(pairs):
     steps[si], steps[si + 1] = steps[si + 1], steps[si]
     with pytest.raises(FormatError, match="not after step"):
         replace(piped, steps=tuple(steps))
+
+
+@pytest.mark.parametrize("name", ["picglp_seq1_shaping", "picglp_seq4_shaping"])
+def test_the_cycle_accurate_loop_follows_the_pipelined_schedule(pairs, name):
+    """In the closed loop the DAC is written at tick ``latency_cycles`` of each period: the pipelined
+    design (12 ticks) runs exactly as the plain one (8 ticks) with its DAC write moved to tick 12 (the
+    numbers are the same, only the write is later), still far inside the 2000-tick period; at its own
+    tick the plain design's loop differs (the independent truth sees the schedule)."""
+    from resetfx.emulation.batch import simulate
+    from resetfx.emulation.config import LoopConfig, Scenario
+    plain, piped = pairs[name]
+    cfg = LoopConfig()
+    assert plain.latency_cycles < piped.latency_cycles < cfg.ticks_per_period
+    sc = Scenario(amplitude_m=100 * cfg.encoder_resolution_m, freq_hz=10.0, noise_level=0.01, disturbance_level=0.1,
+                  seed=3, duration_s=0.1, t_ss_s=0.0)
+    a = simulate(piped, cfg, sc, record=True).trace
+    b = simulate(plain, replace(cfg, latency_ticks=piped.latency_cycles), sc, record=True).trace
+    c = simulate(plain, cfg, sc, record=True).trace
+    assert np.array_equal(a.dac, b.dac) and np.array_equal(a.error_counts, b.error_counts)
+    assert a.resets.sum() > 0 and len(np.unique(a.dac)) > 100
+    assert not np.array_equal(a.dac, c.dac)
