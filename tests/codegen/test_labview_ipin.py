@@ -18,8 +18,8 @@ from resetfx.codegen.labview import render_ipin_wrapper
 from resetfx.codegen.vhdl_lang import render_vhdl
 from resetfx.core.errors import SpecError
 from resetfx.emulation import emulate
+from resetfx.fixedpoint import ir_load
 from resetfx.flow.pipeline import design_from_spec
-from resetfx.flow.spec import parse_spec
 from resetfx.toolchain.tools import ghdl_command, has_tool
 from resetfx.verification import inputs
 from resetfx.verification.tb_verdict import parse_verdict
@@ -31,7 +31,8 @@ N = 240
 
 @pytest.fixture(scope="module")
 def ir():
-    return design_from_spec(parse_spec({})).ir
+    """The default spec's design, as committed (tests/flow/test_generated.py keeps it the pipeline's)."""
+    return ir_load.from_json((HERE.parents[2] / "generated" / "picglp_seq1" / "ir.json").read_text())
 
 
 def _script(ir) -> tuple[str, int]:

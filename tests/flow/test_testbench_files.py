@@ -36,9 +36,9 @@ def written(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def default_ir():
-    from resetfx.flow.pipeline import design_from_spec
-    from resetfx.flow.spec import parse_spec
-    return design_from_spec(parse_spec({})).ir
+    """The default spec's design, as committed (tests/flow/test_generated.py keeps it the pipeline's)."""
+    from resetfx.fixedpoint import ir_load
+    return ir_load.from_json((ROOT / "generated" / NAME / "ir.json").read_text())
 
 
 def _readme_commands(folder: Path) -> list[list[str]]:

@@ -3,6 +3,7 @@ agree with the emulator's vectors, and the bench's verdict line catches a broken
 sample and the field), a wrong latency, and is read even when the exit status says success."""
 import dataclasses
 import re
+from pathlib import Path
 
 import pytest
 
@@ -10,8 +11,7 @@ from resetfx.codegen.verilog_lang import render_verilog
 from resetfx.codegen.verilog_tb import render_verilog_testbench
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.emulation import emulate
-from resetfx.flow.pipeline import design_from_spec
-from resetfx.flow.spec import parse_spec
+from resetfx.fixedpoint import ir_load
 from resetfx.toolchain.tools import has_tool
 from resetfx.verification import inputs, vectors
 from resetfx.verification.mismatch import dac_saturations
@@ -24,7 +24,8 @@ N = 3000
 
 @pytest.fixture(scope="module")
 def ir():
-    return design_from_spec(parse_spec({"controller": {"sequence": 2}})).ir
+    """Sequence 2, as committed (tests/flow/test_generated.py keeps it the pipeline's)."""
+    return ir_load.from_json((Path(__file__).resolve().parents[2] / "generated" / "picglp_seq2" / "ir.json").read_text())
 
 
 @pytest.mark.tools
