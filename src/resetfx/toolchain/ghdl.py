@@ -88,10 +88,32 @@ def analyse_flags(std: str = "08") -> tuple[str, ...]:
     return (f"--std={std}", *(f"-W{w}" for w in WARNINGS), "-Werror")
 
 
+_DECLARES = re.compile(r"^entity\s+(\w+)\s+is\b", re.I | re.M)
+_USES = re.compile(r"\bentity\s+work\.(\w+)", re.I)
+
+
 def _order(files: dict[str, str]) -> list[str]:
-    """The ``.vhd`` files in analysis order: designs before the testbenches that instantiate them."""
-    names = sorted(k for k in files if k.endswith(".vhd"))
-    return [k for k in names if not k.endswith("_tb.vhd")] + [k for k in names if k.endswith("_tb.vhd")]
+    """The ``.vhd`` files in analysis order: a file after every file declaring an entity it
+    instantiates (``entity work.<name>``: members before a bundle wrapper, designs before their
+    testbenches), otherwise by name, testbenches last."""
+    names = sorted((k for k in files if k.endswith(".vhd")), key=lambda k: (k.endswith("_tb.vhd"), k))
+    where = {e.lower(): k for k in names for e in _DECLARES.findall(files[k])}
+    done: list[str] = []
+    seen: set[str] = set()
+
+    def visit(k: str, path: tuple[str, ...]) -> None:
+        if k in seen or k in path:      # a cycle is GHDL's error to report, not a reason to loop
+            return
+        for used in _USES.findall(files[k]):
+            dep = where.get(used.lower())
+            if dep is not None and dep != k:
+                visit(dep, path + (k,))
+        seen.add(k)
+        done.append(k)
+
+    for k in names:
+        visit(k, ())
+    return done
 
 
 def lint_vhdl(sources: dict[str, str], workdir=None, std: str = "08") -> list[str]:
