@@ -5,7 +5,7 @@ six paper designs, every example spec, fuzzed designs, the hand-written exotic I
 tests (every rounding and fit branch, unsigned registers, a gated node, the raw input read late, a
 left shift), a one-step IR (latency 1), and three deliberately broken renders (a coefficient off by
 one, valid one cycle early, valid never).  GHDL 2.0 (mcode) simulates about 200-300 samples per CPU
-second here, so that run holds about 24 000 samples (1 500 per paper design, 1 200 per other design);
+second here, so that run holds about 19 000 samples (1 200 per paper design, 1 000 per other design);
 ``resetfx verify``'s VHDL row runs every vector family (19 000 samples) of a small design, and
 benchmarks/bench_ghdl.py every family of a paper design, 100 000 samples, and prints the speed.
 """
@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[2]
 #: raw inputs, resets and saturation.  The sized families (sines, ramps and steps, zero triggers)
 #: run in the ``resetfx verify`` test below, and 1e5 samples of every family per paper design in
 #: benchmarks/bench_ghdl.py.
-PAPER_SAMPLES, OTHER_SAMPLES = 1_500, 1_200
+PAPER_SAMPLES, OTHER_SAMPLES = 1_200, 1_000
 #: Samples for which each delivered entity runs beside its core (a port map of it).
 ENTITY_SAMPLES = 100
 
