@@ -11,6 +11,7 @@ import pytest
 from resetfx.app import cli
 from resetfx.codegen.c_lang import render_c
 from resetfx.codegen.verilog_lang import render_verilog
+from resetfx.codegen.vhdl_lang import render_vhdl
 from resetfx.core.errors import SpecError
 from resetfx.fixedpoint.bundle import ControllerBundle
 from resetfx.flow.bundle import bundle_files, design_bundle
@@ -73,6 +74,11 @@ def test_files_hold_each_member_as_a_single_design_renders_it():
     assert set(man["files"]) == set(files) - {"manifest.json"}
     assert "pb_m0_step(&s->m0" in files["pb.c"] and "pb_m1_init(&s->m1)" in files["pb.c"]
     assert "pb_m1 u_m1 (" in files["pb.v"] and "rst_m0 = rst | (last" in files["pb.v"]
+    # the VHDL: each member's entities as a single design renders them, and the wrapper
+    for ir, m in zip(b.members, b.member_names):
+        assert files[f"{m}.vhd"] == render_vhdl(ir, m)[f"{m}.vhd"]
+    assert "u_m1 : entity work.pb_m1_core(rtl)" in files["pb.vhd"] and "entity pb is" in files["pb.vhd"]
+    assert not any(k.endswith(".vhd") for k in bundle_files(b, vhdl=False))
 
 
 def test_generate_cli_is_byte_reproducible(tmp_path, capsys):

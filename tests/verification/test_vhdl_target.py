@@ -83,7 +83,7 @@ def irs():
     for path in sorted(p for p in (ROOT / "examples").glob("*.toml") if not p.stem.endswith("_measured")):
         spec = load_spec(path)
         if spec.bundle is not None:
-            continue            # a bundle has no VHDL wrapper yet (docs/bundle.md)
+            continue            # a bundle: tests/verification/test_bundle_vhdl.py
         out[f"example_{path.stem}"] = design_from_spec(spec).ir
     for seed in (3, 11, 12):
         try:        # the fuzzer refuses some draws (a refusal is counted by its own tests)

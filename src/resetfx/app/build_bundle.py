@@ -87,7 +87,8 @@ def cmd_generate_bundle(args, spec) -> int:
     out = OutputDir(args.out, args.force)
     verilog = not args.no_verilog
     res = bundle_resources(bd.bundle) if args.synth and verilog else None
-    files = out.write_files(bundle_files(bd.bundle, verilog=verilog, resources=res))
+    files = out.write_files(bundle_files(bd.bundle, verilog=verilog, resources=res,
+                                         vhdl=not getattr(args, "no_vhdl", False)))
     b = bd.bundle
     say(args, f"generated bundle {b.name} ({b.n_members} members: {', '.join(b.labels)}; select {b.select_bits} bits, "
               f"inactive {b.inactive}; bundle {b.digest()}): {len(files)} files"

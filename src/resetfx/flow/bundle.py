@@ -111,7 +111,8 @@ def bundle_resources(bundle: ControllerBundle, workdir=None) -> dict:
             "overhead": {k: int(whole[k]) - total[k] for k in RESOURCE_KEYS}}
 
 
-def bundle_files(bundle: ControllerBundle, verilog: bool = True, resources: dict | None = None) -> dict[str, str]:
+def bundle_files(bundle: ControllerBundle, verilog: bool = True, resources: dict | None = None,
+                 vhdl: bool = True) -> dict[str, str]:
     """Every file of a bundle's generated-code folder, name -> text.
 
     Parameters
@@ -122,11 +123,13 @@ def bundle_files(bundle: ControllerBundle, verilog: bool = True, resources: dict
         Include the Verilog modules and wrapper.
     resources : dict, optional
         :func:`bundle_resources`, put into the manifest and ``synth.json``.
+    vhdl : bool
+        Include the VHDL entities and wrapper (:func:`resetfx.codegen.vhdl_bundle.render_vhdl_bundle`).
 
     Returns
     -------
     dict of str to str
-        ``<member>.c/.h/.v`` and ``<member>.ir.json`` per member, ``<bundle>.c/.h/.v``,
+        ``<member>.c/.h/.v/.vhd`` and ``<member>.ir.json`` per member, ``<bundle>.c/.h/.v/.vhd``,
         ``manifest.json`` (and ``synth.json``); byte-reproducible from the member IRs.
     """
     files: dict[str, str] = {}
@@ -138,6 +141,9 @@ def bundle_files(bundle: ControllerBundle, verilog: bool = True, resources: dict
     if verilog:
         from resetfx.codegen.verilog_bundle import render_verilog_bundle
         files.update(render_verilog_bundle(bundle))
+    if vhdl:
+        from resetfx.codegen.vhdl_bundle import render_vhdl_bundle
+        files.update(render_vhdl_bundle(bundle))
     if resources is not None:
         files["synth.json"] = json.dumps(resources, indent=1, sort_keys=True) + "\n"
     files["manifest.json"] = _manifest(bundle, files, resources)
