@@ -161,8 +161,8 @@ PAPER_SET = ((1, False), (2, False), (3, False), (4, False), (1, True), (4, True
 #: ``[hardware] mac_stages`` of the designs of :data:`PAPER_SET`, by ``(sequence, shaping)`` (1 where
 #: not listed).  With one-cycle multiply-accumulates the two shaping designs miss the 40 MHz loop
 #: clock after place and route (LFE5U-45F-6BG256, seed 1: 39.04 and 38.94 MHz); pipelined, they meet
-#: it (57.3 and 59.0 MHz), so every committed design meets the clock.  The numbers are the same bit for bit;
-#: the latency grows from 8 to 12 cycles of the 2000 per sample (docs/timing.md).
+#: it (57.3 and 59.0 MHz), so every committed design meets the clock.  The numbers are the same bit
+#: for bit; the latency grows from 8 to 12 cycles of the 2000 per sample (docs/timing.md).
 PAPER_MAC_STAGES = {(1, True): 2, (4, True): 2}
 
 
