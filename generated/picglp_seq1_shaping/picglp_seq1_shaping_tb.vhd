@@ -14,13 +14,13 @@
 --   reset_sx1      36 bits signed   digits 42 .. 50
 --   lag_x0         36 bits signed   digits 51 .. 59
 -- (resetfx.verification.vectors; lines starting with '/' are comments).  The expected values are
--- the resetfx emulator's (IR 8fbd525d8a596bce).
+-- the resetfx emulator's (IR 560fcc634eb34fcf).
 --
 -- Protocol: rst high for 3 cycles; then per sample: the stimulus on error_counts and strobe = '1'
 -- for one cycle, garbage on error_counts whenever strobe = '0', 0 to 3 idle cycles between samples
 -- (sample index mod 4).  Rising edges are counted from the strobe edge (counted as 1) until valid
 -- is seen '1' (inputs change and outputs are read at falling edges); the count must be latency =
--- 8, dac_code and every persisting register must equal the file's fields.
+-- 12, dac_code and every persisting register must equal the file's fields.
 -- The persisting registers are read from picglp_seq1_shaping_core (the datapath of picglp_seq1_shaping, with probe
 -- ports: GHDL 2.0 cannot simulate VHDL-2008 external names); latency, dac_code and registers are
 -- those of that instance.  The entity picglp_seq1_shaping itself (a port map of the core) runs beside it
@@ -46,8 +46,8 @@ end entity picglp_seq1_shaping_tb;
 
 architecture sim of picglp_seq1_shaping_tb is
 
-  constant latency     : positive := 8;
-  constant timeout     : positive := 96;
+  constant latency     : positive := 12;
+  constant timeout     : positive := 112;
   constant line_digits : positive := 59;
 
   signal clk          : std_logic := '0';

@@ -5,7 +5,8 @@ or without the shaping filter, made by the pipeline (:func:`resetfx.flow.pipelin
 the word-length search when the spec says ``policy = "auto"``, its prewarping, its checks), once per
 (sequence, shaping) and kept; and :func:`spec_in_sequence`, the spec of that design.  For the embedded
 default spec these are the designs of ``generate --paper-set`` (``generated/picglp_seqN[_shaping]``,
-the same IR digests: tests/experiments/test_firmware.py).
+:func:`resetfx.flow.generate.paper_spec`: its shaping designs pipeline their multiply-accumulates to
+meet the 40 MHz clock; the same IR digests: tests/experiments/test_firmware.py).
 
 The experiments (tables, sweeps, steps, float vs fixed, calibration) run these IRs, not IRs rebuilt
 from the spec's base word lengths: :func:`resetfx.experiments.paper.setup_from_spec` hands a
@@ -20,10 +21,11 @@ from dataclasses import replace
 from resetfx.core.errors import SpecError
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.flow.pipeline import Design, design_from_spec
-from resetfx.flow.spec import Spec, picglp_default_name
+from resetfx.flow.generate import paper_spec
+from resetfx.flow.spec import Spec, default_spec, picglp_default_name
 from resetfx.model.controller import SEQUENCES, sequence_number
 
-__all__ = ["Firmware", "spec_in_sequence"]
+__all__ = ["Firmware", "is_paper_default", "spec_in_sequence"]
 
 
 def spec_in_sequence(spec: Spec, sequence: int, shaping: bool) -> Spec:
@@ -32,7 +34,9 @@ def spec_in_sequence(spec: Spec, sequence: int, shaping: bool) -> Spec:
     Every design parameter stays the spec's, its ``kp`` too (tuned or given: the paper ran one gain in
     every ordering; a tuned Kp is the same to the last bit in the four orderings anyway,
     :func:`resetfx.flow.spec_controller.picglp_from_table`), and its name, unless the spec gave none
-    (then ``picglp_seq<N>[_shaping]``, as ``generate --paper-set`` names them).
+    (then ``picglp_seq<N>[_shaping]``, as ``generate --paper-set`` names them).  The embedded default
+    spec (:func:`is_paper_default`) gives the paper set's own specs (:func:`resetfx.flow.generate.paper_spec`, ``[hardware]
+    mac_stages`` as committed), so the experiments run the committed firmware.
 
     Parameters
     ----------
@@ -51,6 +55,10 @@ def spec_in_sequence(spec: Spec, sequence: int, shaping: bool) -> Spec:
         raise SpecError("controller.type", "the paper's sequences need the PI+CgLp structure", "pi_cglp")
     if isinstance(sequence, bool) or sequence not in SEQUENCES:
         raise SpecError("sequence", f"{sequence!r} is not one of the paper's sequences", "1, 2, 3, 4")
+    if is_paper_default(spec):
+        # the committed paper set, whose shaping designs are pipelined (the plain multiply-accumulate
+        # misses 40 MHz on the ECP5; docs/timing.md)
+        return paper_spec(sequence, bool(shaping))
     parts = SEQUENCES[sequence]
     name = spec.name
     if name == picglp_default_name(sequence_number(spec.sequence), spec.shaping):
@@ -59,6 +67,14 @@ def spec_in_sequence(spec: Spec, sequence: int, shaping: bool) -> Spec:
         name = picglp_default_name(sequence, bool(shaping))
     controller = replace(spec.design.controller(list(parts), shaping=bool(shaping)), name=name)
     return replace(spec, name=name, controller=controller, sequence=tuple(parts), shaping=bool(shaping), bundle=None)
+
+
+def is_paper_default(spec: Spec) -> bool:
+    """Whether ``spec`` is the embedded default spec but for its sequence, shaping filter and name
+    (the paper's PI+CgLp on the paper's stage, every other field as an empty spec file gives)."""
+    d = default_spec()
+    return replace(spec, name=d.name, controller=d.controller, sequence=d.sequence, shaping=d.shaping,
+                   source=d.source) == d
 
 
 class Firmware:
