@@ -144,6 +144,49 @@ def test_sigint_during_verify_exits_130_promptly(tmp_path, delay_s):
     assert "Traceback" not in err
 
 
+_SWALLOWS = r"""
+import argparse, sys, time
+from resetfx.app import cli
+
+def swallowing(args):
+    print("running", file=sys.stderr, flush=True)
+    try:
+        time.sleep(60)
+    except KeyboardInterrupt:
+        pass                # a library's broad fallback (except ImportError / BaseException) ate it
+    time.sleep(60)          # ... and the run would go on for minutes
+    return 0
+
+class Parser:
+    def parse_args(self, argv):
+        return argparse.Namespace(command="swallow", func=swallowing, json=False, quiet=True)
+
+cli.build_parser = Parser
+cli.run()
+"""
+
+
+def test_sigint_swallowed_by_a_library_still_ends_the_run():
+    # the interrupt is raised again until main handles it: a swallowed first KeyboardInterrupt
+    # does not let the run go on
+    env = dict(os.environ, PYTHONPATH=str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.Popen([sys.executable, "-c", _SWALLOWS], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        assert p.stderr.readline().strip() == "running"
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+        waited = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, err[-2000:]
+    assert err.strip().splitlines()[-1] == "resetfx: interrupted"
+    assert waited < 15        # the repeat (2 s), not the command's 60 s sleep
+
+
 # ---------------------------------------------------------------------------------------------
 # The budget functions themselves
 # ---------------------------------------------------------------------------------------------

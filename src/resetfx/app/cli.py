@@ -64,19 +64,41 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class _SigintSeen:
-    """Notes that SIGINT arrived (Python's default handler raises KeyboardInterrupt and forgets it)."""
+    """Notes that SIGINT arrived and keeps the interrupt alive until :func:`main` handles it.
+
+    Python's default handler raises KeyboardInterrupt once and forgets it; code that catches broad
+    errors while it imports (a fallback ``except ImportError``, a C extension that turns the interrupt
+    into its own error) can swallow it, and the run would go on for minutes.  So after the first
+    SIGINT, KeyboardInterrupt is raised again every :attr:`REPEAT_S` seconds (SIGALRM) until
+    :meth:`restore`; the interval leaves the ``finally`` blocks that end tool processes and remove
+    temporary folders time to finish.
+    """
+
+    REPEAT_S = 2.0
 
     def __init__(self):
         self.received = False
         self._old = None
+        self._old_alarm = None
         if threading.current_thread() is threading.main_thread():
             self._old = signal.signal(signal.SIGINT, self._handler)
 
     def _handler(self, signum, frame):
-        self.received = True
+        if not self.received:
+            self.received = True
+            self._old_alarm = signal.signal(signal.SIGALRM, self._again)
+            signal.setitimer(signal.ITIMER_REAL, self.REPEAT_S, self.REPEAT_S)
+        raise KeyboardInterrupt
+
+    @staticmethod
+    def _again(signum, frame):
         raise KeyboardInterrupt
 
     def restore(self) -> None:
+        if self._old_alarm is not None:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._old_alarm)
+            self._old_alarm = None
         if self._old is not None:
             signal.signal(signal.SIGINT, self._old)
             self._old = None
