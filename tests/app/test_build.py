@@ -53,14 +53,27 @@ def check_report(out: Path):
     return html
 
 
+def _build_example(spec, folder: Path):
+    # no VHDL row here: GHDL runs a few hundred samples/s (its row: tests/verification/test_vhdl_target.py)
+    args = ([] if spec is None else [str(spec)]) + ["-o", "out", "--samples-c", "200000", "--samples-verilog", "20000",
+                                                    "--no-vhdl", "-q"]
+    return run_build(args, folder)
+
+
+@pytest.fixture(scope="module")
+def default_build(tmp_path_factory):
+    """The default build, once: its checks below and the browser's page (a build costs minutes)."""
+    folder = tmp_path_factory.mktemp("default_build")
+    return _build_example(None, folder), folder
+
+
 @pytest.mark.tools
 @pytest.mark.parametrize("spec", [None] + EXAMPLES, ids=["default"] + [p.stem for p in EXAMPLES])
-def test_build_succeeds_and_report_is_complete(spec, tmp_path):
-    # no VHDL row here: GHDL runs a few hundred samples/s (its row: tests/verification/test_vhdl_target.py)
-    vhdl = ["--no-vhdl"]
-    args = ([] if spec is None else [str(spec)]) + ["-o", "out", "--samples-c", "200000", "--samples-verilog", "20000",
-                                                    *vhdl, "-q"]
-    r = run_build(args, tmp_path)
+def test_build_succeeds_and_report_is_complete(spec, tmp_path, request):
+    if spec is None:
+        r, tmp_path = request.getfixturevalue("default_build")
+    else:
+        r = _build_example(spec, tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "PASSED" in r.stdout and "Traceback" not in r.stderr
     check_report(tmp_path / "out")
@@ -75,13 +88,13 @@ def test_build_succeeds_and_report_is_complete(spec, tmp_path):
 
 
 @pytest.mark.tools
-def test_report_html_opens_in_headless_chromium_with_images(tmp_path):
+def test_report_html_opens_in_headless_chromium_with_images(default_build, tmp_path):
     chromium = _chromium()
     if chromium is None:
         pytest.skip("Chromium not installed (apt-get install chromium; .ci/run installs it)")
-    r = run_build(["-o", "out", "--samples-c", "50000", "--samples-verilog", "5000", "--no-verilog", "-q"], tmp_path)
+    r, folder = default_build
     assert r.returncode == 0, r.stderr
-    html = tmp_path / "out" / "report.html"
+    html = folder / "out" / "report.html"
     n_img = len(re.findall(r"<img ", html.read_text()))
     assert n_img >= 4
     dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
