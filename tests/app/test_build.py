@@ -80,11 +80,12 @@ def test_build_succeeds_and_report_is_complete(spec, tmp_path, request):
     targets = {row["target"] for row in json.loads((tmp_path / "out" / "verify" / "verify.json").read_text())["results"]}
     assert "VHDL (GHDL)" not in targets
     files = json.loads((tmp_path / "out" / "manifest.json").read_text())["files"]
-    # bundles are C and Verilog only (no VHDL bundle wrapper yet); run-time gains have a VHDL write port
+    # every design has VHDL (a bundle its members and wrapper, a run-time gain its write port); the
+    # IPIN wrapper is a single design's
     spec_text = "" if spec is None else spec.read_text()
-    c_and_verilog_only = re.search(r"^bundle *=", spec_text, re.M) is not None
-    assert any(f.endswith(".vhd") for f in files) is not c_and_verilog_only
-    assert any(f.endswith("_ipin.vhd") for f in files) is not c_and_verilog_only
+    bundle = re.search(r"^bundle *=", spec_text, re.M) is not None
+    assert any(f.endswith(".vhd") for f in files)
+    assert any(f.endswith("_ipin.vhd") for f in files) is not bundle
 
 
 @pytest.mark.tools

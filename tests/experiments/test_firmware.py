@@ -9,11 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from resetfx.core.errors import SpecError
+from resetfx.core.errors import FormatError, SpecError
 from resetfx.experiments.calibrate_model import ModelPoint
 from resetfx.experiments.firmware import Firmware, spec_in_sequence
 from resetfx.experiments.paper import setup_from_spec
+from resetfx.flow.pipeline import design_from_spec
 from resetfx.flow.spec import default_spec, parse_spec
+
+ROOT = Path(__file__).resolve().parents[2]
 
 GENERATED = Path(__file__).resolve().parents[2] / "generated"
 
@@ -51,3 +54,19 @@ def test_spec_in_sequence_keeps_the_design_and_refuses_what_is_not_a_paper_seque
     custom = parse_spec({"controller": {"type": "custom", "sequence": ["g"], "blocks": {"g": {"kind": "gain", "k": 2.0}}}})
     with pytest.raises(SpecError):
         Firmware(custom)
+
+
+def test_an_ordering_without_a_searched_word_length_runs_the_base_ones_and_says_so():
+    # examples/free_mass.toml in sequence 4: no word length of 16..48 bits meets its 1-count budget
+    # (best 1.51), so generate would refuse that ordering; compared beside the spec's own (sequence
+    # 1), it runs the spec's base word lengths, and the setup's description names it
+    from resetfx.experiments.paper import setup_from_spec
+    from resetfx.flow.spec import load_spec
+    spec = load_spec(ROOT / "examples" / "free_mass.toml")
+    with pytest.raises(FormatError):
+        design_from_spec(spec_in_sequence(spec, 4, False))
+    setup = setup_from_spec(spec)
+    base = spec.fixed_point.policy
+    assert setup.firmware.ir(4).meta_dict()["policy"].startswith(f"s{base.signal_bits}x{base.state_bits}c{base.coef_bits}")
+    assert set(setup.firmware.base_word_lengths) == {(4, False)}
+    assert "error budget" in setup.describe()["base_word_lengths"]["4"]

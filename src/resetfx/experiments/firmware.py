@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from resetfx.core.errors import SpecError
+from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.flow.pipeline import Design, design_from_spec
 from resetfx.flow.generate import paper_spec
@@ -96,6 +96,8 @@ class Firmware:
             raise SpecError("controller.type", "the paper's sequences need the PI+CgLp structure", "pi_cglp")
         self.spec = spec
         self._designs: dict[tuple[int, bool], Design] = {}
+        #: (sequence, shaping) -> why it runs the spec's base word lengths (no searched one met the budget)
+        self.base_word_lengths: dict[tuple[int, bool], str] = {}
         own = sequence_number(spec.sequence)
         if design is not None and own is not None:
             self._designs[(own, bool(spec.shaping))] = design
@@ -104,7 +106,18 @@ class Firmware:
         """The design of sequence ``sequence`` (1..4), with or without the shaping filter."""
         key = (sequence, bool(shaping))
         if key not in self._designs:
-            self._designs[key] = design_from_spec(spec_in_sequence(self.spec, sequence, shaping))
+            spec = spec_in_sequence(self.spec, sequence, shaping)
+            try:
+                self._designs[key] = design_from_spec(spec)
+            except FormatError as exc:
+                own = (sequence_number(self.spec.sequence), bool(self.spec.shaping))
+                if key == own or not spec.fixed_point.auto:
+                    raise
+                # another ordering of the user's controller, compared beside it: no searched word
+                # length meets the spec's error budget in that ordering (generate would refuse it),
+                # so the comparison runs it at the spec's base word lengths and says so
+                self._designs[key] = design_from_spec(replace(spec, fixed_point=replace(spec.fixed_point, auto=False)))
+                self.base_word_lengths[key] = str(exc)
         return self._designs[key]
 
     def ir(self, sequence: int, shaping: bool = False) -> ControllerIR:

@@ -169,7 +169,9 @@ class PaperSetup:
                 "clock_hz": c.clock_hz, "rate_hz": c.rate_hz, "policy": policy, "method": self.method,
                 "firmware": "as generate writes it (each sequence's design)" if self.firmware is not None
                 else "rebuilt with this policy", "ir_digests": {k: v["digest"] for k, v in built.items()},
-                "ir_policies": {k: v["policy"] for k, v in built.items()}}
+                "ir_policies": {k: v["policy"] for k, v in built.items()},
+                "base_word_lengths": {f"{n}{' shaping' if h else ''}": why for (n, h), why
+                                      in (self.firmware.base_word_lengths.items() if self.firmware is not None else ())}}
 
 
 # ---------------------------------------------------------------------------------------------
