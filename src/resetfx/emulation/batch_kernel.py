@@ -49,12 +49,17 @@ from resetfx.fixedpoint.ir import ControllerIR
 #: Template of the generated batched kernel module.
 BATCH_TEMPLATE = "python/batch_kernel.py.j2"
 #: Bumped when the generated module's interface changes.
-BATCH_ABI = 2
-#: Samples per chunk of the lane-minor signal buffers (3 x 8 bytes x chunk x lanes stay in L2).
-CHUNK = 256
+BATCH_ABI = 3
+#: Samples per chunk of the lane-minor signal buffers: 3 x 8 bytes x CHUNK x BLOCK_LANES = 24 KiB
+#: stay in L1 while a lane's column is written (with 256 samples, 96 KiB, every store of the
+#: transposition missed L1: it took more time than the whole controller).
+CHUNK = 64
 #: Lanes per block: a multiple of the vector width (4 int64 in 256-bit, 8 in 512-bit registers);
 #: more lanes amortise the per-sample work of a block, fewer keep more blocks for the threads.
 BLOCK_LANES = 16
+#: The lane loop steps whole groups of this many lanes (idle lanes are masked): one 512-bit or two
+#: 256-bit vectors of int64, so no lane count ends in a scalar remainder loop.
+VECTOR_LANES = 8
 #: Environment variable: ``0``/``off`` never uses the batched kernel.
 BATCH_ENV = "RESETFX_BATCH_KERNEL"
 #: Plant orders the kernel is rendered for (each order is a separate kernel; higher ones fall back).
@@ -103,21 +108,34 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
              "c": [2 * n * n + 2 * n + i for i in range(n)], "d": 2 * n * n + 3 * n}
     L = BLOCK_LANES
     nc = len(carried)
-    i_rows = nc + 8                      # carried registers, ovf, div, nlen, fb, kss, reference, busy, base
-    f_rows = n + N_ACC + 4               # plant state, statistics, noise, disturbance, u[k-q-1], u[k-q]
+    i_rows = nc + 7                      # carried registers, ovf, div, nlen, fb, kss, busy, base
+    f_rows = n + N_ACC + 2               # plant state, statistics, u[k-q-1], u[k-q]
     row = {"ovf": nc * L, "div": (nc + 1) * L, "nlen": (nc + 2) * L, "fb": (nc + 3) * L, "kss": (nc + 4) * L,
-           "ref": (nc + 5) * L, "act": (nc + 6) * L, "base": (nc + 7) * L, "x": [i * L for i in range(n)], "st": [(n + i) * L for i in range(N_ACC)],
-           "noise": (n + N_ACC) * L, "dist": (n + N_ACC + 1) * L, "u_old": (n + N_ACC + 2) * L,
-           "u_later": (n + N_ACC + 3) * L}
-    carried = [dict(r, row=r["slot"] * L) for r in carried]
+           "act": (nc + 5) * L, "base": (nc + 6) * L, "x": [i * L for i in range(n)],
+           "st": [(n + i) * L for i in range(N_ACC)], "u_old": (n + N_ACC) * L, "u_later": (n + N_ACC + 1) * L}
+    # the chunk buffer of float64 rows (one array, so that the lane loop needs few run-time overlap
+    # checks): noise and disturbance of CHUNK samples, then the 7 trace rows of block_record
+    cl = CHUNK * L
+    cbuf = {"noise": 0, "dist": cl, "trace": [(2 + i) * cl for i in range(7)], "size": 9 * cl}
+    carried = [dict(r, row=r["slot"] * L, i32=_fits_int32(ir.registers[r["index"]])) for r in carried]
     ctx.update({
         "abi": BATCH_ABI, "order": n, "plant_range": list(range(n)), "plant": plant, "carried": carried,
-        "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK,
+        "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK, "cbuf": cbuf,
+        "vector_lanes": VECTOR_LANES,
         "raw_var": regs[ctx["raw_input"]]["var"], "out_var": regs[ctx["output"]]["var"],
         "flags": [r["var"] for r in ctx["flags"]],
         "deps": dependency_fingerprint(),
     })
     return ctx
+
+
+def _fits_int32(reg) -> bool:
+    """True when every value register ``reg`` can hold (its format, its fit limits and its initial
+    value) lies in int32: the kernel then loads it sign-extended from 32 bits, which lets LLVM
+    multiply it with one 32 x 32 -> 64-bit instruction (vpmuldq) instead of a 64-bit product."""
+    lo = min(reg.fmt.min_int, reg.fit_min, reg.init)
+    hi = max(reg.fmt.max_int, reg.fit_max, reg.init)
+    return -(1 << 31) <= lo and hi < (1 << 31)
 
 
 def plant_vector(phi1, gam1, phi2, gam2, cvec, dfeed) -> np.ndarray:
