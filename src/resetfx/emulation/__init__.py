@@ -9,4 +9,10 @@
   :mod:`~resetfx.emulation.faults` and, for float references,
   :mod:`~resetfx.emulation.float_controller`; :mod:`~resetfx.emulation.loop_gain` is its linear
   frequency response.
+
+:mod:`~resetfx.emulation.vector_width` runs first: it asks numba for 512-bit vectors on AVX-512
+CPUs before any kernel of the package is defined (numba fixes its target at the first ``@njit``).
 """
+from resetfx.emulation import vector_width as _vector_width
+
+_vector_width.configure()

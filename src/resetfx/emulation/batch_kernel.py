@@ -43,6 +43,7 @@ from resetfx.core.templates import render
 from resetfx.emulation.emulate import import_generated, kernel_cache_dir
 from resetfx.emulation.kernel_source import dependency_fingerprint, kernel_context
 from resetfx.emulation.loop_blocks import N_ACC
+from resetfx.emulation.vector_width import vector_lanes
 from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR
 
@@ -57,9 +58,6 @@ CHUNK = 64
 #: Lanes per block: a multiple of the vector width (4 int64 in 256-bit, 8 in 512-bit registers);
 #: more lanes amortise the per-sample work of a block, fewer keep more blocks for the threads.
 BLOCK_LANES = 16
-#: The lane loop steps whole groups of this many lanes (idle lanes are masked): one 512-bit or two
-#: 256-bit vectors of int64, so no lane count ends in a scalar remainder loop.
-VECTOR_LANES = 8
 #: Environment variable: ``0``/``off`` never uses the batched kernel.
 BATCH_ENV = "RESETFX_BATCH_KERNEL"
 #: Plant orders the kernel is rendered for (each order is a separate kernel; higher ones fall back).
@@ -121,7 +119,7 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
     ctx.update({
         "abi": BATCH_ABI, "order": n, "plant_range": list(range(n)), "plant": plant, "carried": carried,
         "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK, "cbuf": cbuf,
-        "vector_lanes": VECTOR_LANES,
+        "vector_lanes": vector_lanes(),
         "raw_var": regs[ctx["raw_input"]]["var"], "out_var": regs[ctx["output"]]["var"],
         "flags": [r["var"] for r in ctx["flags"]],
         "deps": dependency_fingerprint(),
@@ -310,8 +308,10 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
     return out
 
 
-#: Lane counts a queue may run on: multiples of the 4 int64 of a 256-bit vector (LLVM's width
-#: here), so no lane loop ends in a scalar remainder; per lane-sample they cost about the same.
+#: Lane counts a queue may run on: multiples of the 4 int64 of a 256-bit vector, so no lane loop
+#: ends in a scalar remainder; per lane-sample they cost about the same.  With 512-bit vectors
+#: (:func:`resetfx.emulation.vector_width.vector_lanes` = 8) the kernel steps lanes in groups of 8
+#: and a queue takes 8 or 16 (4 or 12 would step idle lanes).
 LANE_CHOICES = (4, 8, 12, 16)
 
 
@@ -337,9 +337,10 @@ def lane_steps(lens, lanes: int) -> int:
     return max(free) if len(lens) else 0
 
 
-def best_lanes(lens, most: int = BLOCK_LANES) -> int:
-    """The lane count of :data:`LANE_CHOICES` (at most ``most``) that keeps lanes busiest for runs
-    ``lens`` (queue order), the larger on a tie; fewer than 4 runs get one lane each.
+def best_lanes(lens, most: int = BLOCK_LANES, granule: int = LANE_CHOICES[0]) -> int:
+    """The lane count of :data:`LANE_CHOICES` (at most ``most``, a multiple of ``granule``: the lanes
+    the kernel steps together) that keeps lanes busiest for runs ``lens`` (queue order), the larger
+    on a tie; ``granule`` runs or fewer get one lane each.
 
     Parameters
     ----------
@@ -347,19 +348,20 @@ def best_lanes(lens, most: int = BLOCK_LANES) -> int:
         Samples per run, in the order they start.
     most : int
         Largest lane count allowed.
+    granule : int
+        The kernel's lane group (:func:`resetfx.emulation.vector_width.vector_lanes`): 4 or 8.
 
     Returns
     -------
     int
     """
     n = len(lens)
-    if n <= LANE_CHOICES[0]:
+    choices = [c for c in LANE_CHOICES if c <= most and c % int(granule) == 0]
+    if n <= max(int(granule), LANE_CHOICES[0]) or not choices:
         return max(1, min(n, int(most)))
     total = float(sum(int(x) for x in lens))
-    best, best_busy = LANE_CHOICES[0], -1.0
-    for lanes in LANE_CHOICES:
-        if lanes > most:
-            break
+    best, best_busy = choices[0], -1.0
+    for lanes in choices:
         busy = total / (lanes * max(1, lane_steps(lens, lanes)))
         if busy >= best_busy - 1e-12:
             best, best_busy = lanes, busy
@@ -399,7 +401,7 @@ def queues_of(jobs: np.ndarray, lens: np.ndarray, n_queues: int = 1, lanes: int 
     out = []
     for i in range(q):
         part = sorted_lens[i::q].tolist()
-        n_l = best_lanes(part, int(lanes))
+        n_l = best_lanes(part, int(lanes), vector_lanes())
         out.append((order[i::q], n_l, n_l * lane_steps(part, n_l)))
     out.sort(key=lambda t: -t[2])
     return out
