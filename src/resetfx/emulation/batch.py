@@ -36,7 +36,7 @@ from resetfx.core.errors import SpecError
 from resetfx.emulation import batch_kernel, emulate
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.emulation.float_controller import Controllerish, _as_controller
-from resetfx.emulation.kernel import run_fast, run_generic
+from resetfx.emulation.kernel import job_entries, run_fast, run_generic
 from resetfx.emulation.kernel_args import (BatchArgs, _plant_view, _registers, _trace_view, controller_tables,
                                            job_tables, loop_constants, trace_tables)
 from resetfx.emulation.loop_blocks import N_SUMMARY, SUMMARY_FIELDS, SUMMARY_INDEX
@@ -121,23 +121,37 @@ def _fast_mode(fast) -> str:
     raise SpecError("fast", f"unknown value {fast!r}", "True, False, 'auto'")
 
 
-def _fast_kernels(ctrls, cidx: np.ndarray, lens: np.ndarray, mode: str) -> dict[int, emulate.FastKernel]:
-    """The IR controllers (by row) that run in their specialised kernel, and those kernels
-    (``cidx`` -1: a job the batched kernel runs)."""
+def _available(c: ControllerIR, entry: str, order: int) -> bool:
+    if entry == "sim_fixed":
+        return batch_kernel.batch_kernel_available(c, order, "sim_fixed")
+    return emulate.fast_kernel_available(c, entry)
+
+
+def _fast_kernels(ctrls, cidx: np.ndarray, lens: np.ndarray, mode: str, entries, orders) -> tuple[dict, dict]:
+    """The IR controllers (by row) that run in their specialised kernels, and those kernels:
+    (:class:`~resetfx.emulation.emulate.FastKernel` per row, the
+    :class:`~resetfx.emulation.batch_kernel.BatchKernel` whose ``sim_fixed`` runs the row's
+    fault-free jobs without traces).  ``cidx`` -1: a job the batched kernel runs; ``entries``: where
+    each job would run (:func:`resetfx.emulation.kernel.job_entries`); ``orders``: plant order per row."""
     kernels: dict[int, emulate.FastKernel] = {}
+    fixed: dict[int, batch_kernel.BatchKernel] = {}
     if mode == "off":
-        return kernels
+        return kernels, fixed
     keep = cidx >= 0
     per_ctrl = np.bincount(cidx[keep], weights=lens[keep], minlength=len(ctrls))
     for ci, c in enumerate(ctrls):
-        if not np.any(cidx == ci):
+        if not np.any(cidx == ci) or not isinstance(c, ControllerIR):
             continue
-        if isinstance(c, ControllerIR) and (mode == "on" or per_ctrl[ci] >= FAST_MIN_SAMPLES
-                                            or emulate.fast_kernel_available(c, "sim")):
+        needed = {entries[s] for s in np.flatnonzero(cidx == ci).tolist()}
+        if mode == "on" or per_ctrl[ci] >= FAST_MIN_SAMPLES or all(_available(c, e, orders[ci]) for e in needed):
             fk = emulate.fast_kernel(c)
-            if fk is not None:
-                kernels[ci] = fk
-    return kernels
+            if fk is None:
+                continue
+            kernels[ci] = fk
+            bk = batch_kernel.batch_kernel(c, orders[ci]) if "sim_fixed" in needed else None
+            if bk is not None:
+                fixed[ci] = bk
+    return kernels, fixed
 
 
 def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool = False, parallel: bool = True,
@@ -213,7 +227,9 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     in_batched = np.zeros(len(jobs), dtype=bool)
     for _, _, idx in batched:
         in_batched[idx] = True
-    kernels = _fast_kernels(ctrls, np.where(in_batched, -1, jt.cidx), lens, mode)
+    kernels, fixed = _fast_kernels(ctrls, np.where(in_batched, -1, jt.cidx), lens, mode,
+                                   job_entries(np.arange(len(jobs), dtype=np.int64), args),
+                                   [int(p.shape[0]) for p in ctrl.phi1_all])
     is_fast = np.array([cidx[s] in kernels for s in range(len(jobs))], dtype=bool)
     rest = order[~in_batched[order]]
     order_g = rest[~is_fast[rest]]
@@ -235,9 +251,11 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     if order_g.shape[0]:
         run_generic(order_g, args, parallel)
     if order_f.shape[0]:
-        run_fast(order_f, args, kernels, parallel)
-        for fk in kernels.values():
-            emulate.mark_compiled(fk, "sim")
+        for c, entry in run_fast(order_f, args, kernels, parallel, fixed):
+            if entry == "sim_fixed":
+                batch_kernel.mark_compiled(fixed[c], entry)
+            else:
+                emulate.mark_compiled(kernels[c], entry)
     wall = time.perf_counter() - t0
     traces = None
     if record:
@@ -306,7 +324,9 @@ def prepare_fast_kernels(controllers: Sequence[ControllerIR], cfg: LoopConfig = 
     batched : bool
         The batched kernels (:mod:`resetfx.emulation.batch_kernel`).
     scalar : bool
-        The specialised scalar kernels (``sim``).
+        The specialised scalar kernels: where a fault-free job without traces runs (``sim_fixed``
+        of the batched kernel's module for the loop's plant order,
+        :func:`resetfx.emulation.batch_kernel.sim_entry`) and ``sim`` (traces, faults).
 
     Returns
     -------
@@ -318,8 +338,12 @@ def prepare_fast_kernels(controllers: Sequence[ControllerIR], cfg: LoopConfig = 
         if isinstance(c, ControllerIR):
             sc = Scenario(reference="zero", duration_s=2.0 / cfg.rate_hz, t_ss_s=0.0)
             if scalar:
+                # the fixed-order loop (a fault-free job without traces) and the general one (traces, faults)
                 run_batch([Job(c, sc)], cfg, parallel=False, fast=True)
-                n += int(emulate.fast_kernel_available(c, "sim"))
+                run_batch([Job(c, sc)], cfg, parallel=False, fast=True, record=True)
+                order = int(controller_tables([c], cfg).phi1_all[0].shape[0])
+                entry = batch_kernel.sim_entry(order, False, False)
+                n += int(_available(c, entry, order) and emulate.fast_kernel_available(c, "sim"))
             if batched and batch_kernel.batch_enabled():
                 run_batch([Job(c, sc)] * batch_kernel.BATCH_MIN_JOBS, cfg, parallel=False, fast=True)
     return n

@@ -8,6 +8,9 @@ the plant as one vector (:func:`plant_vector`), the queues of jobs and their lan
 (:func:`queues_of`, :func:`queues_per_ir`, :func:`best_lanes` on the schedule model
 :func:`lane_steps`) and the driver over queues (:func:`run_blocks`).
 
+The generated module also holds ``sim_fixed``, one simulation of a fault-free job without traces
+with the plant unrolled for its order (what a single run calls: :func:`sim_entry`).
+
 The generated ``block(queue, n_lanes, regs0, pm, qdelay, hw, jobs, out)`` runs the loop of
 :func:`resetfx.emulation.kernel._sim_one` for the simulations of ``queue`` on ``n_lanes`` lanes
 time-major (for each sample, for each lane); when a lane's run ends it takes the queue's next job
@@ -251,6 +254,30 @@ def batch_kernel(ir: ControllerIR, order: int, strict: bool = False) -> BatchKer
         warnings.warn(f"batched kernel for {ir.name} unavailable ({type(exc).__name__}: {exc}); "
                       f"using the scalar kernels", RuntimeWarning, stacklevel=2)
         return None
+
+
+def sim_entry(order: int, faults: bool, record: bool) -> str:
+    """Where one closed-loop job of a specialised IR runs: ``"sim_fixed"`` (this module's
+    fixed-order single-run loop: the plant unrolled, no fault tables, no traces) for a plant of at
+    most :data:`MAX_PLANT_ORDER` states, a job without faults and no traces; else ``"sim"`` (the
+    specialised kernel's general loop, :func:`resetfx.emulation.emulate.fast_kernel`).
+
+    Parameters
+    ----------
+    order : int
+        The plant's state dimension.
+    faults : bool
+        The job has glitch or DAC-window rows.
+    record : bool
+        Traces are kept.
+
+    Returns
+    -------
+    str
+    """
+    if not faults and not record and 0 <= int(order) <= MAX_PLANT_ORDER:
+        return "sim_fixed"
+    return "sim"
 
 
 #: A batch runs an IR's jobs in its batched kernel when it holds at least this many fault-free

@@ -31,6 +31,7 @@ import numba
 import numpy as np
 from numba import njit
 
+from resetfx.emulation.batch_kernel import sim_entry
 from resetfx.emulation.emulate import controller_sample_nb
 from resetfx.emulation.float_controller import _float_ctrl_step
 from resetfx.emulation.kernel_args import (BatchArgs, _controller_view, _job_view, _job_view_nb, _plant_view,
@@ -164,8 +165,33 @@ def run_generic(order: np.ndarray, args: BatchArgs, parallel: bool) -> None:
     _run_jobs(order, lambda s: _run_job(s, args), parallel)
 
 
-def run_fast(order: np.ndarray, args: BatchArgs, kernels: dict, parallel: bool) -> None:
-    """Run the jobs ``order`` of ``args`` in the kernels specialised for their IRs.
+def job_entries(order: np.ndarray, args: BatchArgs) -> list[str]:
+    """Where each job of ``order`` runs when its IR is specialised
+    (:func:`resetfx.emulation.batch_kernel.sim_entry`: by its plant order, faults and traces).
+
+    Parameters
+    ----------
+    order : numpy.ndarray
+        Job indices.
+    args : BatchArgs
+        The batch.
+
+    Returns
+    -------
+    list of str
+        ``"sim_fixed"`` or ``"sim"``, one per job of ``order``.
+    """
+    jobs = args.jobs
+    faults = (np.diff(jobs.gl_off) > 0) | (np.diff(jobs.win_off) > 0)
+    record = args.out.record == 1
+    return [sim_entry(args.ctrl.phi1_all[int(jobs.cidx[s])].shape[0], bool(faults[s]), record)
+            for s in order.tolist()]
+
+
+def run_fast(order: np.ndarray, args: BatchArgs, kernels: dict, parallel: bool, fixed: dict | None = None) -> set:
+    """Run the jobs ``order`` of ``args`` in the kernels specialised for their IRs: ``sim_fixed`` of
+    the IR's batched-kernel module (``fixed``) for the jobs :func:`job_entries` sends there, the
+    specialised kernel's ``sim`` for the others (faults, traces, or no ``fixed`` module).
 
     Parameters
     ----------
@@ -177,10 +203,25 @@ def run_fast(order: np.ndarray, args: BatchArgs, kernels: dict, parallel: bool) 
         :class:`resetfx.emulation.emulate.FastKernel` per controller row.
     parallel : bool
         Spread the jobs over threads (as many as numba's).
+    fixed : dict, optional
+        :class:`resetfx.emulation.batch_kernel.BatchKernel` per controller row (its ``sim_fixed``).
+
+    Returns
+    -------
+    set
+        ``(controller row, "sim_fixed" or "sim")`` for what ran.
     """
-    def one(s):
+    fixed = fixed or {}
+    plan = {}
+    for s, e in zip(order.tolist(), job_entries(order, args)):
         c = int(args.jobs.cidx[s])
-        kernels[c].sim(_registers(c, args.ctrl), _plant_view(c, args.ctrl), args.hw, _job_view(s, args.jobs),
-                       _trace_view(s, args.jobs, args.out))
+        e = e if c in fixed else "sim"
+        plan[s] = (c, e, fixed[c].module.sim_fixed if e == "sim_fixed" else kernels[c].sim)
+
+    def one(s):
+        c, _, fn = plan[s]
+        fn(_registers(c, args.ctrl), _plant_view(c, args.ctrl), args.hw, _job_view(s, args.jobs),
+           _trace_view(s, args.jobs, args.out))
 
     _run_jobs(order, one, parallel)
+    return {(c, e) for c, e, _ in plan.values()}

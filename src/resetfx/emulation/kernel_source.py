@@ -20,6 +20,10 @@ The generated module defines
 * ``sim(...)``: one closed-loop simulation with the controller inlined, built from the loop's
   building blocks in :mod:`resetfx.emulation.loop` (encoder latch, faults, DAC, plant, statistics), the same
   calls in the same order as the generic ``resetfx.emulation._sim_one``.
+  Jobs without faults or traces run in ``sim_fixed`` of the batched kernel's module instead
+  (:func:`resetfx.emulation.batch_kernel.sim_entry`: the same loop with the plant unrolled for its order).
+
+The controller's macros are shared with that module (``templates/python/controller.j2``).
 
 The straight-line controller is one Jinja macro rendered into the three functions.
 
@@ -43,8 +47,8 @@ from resetfx.core.templates import render
 #: Template of the generated kernel module.
 KERNEL_TEMPLATE = "python/kernel.py.j2"
 #: Bumped when the generated module's interface changes (part of the cache key); 2: PlantMatrices carries the
-#: whole periods of the plant's input delay (qdelay).
-KERNEL_ABI = 2
+#: whole periods of the plant's input delay (qdelay); 3: overflow events of a step counted after it.
+KERNEL_ABI = 3
 
 
 def comment_text(text) -> str:
