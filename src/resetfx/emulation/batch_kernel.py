@@ -16,10 +16,15 @@ The generated ``block(queue, n_lanes, regs0, pm, qdelay, hw, jobs, out)`` runs t
 time-major (for each sample, for each lane); when a lane's run ends it takes the queue's next job
 (lane refill: chunks of samples end where the shortest busy run ends, so a lane is busy for a whole
 chunk or idle for it, and lanes idle only while the queue drains).  The lane loop is written for
-LLVM's loop vectoriser: the state of every lane lives in the rows of two lane-minor arrays (int64 registers and counters, float64 plant,
-statistics and DAC-code ring), the signals are copied into lane-minor chunks, the controller is
-spelled in select form (saturation, rounding, gating, reset tests) and the plant is unrolled for
-its order (known at render time).  Per lane it performs the scalar kernel's operations in the same
+LLVM's loop vectoriser, which must prove the lanes independent with few run-time overlap checks
+(it gives up above eight): the state of every lane lives in the rows of two lane-minor arrays
+(int64 registers and counters, float64 plant and statistics); a scalar loop transposes each
+lane's signals into lane-minor chunk columns of :data:`CHUNK` samples (one int64 and one float64
+array, small enough for L1), which the lane loop reads in place; it steps whole vectors of lanes
+(:func:`resetfx.emulation.vector_width.vector_lanes`: 8 with AVX-512), the controller is spelled in
+select form (saturation, rounding, gating, reset tests), registers of at most 32 bits are loaded
+sign-extended (32 x 32-bit products) and the plant is unrolled for its order (known at render
+time).  Per lane it performs the scalar kernel's operations in the same
 order (numba without fastmath: no reassociation, no FMA contraction), so every sample and summary
 statistic is bit-identical to the scalar kernels whatever the lane count, queue order or
 thread count (``tests/emulation/test_batch_kernel.py``).
