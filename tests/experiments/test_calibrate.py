@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from resetfx.core.errors import SpecError
 from resetfx.experiments.calibrate import calibrate
 from resetfx.experiments.calibrate_model import (PAPER_CALIBRATION, PAPER_HOLDOUT, Evaluator, ModelPoint,
                                                  parse_calibration)
@@ -25,14 +26,14 @@ TINY = """
 name = "E"
 statistic = "max_abs_e_um"
 sequences = [1, 3]
-rows = [ {{ freq_hz = 10, amplitude_um = 12, noise_nm = 100, values = [{e10}] }},
-         {{ freq_hz = 20, amplitude_um = 20, noise_nm = 100, values = [{e20}] }} ]
+rows = [ {{ freq_hz = 10, amplitude_um = 12, noise_nm = 0, values = [{e10}] }},
+         {{ freq_hz = 20, amplitude_um = 20, noise_nm = 0, values = [{e20}] }} ]
 [[table]]
 name = "U"
 statistic = "max_dac"
 sequences = [1, 3]
-rows = [ {{ freq_hz = 10, amplitude_um = 12, noise_nm = 100, values = [{u10}] }},
-         {{ freq_hz = 20, amplitude_um = 20, noise_nm = 100, values = [{u20}] }} ]
+rows = [ {{ freq_hz = 10, amplitude_um = 12, noise_nm = 0, values = [{u10}] }},
+         {{ freq_hz = 20, amplitude_um = 20, noise_nm = 0, values = [{u20}] }} ]
 """
 
 
@@ -59,8 +60,10 @@ def test_a_fit_recovers_the_gain_that_made_the_data(setup):
     measured = _tiny(setup, {"plant_gain": 0.8})
     cal = calibrate(setup, measured, fit=(("plant_gain", (0.5, 1.5)),), holdout_hz=(20.0,), seeds=(0,),
                     settings=SHORT, quiet=True, max_steps=6)
-    assert cal.fit.values[0] == pytest.approx(0.8, rel=0.03)
-    assert all(abs(math.log(c.ratio)) < 0.05 for c in cal.cells)
+    # within 5 %: one seed's maxima are a rough function of the gain (a few % of jitter between
+    # neighbouring gains, hence no measurement noise in this file: with it, the jitter is ~10 %)
+    assert cal.fit.values[0] == pytest.approx(0.8, rel=0.05)
+    assert all(abs(math.log(c.ratio)) < 0.08 for c in cal.cells)
     # the nominal model is measurably off (the check could fail), the hold-out fit predicts 20 Hz
     assert max(abs(math.log(c.nominal_ratio)) for c in cal.cells) > 0.1
     # (the hold-out fit sees four cells of one seed: a rougher objective, a looser answer)
@@ -89,15 +92,28 @@ def _within(ev, measured, keep=lambda c: True):
     return out
 
 
-#: docs/reproduce.md: cells within x1.5 at the pinned calibration (fit seeds) and as printed.
-PINNED_WITHIN = {"IV": [19, 20], "V": [20, 20], "VI": [8, 9]}
-PINNED_NOMINAL = {"IV": [12, 20], "V": [14, 20], "VI": [5, 9]}
+#: docs/reproduce.md: cells within x1.5 at the pinned calibration (fit seeds): all but Table V 1 Hz No.1.
+PINNED_WITHIN = {"IV": [20, 20], "V": [19, 20], "VI": [9, 9]}
+
+
+def _rows_out_of_order(ev, measured):
+    """The rows whose model cells are not ordered as the measured ones (ties either way)."""
+    cells = ev.cells()
+    rows: dict = {}
+    for c in measured.cells:
+        rows.setdefault((c.table, c.row), []).append((c.value, cells[c.experiment, c.stat_index]))
+    return {k for k, cs in rows.items() if any(a[0] < b[0] and not a[1] < b[1] for a in cs for b in cs)}
+
+
+#: docs/calibration.md: the two rankings that stay different (No.1/No.4 at 5 Hz, No.2/No.3 at 20 Hz).
+PINNED_OUT_OF_ORDER = {("IV", "5 Hz"), ("IV", "20 Hz")}
 
 
 def test_the_papers_pinned_calibration(setup):
     m = load_measured(EXAMPLE)
     ev = Evaluator(setup, m, m.seeds, ReproSettings())
     assert _within(ev(PAPER_CALIBRATION), m) == PINNED_WITHIN
+    assert _rows_out_of_order(ev(PAPER_CALIBRATION), m) == PINNED_OUT_OF_ORDER
     held = {e for e in range(len(m.experiments)) if m.experiments[e].freq_hz in m.holdout_hz}
     assert all(v[0] == v[1] for v in _within(ev(PAPER_HOLDOUT), m, lambda c: c.experiment in held).values())
 
@@ -120,3 +136,14 @@ def test_a_calibration_file_reads_back():
         with pytest.raises(Exception) as ei:
             parse_calibration({"calibration": bad})
         assert ei.value.field == field
+
+
+def test_stiffness_moves_the_spring_term_and_a_free_mass_refuses_it(setup):
+    cfg = setup.cfg
+    varied = ModelPoint.of({"stiffness_scale": 0.5}).loop(cfg).plant
+    assert varied.den[:2] == cfg.plant.den[:2] and varied.den[2] == 0.5 * cfg.plant.den[2]
+    free = replace(setup, cfg=replace(cfg, plant=replace(cfg.plant, den=(1e-4, 0.005, 0.0))))
+    shape = parse_measured_text(TINY.format(e10="1, 1", e20="1, 1", u10="1, 1", u20="1, 1"))
+    with pytest.raises(SpecError) as ei:
+        calibrate(free, shape, fit=(("stiffness_scale", (0.5, 2.0)),), holdout_hz=(), seeds=(0,), quiet=True)
+    assert ei.value.field == "calibrate.fit.stiffness_scale"

@@ -6,10 +6,11 @@ emulated plant and the scenario of each measured experiment), the calibration fi
 emulator at a point, with the same noise seeds at every point (common random numbers: the
 objective of the fit is then a deterministic, nearly continuous function of the unknowns).
 
-The controller is never redesigned: the IRs are those of the spec's design (the firmware that ran
-on the hardware); only the emulated stage and the signals change.  Plant variations reuse
+The controller is never redesigned: the IRs are the firmware ``generate`` writes for the spec, each
+sequence's own design (:class:`resetfx.experiments.firmware.Firmware`, shared by the setup's copies
+with a varied plant); only the emulated stage and the signals change.  Plant variations reuse
 :func:`resetfx.experiments.study_fields.vary_plant` (the study engine's ``plant.gain_scale``,
-``plant.actuator_tau_s``, ``plant.input_delay_s``).  Nothing here writes a file.
+``plant.actuator_tau_s``, ``plant.stiffness_scale``, ``plant.input_delay_s``).  Nothing here writes a file.
 """
 from __future__ import annotations
 
@@ -56,6 +57,8 @@ class ModelPoint:
             var.append(("plant.gain_scale", self.get("plant_gain")))
         if self.get("actuator_tau_ms") > 0.0:
             var.append(("plant.actuator_tau_s", self.get("actuator_tau_ms") * 1e-3))
+        if self.get("stiffness_scale") != 1.0:
+            var.append(("plant.stiffness_scale", self.get("stiffness_scale")))
         delay = self.get("loop_delay_samples") / cfg.rate_hz
         if delay > 0.0:
             var.append(("plant.input_delay_s", cfg.plant.input_delay_s + delay))
@@ -115,7 +118,7 @@ class Evaluator:
         self.samples = 0
         self.wall_s = 0.0
         self._irs = {(e.sequence, e.shaping): setup.ir(e.sequence, e.shaping) for e in measured.experiments}
-        self._prepared = False
+        self._prepared: set[int] = set()
 
     def jobs(self, point: ModelPoint) -> list[Job]:
         st = point.settings(self.settings)
@@ -131,10 +134,14 @@ class Evaluator:
         if hit is not None:
             return hit
         cfg = point.loop(self.setup.cfg)
-        if not self._prepared:
+        order = cfg.plant.ss().order
+        if order not in self._prepared:
+            # the batched kernels are specialised per plant order (an actuator lag adds a state): without
+            # this, an evaluation's few jobs per IR would not pay for a compile and run in the generic
+            # kernel, 3-4x the CPU of the batched one
             from resetfx.emulation import batch
-            batch.prepare_fast_kernels(list(set(self._irs.values())), cfg, scalar=False)
-            self._prepared = True
+            batch.prepare_fast_kernels(sorted(set(self._irs.values()), key=lambda ir: ir.digest()), cfg, scalar=False)
+            self._prepared.add(order)
         jobs = self.jobs(point)
         br = run_jobs(jobs, cfg, "calibrate", quiet=True)
         res = self.setup.cfg.encoder_resolution_m
@@ -155,13 +162,14 @@ def experiment_key(e: Experiment) -> tuple:
 
 
 #: The paper's calibration, exactly as ``resetfx calibrate builtin:paper examples/paper_measured.toml`` fits it
-#: (docs/reproduce.md): what ``resetfx reproduce --calibrated`` uses without a file, and what
+#: (docs/reproduce.md), on the firmware ``generate`` writes (each sequence's searched word lengths):
+#: what ``resetfx reproduce --calibrated`` uses without a file, and what
 #: tests/experiments/test_calibrate.py pins (cells near x1.5 move with the last digits).
-PAPER_CALIBRATION = ModelPoint((("actuator_tau_ms", 0.3098671537790033), ("noise_scale", 0.7770046289422835),
-                                ("plant_gain", 0.6616243882135755)))
+PAPER_CALIBRATION = ModelPoint((("actuator_tau_ms", 0.3652561048084455), ("noise_scale", 0.5930422781001415),
+                                ("plant_gain", 0.6536416958283326)))
 #: The hold-out fit of the same run (without 5 and 15 Hz); its predictions of those cells are pinned too.
-#: (The full fit, started there, stayed: the two are the same point.)
-PAPER_HOLDOUT = PAPER_CALIBRATION
+PAPER_HOLDOUT = ModelPoint((("actuator_tau_ms", 0.34371925285206106), ("noise_scale", 0.5388546575011831),
+                            ("plant_gain", 0.67682331075311)))
 PAPER_NOISE_MODEL = "uniform"
 
 
