@@ -8,15 +8,23 @@ the plant as one vector (:func:`plant_vector`), the queues of jobs and their lan
 (:func:`queues_of`, :func:`queues_per_ir`, :func:`best_lanes` on the schedule model
 :func:`lane_steps`) and the driver over queues (:func:`run_blocks`).
 
+The generated module also holds ``sim_fixed``, one simulation of a fault-free job without traces
+with the plant unrolled for its order (what a single run calls: :func:`sim_entry`).
+
 The generated ``block(queue, n_lanes, regs0, pm, qdelay, hw, jobs, out)`` runs the loop of
 :func:`resetfx.emulation.kernel._sim_one` for the simulations of ``queue`` on ``n_lanes`` lanes
 time-major (for each sample, for each lane); when a lane's run ends it takes the queue's next job
 (lane refill: chunks of samples end where the shortest busy run ends, so a lane is busy for a whole
 chunk or idle for it, and lanes idle only while the queue drains).  The lane loop is written for
-LLVM's loop vectoriser: the state of every lane lives in the rows of two lane-minor arrays (int64 registers and counters, float64 plant,
-statistics and DAC-code ring), the signals are copied into lane-minor chunks, the controller is
-spelled in select form (saturation, rounding, gating, reset tests) and the plant is unrolled for
-its order (known at render time).  Per lane it performs the scalar kernel's operations in the same
+LLVM's loop vectoriser, which must prove the lanes independent with few run-time overlap checks
+(it gives up above eight): the state of every lane lives in the rows of two lane-minor arrays
+(int64 registers and counters, float64 plant and statistics); a scalar loop transposes each
+lane's signals into lane-minor chunk columns of :data:`CHUNK` samples (one int64 and one float64
+array, small enough for L1), which the lane loop reads in place; it steps whole vectors of lanes
+(:func:`resetfx.emulation.vector_width.vector_lanes`: 8 with AVX-512), the controller is spelled in
+select form (saturation, rounding, gating, reset tests), registers of at most 32 bits are loaded
+sign-extended (32 x 32-bit products) and the plant is unrolled for its order (known at render
+time).  Per lane it performs the scalar kernel's operations in the same
 order (numba without fastmath: no reassociation, no FMA contraction), so every sample and summary
 statistic is bit-identical to the scalar kernels whatever the lane count, queue order or
 thread count (``tests/emulation/test_batch_kernel.py``).
@@ -43,15 +51,18 @@ from resetfx.core.templates import render
 from resetfx.emulation.emulate import import_generated, kernel_cache_dir
 from resetfx.emulation.kernel_source import dependency_fingerprint, kernel_context
 from resetfx.emulation.loop_blocks import N_ACC
+from resetfx.emulation.vector_width import vector_lanes
 from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR
 
 #: Template of the generated batched kernel module.
 BATCH_TEMPLATE = "python/batch_kernel.py.j2"
 #: Bumped when the generated module's interface changes.
-BATCH_ABI = 2
-#: Samples per chunk of the lane-minor signal buffers (3 x 8 bytes x chunk x lanes stay in L2).
-CHUNK = 256
+BATCH_ABI = 3
+#: Samples per chunk of the lane-minor signal buffers: 3 x 8 bytes x CHUNK x BLOCK_LANES = 24 KiB
+#: stay in L1 while a lane's column is written (with 256 samples, 96 KiB, every store of the
+#: transposition missed L1: it took more time than the whole controller).
+CHUNK = 64
 #: Lanes per block: a multiple of the vector width (4 int64 in 256-bit, 8 in 512-bit registers);
 #: more lanes amortise the per-sample work of a block, fewer keep more blocks for the threads.
 BLOCK_LANES = 16
@@ -103,21 +114,34 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
              "c": [2 * n * n + 2 * n + i for i in range(n)], "d": 2 * n * n + 3 * n}
     L = BLOCK_LANES
     nc = len(carried)
-    i_rows = nc + 8                      # carried registers, ovf, div, nlen, fb, kss, reference, busy, base
-    f_rows = n + N_ACC + 4               # plant state, statistics, noise, disturbance, u[k-q-1], u[k-q]
+    i_rows = nc + 7                      # carried registers, ovf, div, nlen, fb, kss, busy, base
+    f_rows = n + N_ACC + 2               # plant state, statistics, u[k-q-1], u[k-q]
     row = {"ovf": nc * L, "div": (nc + 1) * L, "nlen": (nc + 2) * L, "fb": (nc + 3) * L, "kss": (nc + 4) * L,
-           "ref": (nc + 5) * L, "act": (nc + 6) * L, "base": (nc + 7) * L, "x": [i * L for i in range(n)], "st": [(n + i) * L for i in range(N_ACC)],
-           "noise": (n + N_ACC) * L, "dist": (n + N_ACC + 1) * L, "u_old": (n + N_ACC + 2) * L,
-           "u_later": (n + N_ACC + 3) * L}
-    carried = [dict(r, row=r["slot"] * L) for r in carried]
+           "act": (nc + 5) * L, "base": (nc + 6) * L, "x": [i * L for i in range(n)],
+           "st": [(n + i) * L for i in range(N_ACC)], "u_old": (n + N_ACC) * L, "u_later": (n + N_ACC + 1) * L}
+    # the chunk buffer of float64 rows (one array, so that the lane loop needs few run-time overlap
+    # checks): noise and disturbance of CHUNK samples, then the 7 trace rows of block_record
+    cl = CHUNK * L
+    cbuf = {"noise": 0, "dist": cl, "trace": [(2 + i) * cl for i in range(7)], "size": 9 * cl}
+    carried = [dict(r, row=r["slot"] * L, i32=_fits_int32(ir.registers[r["index"]])) for r in carried]
     ctx.update({
         "abi": BATCH_ABI, "order": n, "plant_range": list(range(n)), "plant": plant, "carried": carried,
-        "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK,
+        "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK, "cbuf": cbuf,
+        "vector_lanes": vector_lanes(),
         "raw_var": regs[ctx["raw_input"]]["var"], "out_var": regs[ctx["output"]]["var"],
         "flags": [r["var"] for r in ctx["flags"]],
         "deps": dependency_fingerprint(),
     })
     return ctx
+
+
+def _fits_int32(reg) -> bool:
+    """True when every value register ``reg`` can hold (its format, its fit limits and its initial
+    value) lies in int32: the kernel then loads it sign-extended from 32 bits, which lets LLVM
+    multiply it with one 32 x 32 -> 64-bit instruction (vpmuldq) instead of a 64-bit product."""
+    lo = min(reg.fmt.min_int, reg.fit_min, reg.init)
+    hi = max(reg.fmt.max_int, reg.fit_max, reg.init)
+    return -(1 << 31) <= lo and hi < (1 << 31)
 
 
 def plant_vector(phi1, gam1, phi2, gam2, cvec, dfeed) -> np.ndarray:
@@ -237,6 +261,30 @@ def batch_kernel(ir: ControllerIR, order: int, strict: bool = False) -> BatchKer
         return None
 
 
+def sim_entry(order: int, faults: bool, record: bool) -> str:
+    """Where one closed-loop job of a specialised IR runs: ``"sim_fixed"`` (this module's
+    fixed-order single-run loop: the plant unrolled, no fault tables, no traces) for a plant of at
+    most :data:`MAX_PLANT_ORDER` states, a job without faults and no traces; else ``"sim"`` (the
+    specialised kernel's general loop, :func:`resetfx.emulation.emulate.fast_kernel`).
+
+    Parameters
+    ----------
+    order : int
+        The plant's state dimension.
+    faults : bool
+        The job has glitch or DAC-window rows.
+    record : bool
+        Traces are kept.
+
+    Returns
+    -------
+    str
+    """
+    if not faults and not record and 0 <= int(order) <= MAX_PLANT_ORDER:
+        return "sim_fixed"
+    return "sim"
+
+
 #: A batch runs an IR's jobs in its batched kernel when it holds at least this many fault-free
 #: jobs of that IR (a single simulation runs faster in the scalar kernel ``sim``).
 BATCH_MIN_JOBS = 2
@@ -292,8 +340,10 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
     return out
 
 
-#: Lane counts a queue may run on: multiples of the 4 int64 of a 256-bit vector (LLVM's width
-#: here), so no lane loop ends in a scalar remainder; per lane-sample they cost about the same.
+#: Lane counts a queue may run on: multiples of the 4 int64 of a 256-bit vector, so no lane loop
+#: ends in a scalar remainder; per lane-sample they cost about the same.  With 512-bit vectors
+#: (:func:`resetfx.emulation.vector_width.vector_lanes` = 8) the kernel steps lanes in groups of 8
+#: and a queue takes 8 or 16 (4 or 12 would step idle lanes).
 LANE_CHOICES = (4, 8, 12, 16)
 
 
@@ -319,9 +369,10 @@ def lane_steps(lens, lanes: int) -> int:
     return max(free) if len(lens) else 0
 
 
-def best_lanes(lens, most: int = BLOCK_LANES) -> int:
-    """The lane count of :data:`LANE_CHOICES` (at most ``most``) that keeps lanes busiest for runs
-    ``lens`` (queue order), the larger on a tie; fewer than 4 runs get one lane each.
+def best_lanes(lens, most: int = BLOCK_LANES, granule: int = LANE_CHOICES[0]) -> int:
+    """The lane count of :data:`LANE_CHOICES` (at most ``most``, a multiple of ``granule``: the lanes
+    the kernel steps together) that keeps lanes busiest for runs ``lens`` (queue order), the larger
+    on a tie; ``granule`` runs or fewer get one lane each.
 
     Parameters
     ----------
@@ -329,19 +380,20 @@ def best_lanes(lens, most: int = BLOCK_LANES) -> int:
         Samples per run, in the order they start.
     most : int
         Largest lane count allowed.
+    granule : int
+        The kernel's lane group (:func:`resetfx.emulation.vector_width.vector_lanes`): 4 or 8.
 
     Returns
     -------
     int
     """
     n = len(lens)
-    if n <= LANE_CHOICES[0]:
+    choices = [c for c in LANE_CHOICES if c <= most and c % int(granule) == 0]
+    if n <= max(int(granule), LANE_CHOICES[0]) or not choices:
         return max(1, min(n, int(most)))
     total = float(sum(int(x) for x in lens))
-    best, best_busy = LANE_CHOICES[0], -1.0
-    for lanes in LANE_CHOICES:
-        if lanes > most:
-            break
+    best, best_busy = choices[0], -1.0
+    for lanes in choices:
         busy = total / (lanes * max(1, lane_steps(lens, lanes)))
         if busy >= best_busy - 1e-12:
             best, best_busy = lanes, busy
@@ -381,7 +433,7 @@ def queues_of(jobs: np.ndarray, lens: np.ndarray, n_queues: int = 1, lanes: int 
     out = []
     for i in range(q):
         part = sorted_lens[i::q].tolist()
-        n_l = best_lanes(part, int(lanes))
+        n_l = best_lanes(part, int(lanes), vector_lanes())
         out.append((order[i::q], n_l, n_l * lane_steps(part, n_l)))
     out.sort(key=lambda t: -t[2])
     return out
