@@ -176,15 +176,20 @@ def _float_ctrl_step(e, fi, fc, x, xs, psign, preset, tmp):
 
 
 @njit(cache=True)
+def _float_ctrl_rest(fi):
+    """The state of the float64 controller flattened as ``fi`` at rest, as :func:`_float_ctrl_step`
+    takes it: block states, shaping states, previous trigger signs, previous reset flags, scratch."""
+    nb = fi[0]
+    return (np.zeros(max(fi[1], 1)), np.zeros(max(fi[2], 1)), np.zeros(max(nb, 1), dtype=np.int64),
+            np.zeros(max(nb, 1), dtype=np.int64), np.zeros(max(fi[1], fi[2], 1) + 1))
+
+
+@njit(cache=True)
 def _float_ctrl_run(e, fi, fc, out, resets):
     """The float64 controller over a whole input signal from rest: ``out[k]`` its output at sample
     ``k``, ``resets[k, b]`` 1 where block ``b`` reset."""
     nb = fi[0]
-    x = np.zeros(max(fi[1], 1))
-    xs = np.zeros(max(fi[2], 1))
-    psign = np.zeros(max(nb, 1), dtype=np.int64)
-    preset = np.zeros(max(nb, 1), dtype=np.int64)
-    tmp = np.zeros(max(fi[1], fi[2], 1) + 1)
+    x, xs, psign, preset, tmp = _float_ctrl_rest(fi)
     for k in range(e.shape[0]):
         u = e[k]
         for b in range(nb):

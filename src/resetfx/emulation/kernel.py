@@ -33,7 +33,7 @@ from numba import njit
 
 from resetfx.emulation.batch_kernel import sim_entry
 from resetfx.emulation.emulate import controller_sample_nb
-from resetfx.emulation.float_controller import _float_ctrl_step
+from resetfx.emulation.float_controller import _float_ctrl_rest, _float_ctrl_step
 from resetfx.emulation.kernel_args import (BatchArgs, _controller_view, _job_view, _job_view_nb, _plant_view,
                                            _plant_view_nb, _registers, _trace_view, _trace_view_nb)
 from resetfx.emulation.loop_blocks import (_code_at, _code_history, _dac_output, _glitches_at, _latch, _loop_error,
@@ -62,11 +62,7 @@ def _sim_one(ctl, plant, hw, job, tr):
     res = np.zeros((ops.shape[0], 2), dtype=np.int64)
     ovf = np.zeros(ops.shape[0], dtype=np.int64)
     nb = fi[0]
-    fx = np.zeros(max(fi[1], 1))
-    fxs = np.zeros(max(fi[2], 1))
-    psign = np.zeros(max(nb, 1), dtype=np.int64)
-    preset = np.zeros(max(nb, 1), dtype=np.int64)
-    tmp = np.zeros(max(fi[1], fi[2], 1) + 1)
+    fx, fxs, psign, preset, tmp = _float_ctrl_rest(fi)
     code_prev = 0.0
     if kind == 0:
         code_prev = float(regs[out_idx])
