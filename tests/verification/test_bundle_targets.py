@@ -36,16 +36,6 @@ def hdl_workdir(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def bundles():
-    spec = parse_spec({"name": "tbb", "controller": {"bundle": [1, 2, {"sequence": 4, "shaping": True}]},
-                       "fixed_point": {"policy": "default"}})
-    hold = design_bundle(spec).bundle
-    reset = ControllerBundle(hold.name, hold.members, hold.member_names, hold.labels, "reset")
-    assert hold.latencies == (7, 7, 8) and hold.select_bits == 2
-    return {"hold": hold, "reset": reset}
-
-
-@pytest.fixture(scope="module")
 def vectors(bundles):
     e, s = bundle_vectors(bundles["hold"], N, seed=1)
     assert set(np.unique(s)) == {0, 1, 2, 3}

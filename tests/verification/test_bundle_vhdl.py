@@ -20,8 +20,6 @@ import pytest
 from resetfx.codegen.vhdl_bundle import render_vhdl_bundle
 from resetfx.core.errors import SpecError
 from resetfx.fixedpoint.bundle import ControllerBundle
-from resetfx.flow.bundle import design_bundle
-from resetfx.flow.spec import parse_spec
 from resetfx.toolchain.tools import has_tool
 from resetfx.verification.bundle_plan import bundle_families, select_schedule
 
@@ -38,16 +36,6 @@ PER_FAMILY = 300
 def workdir(tmp_path_factory):
     env = os.environ.get("RESETFX_HDL_CACHE")
     return env if env else str(tmp_path_factory.mktemp("ghdl"))
-
-
-@pytest.fixture(scope="module")
-def bundles():
-    spec = parse_spec({"name": "tbb", "controller": {"bundle": [1, 2, {"sequence": 4, "shaping": True}]},
-                       "fixed_point": {"policy": "default"}})
-    hold = design_bundle(spec).bundle
-    reset = ControllerBundle(hold.name, hold.members, hold.member_names, hold.labels, "reset")
-    assert hold.latencies == (7, 7, 8) and hold.select_bits == 2
-    return {"hold": hold, "reset": reset}
 
 
 @pytest.fixture(scope="module")
