@@ -9,6 +9,7 @@ What is compiled, and what its output means, is the caller's business.
 from __future__ import annotations
 
 import subprocess
+from functools import lru_cache
 from pathlib import Path
 from typing import Sequence
 
@@ -16,7 +17,7 @@ from resetfx.core.errors import ToolError, ToolTimeoutError
 from resetfx.toolchain import run as toolrun
 from resetfx.toolchain.tools import cc_command
 
-__all__ = ["WARNING_FLAGS", "OPT_FLAGS", "SANITIZE_FLAGS", "COMPILE_TIMEOUT_S", "compile_c"]
+__all__ = ["WARNING_FLAGS", "OPT_FLAGS", "SANITIZE_FLAGS", "COMPILE_TIMEOUT_S", "compile_c", "compiler_version"]
 
 #: Flags the generated C must compile cleanly with (the project's C contract).
 WARNING_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror")
@@ -27,6 +28,32 @@ SANITIZE_FLAGS = ("-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=undefined,
                   "-fno-sanitize-recover=all")
 #: Seconds one compilation may take (the largest generated controller takes well under one).
 COMPILE_TIMEOUT_S = 300
+
+
+def compiler_version(cc: str | None = None) -> str:
+    """``<compiler> --version`` of the compiler :func:`~resetfx.toolchain.tools.cc_command` finds
+    (part of the key of a cached build: another compiler is another build).
+
+    Parameters
+    ----------
+    cc : str, optional
+        The compiler, as for :func:`compile_c`.
+
+    Returns
+    -------
+    str
+        Its whole ``--version`` text (empty when it prints none).
+    """
+    return _version(cc_command(cc))
+
+
+@lru_cache(maxsize=None)
+def _version(cmd: tuple[str, ...]) -> str:
+    try:
+        proc = toolrun.run([*cmd, "--version"], timeout=60)
+    except subprocess.TimeoutExpired as exc:
+        raise ToolTimeoutError(f"{cmd[0]} --version did not answer within {exc.timeout} s") from exc
+    return (proc.stdout or proc.stderr).strip()
 
 
 def compile_c(sources: Sequence[Path], exe: Path, flags: Sequence[str], cc: str | None = None,

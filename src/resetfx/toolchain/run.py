@@ -1,7 +1,7 @@
 """Running external tools (gcc, Verilator and its make/c++ children, Yosys, the compiled harnesses)
 so that none outlives the resetfx run that started it.
 
-Owns four things:
+Owns five things:
 
 * :func:`run`: ``subprocess.run`` with each tool in its own process group (a new session), the
   whole group ended (SIGTERM, then SIGKILL) on a timeout, an exception or an interrupt -- killing
@@ -13,7 +13,9 @@ Owns four things:
   clean up, so the next run in that folder ends the groups still running there and removes the
   folders whose run is gone.  Only folders with the marker are touched;
 * :func:`run_checked`: :func:`run` for a tool step whose failure is a :class:`ToolError` naming the
-  step, with the tail of the tool's output.
+  step, with the tail of the tool's output;
+* :func:`end_all`: tools run from several threads at once (the verification's targets side by
+  side); the thread that receives an interrupt ends every running tool group with it.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ import shutil
 import signal
 import subprocess
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -37,6 +40,11 @@ TMP_MARKER = ".resetfx-tmp"
 GRACE_S = 2.0
 
 _active_dirs: list[Path] = []     # temporary folders of this run: tool groups are recorded there
+# the verification plan runs tools from several threads at once: the folder list and the markers'
+# read-modify-write (one temporary name per marker) must not interleave
+_marker_lock = threading.RLock()
+_live: set[subprocess.Popen] = set()      # tool processes running now, from any thread
+_stopping = False                          # set by end_all(): no new tool process starts
 
 
 class Terminated(KeyboardInterrupt):
@@ -151,12 +159,14 @@ def temp_dir(parent: Path, prefix: str, family: str | None = None):
     clean_stale(parent, (family or prefix,))
     d = Path(tempfile.mkdtemp(dir=parent, prefix=prefix))
     try:
-        _write_marker(d, [])
-        _active_dirs.append(d)
+        with _marker_lock:
+            _write_marker(d, [])
+            _active_dirs.append(d)
         yield d
     finally:
-        if d in _active_dirs:
-            _active_dirs.remove(d)
+        with _marker_lock:
+            if d in _active_dirs:
+                _active_dirs.remove(d)
         if d.exists():
             shutil.rmtree(d, ignore_errors=True)
 
@@ -189,6 +199,8 @@ def run(cmd: Sequence[str], *, cwd=None, env=None, timeout: float | None = None,
     executable), ``subprocess.TimeoutExpired`` after ending the group on a timeout; any other
     exception (Ctrl-C, :class:`Terminated`) also ends the group before it propagates."""
     cmd = [os.fspath(c) for c in cmd]
+    if _stopping:
+        raise Terminated(f"not starting {cmd[0]!r}: the run is being stopped")
     if cwd is not None and not os.path.isdir(cwd):
         # Popen would say FileNotFoundError as for a missing program: this is not a missing tool
         raise FileNotFoundError(2, "working folder does not exist", str(cwd))
@@ -197,21 +209,42 @@ def run(cmd: Sequence[str], *, cwd=None, env=None, timeout: float | None = None,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=text, start_new_session=True)
     except (FileNotFoundError, PermissionError) as exc:
         raise ToolMissingError(f"cannot run {cmd[0]!r}: {exc.strerror or exc}") from exc
-    for d in _active_dirs:
-        m = _read_marker(d)
-        if m is not None:
-            _write_marker(d, [*m["pgids"], proc.pid])    # so a later run can end it after SIGKILL
+    with _marker_lock:
+        _live.add(proc)
+        for d in _active_dirs:
+            m = _read_marker(d)
+            if m is not None:
+                _write_marker(d, [*m["pgids"], proc.pid])    # so a later run can end it after SIGKILL
     try:
         out, err = proc.communicate(input=input, timeout=timeout)
     except BaseException:
         _kill_group(proc)
         raise
+    finally:
+        with _marker_lock:
+            _live.discard(proc)
     # the leader exited; children it left behind in its group (a make that forked) go too
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):
         pass
     return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+def end_all(stop: bool = True) -> None:
+    """End the process group of every tool :func:`run` is running now, in any thread (SIGKILL: the
+    run is being interrupted), and with ``stop`` refuse to start new ones (:class:`Terminated`)
+    until ``end_all(stop=False)``.  For the one thread that receives Ctrl-C or SIGTERM while other
+    threads wait on tools (the verification plan's targets run side by side)."""
+    global _stopping
+    with _marker_lock:
+        _stopping = stop
+        procs = list(_live) if stop else []
+    for proc in procs:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
 
 
 def run_checked(cmd: Sequence[str], cwd: Path, what: str, timeout: float = 1800.0,

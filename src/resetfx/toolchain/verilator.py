@@ -2,14 +2,14 @@
 
 Owns the Verilator command lines: :func:`lint_verilog` (``--lint-only -Wall`` as Verilog-2001),
 :func:`build` (``--cc --exe --build`` into the work folder, cached by a hash of every source, the
-tool version and the flags, published atomically so concurrent runs can share the cache), and
+tool version and the flags, sealed (:mod:`resetfx.toolchain.build_cache`: a corrupt entry is
+rebuilt) and published atomically so concurrent runs can share the cache), and
 :func:`pch_make_flags`, the make variables that repair the wheel's precompiled-header rules.
 Which Verilator runs is :func:`resetfx.toolchain.tools.verilator_command`; what a simulation's
 output means is :mod:`resetfx.verification.hdl_target`'s business.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import subprocess
 import time
@@ -20,6 +20,7 @@ from pathlib import Path
 from resetfx.codegen.verilog_lang import check_identifier, render_verilog
 from resetfx.core.errors import ToolError, ToolMissingError
 from resetfx.fixedpoint.ir import ControllerIR
+from resetfx.toolchain import build_cache
 from resetfx.toolchain import run as toolrun
 from resetfx.toolchain.hdl_work import module_of, work_folder, write_sources
 from resetfx.toolchain.tools import verilator_command
@@ -155,23 +156,26 @@ def build(workdir: Path, label: str, files: dict[str, str], top: str, jobs: int)
     # or deliberately broken module must give a mismatch report, not a build failure).
     flags = ["--cc", "--exe", "--build", "-Wno-fatal", "--top-module", top, "-Mdir", "obj", "-o", "sim",
              *pch_make_flags()]
-    h = hashlib.sha256()
-    for part in [verilator_version(), *flags] + [f"{k}\0{files[k]}" for k in sorted(files)]:
-        h.update(part.encode() + b"\0")
-    final = workdir / f"{label}_{h.hexdigest()[:12]}"
+    build_key = build_cache.key([verilator_version(), *flags] + [f"{k}\0{files[k]}" for k in sorted(files)])
+    final = workdir / f"{label}_{build_key[:12]}"
     exe = final / "obj" / "sim"
-    if exe.is_file():
+    if build_cache.is_sealed(final, build_key):
         return VerilatorBuild(exe, True, 0.0)
+    if final.exists():
+        # an entry without a good seal (killed, truncated, from a resetfx that did not seal): moved
+        # aside as a temporary folder, so that it is removed now or by the next run, never reused
+        build_cache.discard(final)
     t0 = time.perf_counter()
     # marked temporary folder: removed on any exit here, and by the next run if this one is killed
     with toolrun.temp_dir(workdir, f".build-{label}-", family=".build-") as tmp:
         write_sources(tmp, files)
         srcs = sorted(k for k in files if k.endswith(".v")) + sorted(k for k in files if k.endswith(".cpp"))
         toolrun.run_checked([*verilator_command(), *flags, "-j", str(jobs), *srcs], tmp, "Verilator build")
+        build_cache.seal(tmp, build_key, ["obj/sim"])
         try:
             os.replace(tmp, final)      # atomic publish; a concurrent identical build may win
         except OSError:
-            if not exe.is_file():
+            if not build_cache.is_sealed(final, build_key):
                 raise
         else:
             (final / toolrun.TMP_MARKER).unlink(missing_ok=True)   # a cache entry now, not temporary

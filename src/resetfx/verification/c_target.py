@@ -7,7 +7,9 @@ register, sample by sample and bit for bit, with :func:`resetfx.emulation.emulat
 about the arithmetic: both sides come from the same IR.  Compiling (the compiler, its flags) is
 :mod:`resetfx.toolchain.gcc`: the harness is built with the warning flags every generated file must
 pass, and ``sanitize=True`` builds it with UBSan and ASan instead (the first undefined operation
-aborts the run, which is reported as a verification failure).
+aborts the run, which is reported as a verification failure).  A harness already built in the same
+folder from the same compiler, flags and sources is reused (:mod:`resetfx.toolchain.build_cache`:
+sealed with its hash; a damaged one is rebuilt).
 """
 from __future__ import annotations
 
@@ -25,8 +27,10 @@ from resetfx.core.errors import EnvironmentProblem, SpecError, ToolError, Verifi
 from resetfx.emulation import emulate
 from resetfx.emulation.gain_writes import gain_writes as gain_writes_of
 from resetfx.fixedpoint.ir import ControllerIR
+from resetfx.toolchain import build_cache
 from resetfx.toolchain import run as toolrun
-from resetfx.toolchain.gcc import OPT_FLAGS, SANITIZE_FLAGS, WARNING_FLAGS, compile_c
+from resetfx.toolchain.gcc import OPT_FLAGS, SANITIZE_FLAGS, WARNING_FLAGS, compile_c, compiler_version
+from resetfx.toolchain.tools import cc_command
 from resetfx.verification.mismatch import Mismatch, dac_saturations, first_mismatch, format_mismatch
 
 
@@ -133,13 +137,22 @@ def build_c(ir: ControllerIR, workdir: Path, sanitize: bool = False, sources: di
     if set(files) != {ctx["header"], ctx["source"]}:
         raise SpecError("sources", f"expected files {ctx['header']!r} and {ctx['source']!r}, got {sorted(files)}",
                         "the two files render_c returns")
-    for name, text in files.items():
-        (workdir / name).write_text(text)
-    (workdir / "harness.c").write_text(c_lang.render_harness(ctx))
+    harness = c_lang.render_harness(ctx)
     flags = (*WARNING_FLAGS, *(SANITIZE_FLAGS if sanitize else OPT_FLAGS))
     exe = workdir / ("harness_san" if sanitize else "harness")
+    # reused when the same compiler, flags and sources built it here before and it is intact
+    # (toolchain.build_cache); the sources are written either way, for whoever reads the folder
+    build_key = build_cache.key([*cc_command(cc), compiler_version(cc), *flags, f"harness.c\0{harness}"]
+                                + [f"{k}\0{files[k]}" for k in sorted(files)])
+    seal = f".{exe.name}.seal.json"
+    for name, text in files.items():
+        (workdir / name).write_text(text)
+    (workdir / "harness.c").write_text(harness)
+    if build_cache.is_sealed(workdir, build_key, seal):
+        return CBuild(ir, workdir, exe, sanitize, files, 0.0, tuple(r.name for r in ir.state_registers))
     t0 = time.perf_counter()
     compile_c([workdir / "harness.c", workdir / ctx["source"]], exe, flags, cc=cc, workdir=workdir)
+    build_cache.seal(workdir, build_key, [exe.name], seal)
     return CBuild(ir, workdir, exe, sanitize, files, time.perf_counter() - t0,
                   tuple(r.name for r in ir.state_registers))
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from resetfx.verification import inputs as vec
 from resetfx.verification import linear_families as linear
+from resetfx.verification.concurrency import SharedProgress, concurrent_map, default_jobs
 from resetfx.verification.range_check import RangeCheck, attack_interval
 from resetfx.fixedpoint.ir import ControllerIR
 
@@ -160,32 +161,23 @@ def _gain_writes(ir: ControllerIR, families: dict, seed: int) -> list:
     return [vec.gain_write_schedule(ir, len(v), seed + i) for i, v in enumerate(families.values())]
 
 
-def _task(progress, target: str, families: dict) -> None:
-    """Tell ``progress`` (a :class:`resetfx.core.progress.Progress`, or None) that ``target`` starts
-    on the samples of ``families``."""
-    if progress is not None:
-        progress.task(target, sum(len(v) for v in families.values()), "samples")
-
-
-def _advance(progress, n: int) -> None:
-    if progress is not None:
-        progress.advance(n)
-
-
 def _c_target(name: str, ir: ControllerIR, families: dict, workdir, sanitize: bool, seed: int = 0,
               progress=None) -> TargetResult:
     """The C target over ``families``: one build, one harness run per family (each from power-up),
-    with the gain writes of :func:`_gain_writes`; ``progress`` advances by each family's samples."""
+    with the gain writes of :func:`_gain_writes`; ``progress`` (anything with ``advance(n)``)
+    advances by each family's samples."""
     import tempfile
     from pathlib import Path
     from resetfx.toolchain import run as toolrun
     from resetfx.verification.c_target import build_c, verify_build
 
+    tag = "san" if sanitize else "o2"     # both builds share the folder and may run at once
+
     def runs(folder):
         build = build_c(ir, folder, sanitize)
         counts, details = [], []
         for i, ((fam, v), w) in enumerate(zip(families.items(), _gain_writes(ir, families, seed))):
-            r = verify_build(build, v, tag=f"f{i}", gain_writes=w)
+            r = verify_build(build, v, tag=f"{tag}-f{i}", gain_writes=w)
             _advance(progress, len(v))
             fam = fam if w is None else f"{fam} + gain writes"
             counts.append(FamilyCount(fam, r.ok, r.n_samples, r.n_resets, r.n_dac_saturations))
@@ -198,9 +190,14 @@ def _c_target(name: str, ir: ControllerIR, families: dict, workdir, sanitize: bo
     return runs(Path(workdir))
 
 
-def _verilator_target(ir: ControllerIR, families: dict, workdir, seed: int = 0) -> TargetResult:
+def _advance(progress, n: int) -> None:
+    if progress is not None:
+        progress.advance(n)
+
+
+def _verilator_target(ir: ControllerIR, families: dict, workdir, seed: int = 0, progress=None) -> TargetResult:
     """The Verilog under Verilator over ``families``: one build, one simulation per family, with
-    the gain writes of :func:`_gain_writes`."""
+    the gain writes of :func:`_gain_writes`; ``progress`` advances once, at the end."""
     from resetfx.verification.hdl_target import verify_verilog_runs
     results = verify_verilog_runs(ir, list(families.values()), workdir, _gain_writes(ir, families, seed))
     counts, details, lats = [], [], set()
@@ -211,18 +208,27 @@ def _verilator_target(ir: ControllerIR, families: dict, workdir, seed: int = 0) 
         counts.append(FamilyCount(fam, ok, rv.n_samples, rv.n_resets, rv.n_dac_saturations))
         details.append("" if ok else f"[{fam}] {rv.describe()}")
     latency = lats.pop() if len(lats) == 1 else max(lats)
+    _advance(progress, sum(c.n_samples for c in counts))
     return combine("Verilog (Verilator)", counts, details, latency)
 
 
-def _icarus_target(ir: ControllerIR, families: dict, workdir, seed: int = 0, progress=None) -> TargetResult:
-    """The Verilog under Icarus through the portable testbench over ``families``: a run per family,
-    with the gain writes of :func:`_gain_writes` (carried by the vector files)."""
+def _icarus_target(ir: ControllerIR, families: dict, workdir, seed: int = 0, progress=None,
+                   jobs: int = 1) -> TargetResult:
+    """The Verilog under Icarus through the portable testbench over ``families``: a compile and run
+    per family (``jobs`` at a time), with the gain writes of :func:`_gain_writes` (carried by the
+    vector files)."""
     from resetfx.verification.icarus_target import verify_icarus
-    counts, details, lats = [], [], set()
-    for (fam, v), w in zip(families.items(), _gain_writes(ir, families, seed)):
-        fam = fam if w is None else f"{fam} + gain writes"
+    items = [(fam if w is None else f"{fam} + gain writes", v, w)
+             for (fam, v), w in zip(families.items(), _gain_writes(ir, families, seed))]
+
+    def one(item):
+        fam, v, w = item
         r = verify_icarus(ir, v, workdir, family=fam, gain_writes=w)
         _advance(progress, len(v))
+        return r
+
+    counts, details, lats = [], [], set()
+    for (fam, _, _), r in zip(items, concurrent_map(one, items, jobs)):
         if r.latency_cycles_measured is not None:
             lats.add(r.latency_cycles_measured)
         counts.append(FamilyCount(fam, r.ok, r.n_samples, r.n_resets, r.n_dac_saturations))
@@ -230,14 +236,31 @@ def _icarus_target(ir: ControllerIR, families: dict, workdir, seed: int = 0, pro
     return combine("Verilog (Icarus)", counts, details, max(lats) if lats else None)
 
 
-def _ghdl_target(ir: ControllerIR, families: dict, workdir, seed: int = 0) -> TargetResult:
+def _ghdl_target(ir: ControllerIR, families: dict, workdir, seed: int = 0, progress=None,
+                 jobs: int = 1) -> TargetResult:
     """The VHDL under GHDL through the portable testbench over ``families``: one analysis, one
-    simulation per family, with the gain writes of :func:`_gain_writes` (carried by the vector
-    files, driven by the testbench)."""
-    from resetfx.verification.vhdl_target import verify_vhdl_runs
+    simulation per family (``jobs`` at a time, the longest first), with the gain writes of
+    :func:`_gain_writes` (carried by the vector files, driven by the testbench)."""
+    from resetfx.verification.vhdl_target import ENTITY_SAMPLES, verify_vhdl_runs
+    names = [f if not ir.coef_registers else f"{f} + gain writes" for f in families]
+    vectors, writes = list(families.values()), _gain_writes(ir, families, seed)
+    # longest first, so that the last simulation to start is a short one (the report keeps the
+    # families' order: the results are put back below)
+    order = sorted(range(len(vectors)), key=lambda i: -len(vectors[i]))
+    # the delivered entity is a port map of the core the testbench probes: it runs beside the core
+    # (its valid and dac_code compared on every sample) for ENTITY_SAMPLES samples of the longest
+    # family, not of every family: a second instance doubles GHDL's cost per sample, and the same
+    # wiring checked again on other inputs shows nothing new (the core's every register is compared
+    # on every sample of every family)
+    entity = [ENTITY_SAMPLES if k == 0 else 0 for k in range(len(order))]
+    done = verify_vhdl_runs(ir, [vectors[i] for i in order], workdir, entity_samples=entity,
+                            gain_writes=[writes[i] for i in order], jobs=jobs,
+                            on_done=None if progress is None else progress.advance)
+    results = [None] * len(order)
+    for k, i in enumerate(order):
+        results[i] = done[k]
     counts, details, lats = [], [], set()
-    results = verify_vhdl_runs(ir, list(families.values()), workdir, gain_writes=_gain_writes(ir, families, seed))
-    for fam, r in zip((f if not ir.coef_registers else f"{f} + gain writes" for f in families), results):
+    for fam, r in zip(names, results):
         lats.add(r.latency_cycles_measured)
         ok = r.ok and r.latency_cycles_measured == ir.latency_cycles
         counts.append(FamilyCount(fam, ok, r.n_samples, r.n_resets, r.n_dac_saturations))
@@ -247,7 +270,8 @@ def _ghdl_target(ir: ControllerIR, families: dict, workdir, seed: int = 0) -> Ta
 
 def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_000, verilog: bool = True,
                   closed_loop: np.ndarray | None = None, workdir=None, seed: int = 0, progress=None,
-                  icarus: bool = False, vhdl: bool = False, n_vhdl: int | None = None) -> VerifyReport:
+                  icarus: bool = False, vhdl: bool = False, n_vhdl: int | None = None,
+                  jobs: int | None = None) -> VerifyReport:
     """Verify the C (``-O2`` and sanitizer builds) and, if ``verilog``, the Verilog of ``ir`` (and its
     VHDL if ``vhdl``), each over the vector families of :func:`vector_families`, every family from the
     power-up state.
@@ -274,8 +298,14 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
     seed : int
         Seed of the random families.
     progress : Progress, optional
-        Each target is a task of its running phase, advanced by the samples of each family as it
-        finishes (Verilator and GHDL run every family in one call: advanced once, at its end).
+        One task of its running phase for every target together, advanced by the samples of each
+        family as it finishes (Verilator runs every family in one call: advanced once, at its end).
+    jobs : int, optional
+        Tool processes running at once (default :func:`resetfx.verification.concurrency.default_jobs`,
+        the CPUs this process may use).  The targets run side by side, and Icarus's and GHDL's
+        families too (the longest first); 1 runs everything one after another.  The report is the
+        same whatever ``jobs`` is: rows in the order C, sanitizer C, Verilator, Icarus, GHDL, and
+        every family in its row's order.
 
     Returns
     -------
@@ -291,30 +321,42 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
     if vhdl:
         n_vhdl = min(n_verilog, N_VHDL_DEFAULT) if n_vhdl is None else n_vhdl
         n_vhdl = check_verify("--samples-vhdl", n_vhdl, MAX_VERIFY_SAMPLES_VERILOG, n_states)
-    rows: list[TargetResult] = []
+    jobs = default_jobs() if jobs is None else max(1, int(jobs))
+    # every row's vectors first (cheap, and deterministic: they do not depend on the order rows run in)
+    rows: list[tuple[str, dict, object]] = []      # (target, families, run(families, progress))
     fams = vector_families(ir, n_c, seed, closed_loop)
-    _task(progress, "C (gcc -O2)", fams)
-    rows.append(_c_target("C (gcc -O2)", ir, fams, workdir, False, seed, progress))
+    rows.append(("C (gcc -O2)", fams,
+                 lambda f, p: _c_target("C (gcc -O2)", ir, f, workdir, False, seed, p)))
     san = {"edge cases": vec.edge_cases(ir, seed), "random small (resets)": vec.random_small(ir, 50_000, seed + 5),
            "sines, linear range": linear.linear_sines(ir, 20_000, seed + 6)}
-    _task(progress, "C (UBSan+ASan)", san)
-    rows.append(_c_target("C (UBSan+ASan)", ir, san, workdir, True, seed + 20, progress))
+    rows.append(("C (UBSan+ASan)", san,
+                 lambda f, p: _c_target("C (UBSan+ASan)", ir, f, workdir, True, seed + 20, p)))
     if verilog:
         fams = vector_families(ir, n_verilog, seed + 10, None if closed_loop is None else closed_loop[: n_verilog // 2])
-        _task(progress, "Verilog (Verilator)", fams)
-        rows.append(_verilator_target(ir, fams, workdir, seed + 10))
-        _advance(progress, rows[-1].n_samples)
+        rows.append(("Verilog (Verilator)", fams, lambda f, p: _verilator_target(ir, f, workdir, seed + 10, p)))
     if icarus:
         fams = vector_families(ir, ICARUS_SAMPLES, seed + 20)
-        _task(progress, "Verilog (Icarus)", fams)
-        rows.append(_icarus_target(ir, fams, workdir, seed + 20, progress))
+        rows.append(("Verilog (Icarus)", fams, lambda f, p: _icarus_target(ir, f, workdir, seed + 20, p, jobs)))
     if vhdl:
         fams = vector_families(ir, n_vhdl, seed + 30, None if closed_loop is None else closed_loop[: n_vhdl // 2])
-        _task(progress, "VHDL (GHDL)", fams)
-        rows.append(_ghdl_target(ir, fams, workdir, seed + 30))
-        _advance(progress, rows[-1].n_samples)
-    if progress is not None:
-        progress.task("range proof attacked", 1, "attacks")
-    checks = attack_interval(ir, RANGE_CHECK_SAMPLES, seed)
-    _advance(progress, 1)
-    return VerifyReport(ir.digest(), ir.latency_cycles, tuple(rows), checks)
+        rows.append(("VHDL (GHDL)", fams, lambda f, p: _ghdl_target(ir, f, workdir, seed + 30, p, jobs)))
+
+    total = sum(len(v) for _, f, _ in rows for v in f.values())
+    shared = SharedProgress(progress, ", ".join(t for t, _, _ in rows) if jobs > 1 else "targets one by one",
+                            total, "samples") if progress is not None else None
+    # each row in its own thread (its tools are separate processes); GHDL, the slowest per sample,
+    # starts first; the range attack (Python) runs beside them
+    pieces = [("rows", i) for i in sorted(range(len(rows)), key=lambda i: rows[i][0] != "VHDL (GHDL)")]
+    pieces.append(("range", None))
+
+    def run(piece):
+        kind, i = piece
+        if kind == "range":
+            return attack_interval(ir, RANGE_CHECK_SAMPLES, seed)
+        _, f, go = rows[i]
+        return go(f, shared)
+
+    out = concurrent_map(run, pieces, len(pieces) if jobs > 1 else 1)
+    results = {piece: r for piece, r in zip(pieces, out)}
+    return VerifyReport(ir.digest(), ir.latency_cycles, tuple(results[("rows", i)] for i in range(len(rows))),
+                        results[("range", None)])

@@ -24,7 +24,7 @@ from __future__ import annotations
 import hashlib
 import time
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -38,6 +38,7 @@ from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.toolchain import ghdl
 from resetfx.toolchain import run as toolrun
 from resetfx.toolchain.hdl_work import work_folder
+from resetfx.verification.concurrency import concurrent_map
 from resetfx.verification.mismatch import HISTORY, Mismatch, dac_saturations, format_mismatch, split_cases
 from resetfx.verification.tb_verdict import parse_verdict
 from resetfx.verification.vectors import gain_write_slots, vector_columns, vector_file
@@ -169,8 +170,9 @@ def _result(ir: ControllerIR, module: str, e: np.ndarray, trace: emulate.Control
                             verdict=v.line)
 
 
-def verify_vhdl_many(cases: Sequence, workdir=None, entity_samples: int = ENTITY_SAMPLES,
-                     timeout: float = 3600.0) -> list[VhdlVerifyResult]:
+def verify_vhdl_many(cases: Sequence, workdir=None, entity_samples: int | Sequence[int] = ENTITY_SAMPLES,
+                     timeout: float = 3600.0, jobs: int = 1,
+                     on_done: Callable[[int], None] | None = None) -> list[VhdlVerifyResult]:
     """Verify several controllers' VHDL with ONE GHDL analysis.
 
     Parameters
@@ -183,10 +185,16 @@ def verify_vhdl_many(cases: Sequence, workdir=None, entity_samples: int = ENTITY
         drives through the entity's write ports (from the vector file's gain-write columns).
     workdir : str or Path, optional
         The HDL work folder (default :func:`resetfx.toolchain.hdl_work.default_workdir`).
-    entity_samples : int
-        Samples during which the delivered entity runs beside its core (see :data:`ENTITY_SAMPLES`).
+    entity_samples : int or sequence of int
+        Samples during which the delivered entity runs beside its core (see :data:`ENTITY_SAMPLES`):
+        one count for every case, or one per case.
     timeout : float
         Seconds each simulation may take.
+    jobs : int
+        Simulations run at the same time (each is one GHDL process).
+    on_done : callable, optional
+        Called with a simulation's sample count when it finishes (from the thread that ran it):
+        progress.
 
     Returns
     -------
@@ -201,6 +209,11 @@ def verify_vhdl_many(cases: Sequence, workdir=None, entity_samples: int = ENTITY
         No GHDL, the analysis failed (a warning is an error) or a simulation timed out.
     """
     irs, vecs, srcs, gws = split_cases(cases)
+    entity = [entity_samples] * len(irs) if isinstance(entity_samples, (int, np.integer)) else list(entity_samples)
+    if len(entity) != len(irs) or any(isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 0
+                                      for x in entity):
+        raise SpecError("entity_samples", f"{entity_samples!r} for {len(irs)} cases",
+                        "one count >= 0, or one per case")
 
     # emulator first: it validates the inputs (range, integrality) and the writes before any tool runs
     inputs, traces, writes = [], [], []
@@ -249,26 +262,32 @@ def verify_vhdl_many(cases: Sequence, workdir=None, entity_samples: int = ENTITY
         label = f"multi{len(irs)}_{hashlib.sha256(''.join(ir.digest() for ir in irs).encode()).hexdigest()[:8]}"
     tops = [m + TB_SUFFIX for m in modules]
     lib = ghdl.analyse(wd, label, files, sorted(set(tops)))
-    results = []
     with toolrun.temp_dir(wd, "run-") as tmp:
-        for i, (ir, mod, top, e, tr, vf) in enumerate(zip(irs, modules, tops, inputs, traces, vfiles)):
+        def one(i: int) -> VhdlVerifyResult:
+            ir, mod, top, e, tr, vf = irs[i], modules[i], tops[i], inputs[i], traces[i], vfiles[i]
             path = tmp / f"{mod}_vectors_{i}.hex"
             path.write_text(vf.text)
             t0 = time.perf_counter()
             proc = ghdl.simulate(lib, top, {"vector_file": str(path), "n_samples": vf.n_samples,
-                                            "entity_samples": max(0, int(entity_samples))}, timeout=timeout)
+                                            "entity_samples": int(entity[i])}, timeout=timeout)
             sim_s = time.perf_counter() - t0
             r = _result(ir, mod, e, tr, proc.stdout, proc.returncode)
-            results.append(VhdlVerifyResult(**{**r.__dict__, "library": str(lib.folder), "cached": lib.cached,
-                                               "analyse_seconds": lib.seconds, "sim_seconds": sim_s}))
-    return results
+            if on_done is not None:
+                on_done(vf.n_samples)
+            return VhdlVerifyResult(**{**r.__dict__, "library": str(lib.folder), "cached": lib.cached,
+                                       "analyse_seconds": lib.seconds, "sim_seconds": sim_s})
+
+        # each simulation is its own GHDL process reading its own vector file: they run side by
+        # side on ``jobs`` threads, and the results keep the order of ``cases``
+        return concurrent_map(one, range(len(irs)), jobs)
 
 
-def verify_vhdl_runs(ir: ControllerIR, runs: Sequence, workdir=None, entity_samples: int = ENTITY_SAMPLES,
-                     gain_writes: Sequence | None = None) -> list[VhdlVerifyResult]:
+def verify_vhdl_runs(ir: ControllerIR, runs: Sequence, workdir=None, entity_samples: int | Sequence[int] = ENTITY_SAMPLES,
+                     gain_writes: Sequence | None = None, jobs: int = 1,
+                     on_done: Callable[[int], None] | None = None) -> list[VhdlVerifyResult]:
     """One render and analysis of ``ir``, one simulation per input sequence of ``runs`` (each from
     power-up: the plan's vector families); ``gain_writes`` (one schedule per run, or None) are the
-    run-time gain writes of each run.
+    run-time gain writes of each run; ``jobs`` and ``on_done`` as for :func:`verify_vhdl_many`.
 
     Returns
     -------
@@ -278,7 +297,8 @@ def verify_vhdl_runs(ir: ControllerIR, runs: Sequence, workdir=None, entity_samp
     gws = list(gain_writes) if gain_writes is not None else [None] * len(runs)
     if len(gws) != len(runs):
         raise SpecError("gain_writes", f"{len(gws)} schedules for {len(runs)} runs", "one schedule per run")
-    return verify_vhdl_many([(ir, v, None, w) for v, w in zip(runs, gws)], workdir, entity_samples=entity_samples)
+    return verify_vhdl_many([(ir, v, None, w) for v, w in zip(runs, gws)], workdir, entity_samples=entity_samples,
+                            jobs=jobs, on_done=on_done)
 
 
 def verify_vhdl(ir: ControllerIR, vectors, workdir=None, *, module: str | None = None,
