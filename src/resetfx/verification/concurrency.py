@@ -76,11 +76,16 @@ def concurrent_map(fn: Callable[[T], R], items: Iterable[T], jobs: int) -> list[
     pool = ThreadPoolExecutor(max_workers=min(int(jobs), len(todo)), thread_name_prefix="resetfx-verify")
     futures = [pool.submit(fn, x) for x in todo]
     try:
-        done, _ = wait(futures, return_when=FIRST_EXCEPTION)
-        if any(f.exception() is not None for f in done):
-            for f in futures:
-                f.cancel()          # not started yet: never started
-        wait(futures)
+        # short waits in a loop: the main thread stays responsive to Ctrl-C and SIGTERM however the
+        # interpreter delivers them
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=0.25, return_when=FIRST_EXCEPTION)
+            if any(not f.cancelled() and f.exception() is not None for f in done):
+                for f in futures:
+                    f.cancel()          # not started yet: never started
+                while pending:
+                    _, pending = wait(pending, timeout=0.25)
     except BaseException:
         # interrupted while waiting (the threads cannot be): end their tools, then let them finish
         for f in futures:
