@@ -342,8 +342,8 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         rows.append(("VHDL (GHDL)", fams, lambda f, p: _ghdl_target(ir, f, workdir, seed + 30, p, jobs)))
 
     total = sum(len(v) for _, f, _ in rows for v in f.values())
-    shared = SharedProgress(progress, ", ".join(t for t, _, _ in rows) if jobs > 1 else "targets one by one",
-                            total, "samples") if progress is not None else None
+    what = f"{len(rows)} targets side by side ({jobs} jobs)" if jobs > 1 else f"{len(rows)} targets one by one"
+    shared = SharedProgress(progress, what, total, "samples") if progress is not None else None
     # each row in its own thread (its tools are separate processes); GHDL, the slowest per sample,
     # starts first; the range attack (Python) runs beside them
     pieces = [("rows", i) for i in sorted(range(len(rows)), key=lambda i: rows[i][0] != "VHDL (GHDL)")]

@@ -282,9 +282,9 @@ def verify_vhdl_many(cases: Sequence, workdir=None, entity_samples: int | Sequen
         return concurrent_map(one, range(len(irs)), jobs)
 
 
-def verify_vhdl_runs(ir: ControllerIR, runs: Sequence, workdir=None, entity_samples: int | Sequence[int] = ENTITY_SAMPLES,
-                     gain_writes: Sequence | None = None, jobs: int = 1,
-                     on_done: Callable[[int], None] | None = None) -> list[VhdlVerifyResult]:
+def verify_vhdl_runs(ir: ControllerIR, runs: Sequence, workdir=None,
+                     entity_samples: int | Sequence[int] = ENTITY_SAMPLES, gain_writes: Sequence | None = None,
+                     jobs: int = 1, on_done: Callable[[int], None] | None = None) -> list[VhdlVerifyResult]:
     """One render and analysis of ``ir``, one simulation per input sequence of ``runs`` (each from
     power-up: the plan's vector families); ``gain_writes`` (one schedule per run, or None) are the
     run-time gain writes of each run; ``jobs`` and ``on_done`` as for :func:`verify_vhdl_many`.
