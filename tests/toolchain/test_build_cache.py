@@ -174,3 +174,20 @@ def test_ghdl_library_cached_per_code_generator_and_rebuilt_when_damaged(tmp_pat
     m = ghdl.analyse(wd, "lab", files, ["d_tb"])
     assert not m.cached and m.folder != c.folder
     assert log.read_text().count("analyse") == 3
+
+
+def test_the_c_sources_are_never_rewritten_in_place(tmp_path):
+    """The -O2 and sanitizer builds of one IR share their folder and compile at once (the plan runs
+    them side by side): a source is left alone when it already holds the text, and otherwise
+    replaced by a rename, so a compiler that has it open never reads a half-written file."""
+    from resetfx.verification.c_target import _write_if_changed
+    p = tmp_path / "a.h"
+    _write_if_changed(p, "one\n")
+    with open(p) as reader:                      # a compiler reading the first version
+        ino = p.stat().st_ino
+        _write_if_changed(p, "one\n")
+        assert p.stat().st_ino == ino           # untouched
+        _write_if_changed(p, "two\n")
+        assert p.stat().st_ino != ino and p.read_text() == "two\n"
+        assert reader.read() == "one\n"         # the open file still reads whole
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a.h"]

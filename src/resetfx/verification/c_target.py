@@ -114,6 +114,25 @@ def _as_int32(vectors) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.int32)
 
 
+def _write_if_changed(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` unless it already holds it, through a fresh name and a rename: the
+    ``-O2`` and sanitizer builds of one IR share their folder and compile at the same time, and a
+    compiler reading a file that another thread is rewriting in place would see it half-written."""
+    try:
+        if path.read_text() == text:
+            return
+    except (OSError, UnicodeDecodeError):
+        pass
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def build_c(ir: ControllerIR, workdir: Path, sanitize: bool = False, sources: dict[str, str] | None = None,
             prefix: str | None = None, cc: str | None = None) -> CBuild:
     """Render (or take ``sources``), write and compile the controller and its harness in ``workdir``.
@@ -145,9 +164,8 @@ def build_c(ir: ControllerIR, workdir: Path, sanitize: bool = False, sources: di
     build_key = build_cache.key([*cc_command(cc), compiler_version(cc), *flags, f"harness.c\0{harness}"]
                                 + [f"{k}\0{files[k]}" for k in sorted(files)])
     seal = f".{exe.name}.seal.json"
-    for name, text in files.items():
-        (workdir / name).write_text(text)
-    (workdir / "harness.c").write_text(harness)
+    for name, text in {**files, "harness.c": harness}.items():
+        _write_if_changed(workdir / name, text)
     if build_cache.is_sealed(workdir, build_key, seal):
         return CBuild(ir, workdir, exe, sanitize, files, 0.0, tuple(r.name for r in ir.state_registers))
     t0 = time.perf_counter()
