@@ -14,7 +14,9 @@ and the states of all sides.  A design with a run-time gain runs every family un
 gain writes (:func:`resetfx.verification.inputs.gain_write_schedule`: the interval's ends, refused
 codes, a write before every sample for a stretch; the family is named "... + gain writes"), on every
 target (Icarus and GHDL through the gain-write columns of the portable testbench's vectors), and has
-its range proof attacked at every corner of its coefficient codes.  It returns data (:class:`VerifyReport`, one :class:`TargetResult` row
+its range proof attacked at every corner of its coefficient codes.  The targets run side by side
+(each tool run is its own process; :mod:`resetfx.verification.concurrency`), GHDL first and its
+families longest first, and the report does not depend on that order.  It returns data (:class:`VerifyReport`, one :class:`TargetResult` row
 per target); its table is :func:`resetfx.reports.verify_report.verification_table`.
 """
 from __future__ import annotations
