@@ -106,3 +106,20 @@ def test_ghdl_simulations_side_by_side_give_the_same_verdicts(tmp_path):
     assert [r.ok for r in par] == [r.ok for r in ser] == [True, False, True]
     assert par[1].first_mismatch == ser[1].first_mismatch and par[1].first_mismatch is not None
     assert [r.n_samples for r in par] == [300, 200, 250]
+
+
+def test_one_bar_for_every_target_naming_the_one_heard_from_last():
+    from resetfx.core.progress import Progress
+    from resetfx.verification.concurrency import SharedProgress
+    p = Progress("build", 7, quiet=True)
+    p.phase("verifying (C, GHDL)")
+    shared = SharedProgress(p, "C (gcc -O2)", 1000)
+    c, g = shared.for_target("C (gcc -O2)"), shared.for_target("VHDL (GHDL)")
+    threads = [threading.Thread(target=lambda t=t: [t.advance(10) for _ in range(25)]) for t in (c, g)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    g.advance(1)
+    line = p.line()
+    assert "verifying (C, GHDL): VHDL (GHDL)" in line and "501/1000" in line     # no advance lost

@@ -125,8 +125,36 @@ class SharedProgress:
         if progress is not None:
             progress.task(what, total, unit)
 
+    def advance(self, n: int, who: str | None = None) -> None:
+        """``n`` more pieces are done (thread-safe); ``who`` (a target) did them.
+
+        The line then names ``who`` beside the bar of every target's samples together
+        (``verifying (C, Verilator, GHDL): VHDL (GHDL) [####   ] 41000/1175000``): the target
+        heard from last, so the line shows what is still running.
+        """
+        if self._progress is None:
+            return
+        with self._lock:
+            if who is not None:
+                rename = getattr(self._progress, "rename_task", None)
+                if rename is not None:
+                    rename(who)
+                elif getattr(self._progress, "_task", None) is not None:
+                    # core.progress.Progress has no rename yet: its task is [what, total, done, unit, t0]
+                    self._progress._task[0] = who
+            self._progress.advance(n)
+
+    def for_target(self, who: str) -> "_TargetProgress":
+        """A view of this task whose ``advance(n)`` says that ``who`` did the work."""
+        return _TargetProgress(self, who)
+
+
+class _TargetProgress:
+    """``advance(n)`` of one target on a :class:`SharedProgress`."""
+
+    def __init__(self, shared: SharedProgress, who: str):
+        self._shared, self._who = shared, who
+
     def advance(self, n: int) -> None:
-        """``n`` more pieces are done (thread-safe)."""
-        if self._progress is not None:
-            with self._lock:
-                self._progress.advance(n)
+        """``n`` more samples of this target are done."""
+        self._shared.advance(n, self._who)

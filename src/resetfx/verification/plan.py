@@ -344,8 +344,8 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         rows.append(("VHDL (GHDL)", fams, lambda f, p: _ghdl_target(ir, f, workdir, seed + 30, p, jobs)))
 
     total = sum(len(v) for _, f, _ in rows for v in f.values())
-    what = f"{len(rows)} targets side by side ({jobs} jobs)" if jobs > 1 else f"{len(rows)} targets one by one"
-    shared = SharedProgress(progress, what, total, "samples") if progress is not None else None
+    # one bar for every target's samples; it names the target heard from last
+    shared = SharedProgress(progress, rows[0][0], total, "samples") if progress is not None else None
     # each row in its own thread (its tools are separate processes); GHDL, the slowest per sample,
     # starts first; the range attack (Python) runs beside them
     pieces = [("rows", i) for i in sorted(range(len(rows)), key=lambda i: rows[i][0] != "VHDL (GHDL)")]
@@ -355,8 +355,8 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         kind, i = piece
         if kind == "range":
             return attack_interval(ir, RANGE_CHECK_SAMPLES, seed)
-        _, f, go = rows[i]
-        return go(f, shared)
+        target, f, go = rows[i]
+        return go(f, None if shared is None else shared.for_target(target))
 
     out = concurrent_map(run, pieces, len(pieces) if jobs > 1 else 1)
     results = {piece: r for piece, r in zip(pieces, out)}
