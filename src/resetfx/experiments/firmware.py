@@ -3,7 +3,8 @@
 Owns :class:`Firmware`: for a PI+CgLp spec, the design of its controller in sequence ``n`` (1..4), with
 or without the shaping filter, made by the pipeline (:func:`resetfx.flow.pipeline.design_from_spec`:
 the word-length search when the spec says ``policy = "auto"``, its prewarping, its checks), once per
-(sequence, shaping) and kept; and :func:`spec_in_sequence`, the spec of that design.  For the embedded
+(sequence, shaping) and kept (the search's outcome also on disk, between runs:
+:mod:`resetfx.experiments.design_cache`); and :func:`spec_in_sequence`, the spec of that design.  For the embedded
 default spec these are the designs of ``generate --paper-set`` (``generated/picglp_seqN[_shaping]``,
 :func:`resetfx.flow.generate.paper_spec`: its shaping designs pipeline their multiply-accumulates to
 meet the 40 MHz clock; the same IR digests: tests/experiments/test_firmware.py).
@@ -20,6 +21,7 @@ from dataclasses import replace
 
 from resetfx.core.errors import FormatError, SpecError
 from resetfx.fixedpoint.ir import ControllerIR
+from resetfx.experiments.design_cache import cached_design
 from resetfx.flow.pipeline import Design, design_from_spec
 from resetfx.flow.generate import paper_spec
 from resetfx.flow.spec import Spec, default_spec, picglp_default_name
@@ -108,7 +110,8 @@ class Firmware:
         if key not in self._designs:
             spec = spec_in_sequence(self.spec, sequence, shaping)
             try:
-                self._designs[key] = design_from_spec(spec)
+                # the search's outcome is kept on disk between runs (experiments/design_cache)
+                self._designs[key] = cached_design(spec)
             except FormatError as exc:
                 own = (sequence_number(self.spec.sequence), bool(self.spec.shaping))
                 if key == own or not spec.fixed_point.auto:
