@@ -165,7 +165,11 @@ class ShapingResult:
     noise_level: float
 
 
-def shaping_sweep(setup: PaperSetup | None = None, freqs_hz=None, sequences=(1, 4), noise_level: float = 0.03,
+#: The sequences of the shaping comparison (Fig. 10).
+SHAPING_SEQUENCES = (1, 4)
+
+
+def shaping_sweep(setup: PaperSetup | None = None, freqs_hz=None, sequences=SHAPING_SEQUENCES, noise_level: float = 0.03,
                   quiet: bool = False, **kw) -> ShapingResult:
     """Fig. 10: sequences 1 and 4 at 3 % noise with and without the
     shaping filter.

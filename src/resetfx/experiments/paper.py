@@ -22,7 +22,7 @@ from resetfx.analysis.tuning import kp_for_crossover
 from resetfx.core import budget
 from resetfx.model import discretise
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
-from resetfx.emulation import batch, float_controller, loop_blocks
+from resetfx.emulation import batch, float_controller, loop_blocks, signals
 from resetfx.experiments import tasks
 from resetfx.experiments.firmware import Firmware
 from resetfx.flow import loop_setup
@@ -135,8 +135,17 @@ class PaperSetup:
         """The IRs this setup has built so far (the ones its studies ran), by ``"N"`` or
         ``"N shaping"``: their digest and word-length policy."""
         irs = sorted((k[1], k[2], v) for k, v in self._cache.items() if k[0] == "ir")
-        return {f"{s}{' shaping' if h else ''}": {"digest": ir.digest(), "policy": ir.meta_dict().get("policy", "")}
+        return {f"{s}{' shaping' if h else ''}": {"digest": self._digest(s, h, ir),
+                                                  "policy": ir.meta_dict().get("policy", "")}
                 for s, h, ir in irs}
+
+    def _digest(self, sequence: int, shaping: bool, ir: ControllerIR) -> str:
+        # once per IR: every result's describe() names the digests, and each is a canonical
+        # JSON text of the IR hashed (tens of ms for the seven IRs of a reproduction)
+        key = ("digest", sequence, shaping)
+        if key not in self._cache:
+            self._cache[key] = ir.digest()
+        return self._cache[key]
 
     def ir_digests(self) -> dict[str, str]:
         """The digests of :meth:`ran`, as ``float_vs_fixed.json`` writes them."""
@@ -217,7 +226,8 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
     traces = [None] * len(jobs) if record else None
     wall, samples, batched, lane_samples, cpu = 0.0, 0, 0, 0, 0.0
     for p in parts:
-        br = batch.run_batch([jobs[i] for i in p], cfg, record, parallel)
+        chunk = [jobs[i] for i in p]
+        br = batch.run_batch(chunk, cfg, record, parallel, signals=_shared_signals(chunk, cfg, record))
         summary[p] = br.summary
         if record:
             for k, i in enumerate(p):
@@ -230,6 +240,29 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
         prog.step("simulations", len(p))
     prog.done()
     return batch.BatchResult(tuple(jobs), summary, traces, wall, samples, batched, lane_samples, cpu)
+
+
+def _shared_signals(jobs: list[Job], cfg: LoopConfig, record: bool) -> list | None:
+    """The signals of ``jobs``, made once per distinct scenario: the sequences of a table or a sweep
+    run the same scenarios (reference, noise and disturbance are functions of the scenario and the
+    loop alone), and making them cost more than simulating them.  Checked against the memory budget
+    first, as :func:`resetfx.emulation.batch.run_batch` does when it makes them; None (run_batch
+    makes them) when a scenario cannot be a dictionary key."""
+    total_n = sum(j.scenario.n_samples(cfg.rate_hz) for j in jobs)
+    budget.check_memory("loop.rate_hz", budget.loop_batch_bytes(total_n, record),
+                        f"a batch of {len(jobs)} closed-loop runs ({total_n} samples)",
+                        "fewer or shorter runs per batch, or a lower loop.rate_hz")
+    made: dict = {}
+    out = []
+    try:
+        for j in jobs:
+            sig = made.get(j.scenario)
+            if sig is None:
+                sig = made[j.scenario] = signals.make_signals(j.scenario, cfg)
+            out.append(sig)
+    except TypeError:               # an unhashable scenario field: no sharing
+        return None
+    return out
 
 
 def _run_on(runner, jobs: list[Job], cfg: LoopConfig, prog: Progress) -> batch.BatchResult:

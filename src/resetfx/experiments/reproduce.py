@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 from resetfx.analysis.margins import crossover_hz, phase_margin_deg
 from resetfx.core.errors import SpecError
 
+from resetfx.emulation import batch
 from resetfx.emulation.config import LoopConfig
 from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.experiments import closed_loop
@@ -108,6 +109,11 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
         if ideal_sweep:
             t0 = time.perf_counter()
             idl = PaperSetup.ideal(setup.kp_native)
+            # the idealised loop's shaped sweep is too short per IR (about 0.6 M samples) for run_batch
+            # to compile its batched kernel by itself, so every run paid 1-2 s of generic kernel for it:
+            # compiled once here (later runs load it from the kernel cache); the same bits either way
+            batch.prepare_fast_kernels([idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES], idl.cfg,
+                                       scalar=False)
             swi = closed_loop.sensitivity_sweep(idl, freqs, **sweep_kw)
             shi = closed_loop.shaping_sweep(idl, freqs, **sweep_kw)
             claims += sweep_claims(swi, "ideal", shi)

@@ -49,6 +49,36 @@ def _save(out: OutputDir, fig, name: str, dpi: int | None = None) -> Drawn:
     return drawn
 
 
+def _minor_ticks_in_view(*axes) -> None:
+    """Log axes' minor ticks made only where they show: matplotlib's log locator gives every minor
+    tick of the whole decades around the view, and each tick is a handful of artists built in
+    Python (a third of a log-log figure's draw), though only those in view are drawn."""
+    from matplotlib.ticker import Locator
+
+    class InView(Locator):
+        def __init__(self, inner):
+            self.inner = inner
+
+        def __call__(self):
+            lo, hi = sorted(self.axis.get_view_interval())
+            return [t for t in self.inner() if lo <= t <= hi]
+
+        def tick_values(self, vmin, vmax):
+            return self.inner.tick_values(vmin, vmax)
+
+    for ax in axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() == "log":
+                axis.set_minor_locator(InView(axis.get_minor_locator()))
+
+
+def _title(ax, text: str, **kw) -> None:
+    # the title at the top of the axes, placed once: matplotlib otherwise re-places it on every
+    # render by measuring the y axis (every tick label), a quarter of a log-log figure's draw, to
+    # find the spot it finds anyway (nothing of these axes is above them)
+    ax.set_title(text, y=1.0, **kw)
+
+
 # ---------------------------------------------------------------------------------------------
 # Analysis and comparison of one design
 # ---------------------------------------------------------------------------------------------
@@ -302,11 +332,12 @@ def plot_pseudo_sensitivity(res, out: OutputDir, name: str) -> Drawn:
             ax_u.loglog(res.freqs_hz, res.value("max_abs_dac_code", s, lvl), "o-", ms=3, color=SEQ_COLORS.get(s),
                         label=f"No.{s}")
         ax_s.loglog(res.freqs_hz, res.df_sensitivity, "k--", label="DF sensitivity")
-        ax_s.set_title(f"pseudo-sensitivity, noise {100 * lvl:g} %" + (" (shaping filter)" if res.shaping else ""))
-        ax_u.set_title(f"max |control input| (DAC code), noise {100 * lvl:g} %")
+        _title(ax_s, f"pseudo-sensitivity, noise {100 * lvl:g} %" + (" (shaping filter)" if res.shaping else ""))
+        _title(ax_u, f"max |control input| (DAC code), noise {100 * lvl:g} %")
         for ax in (ax_s, ax_u):
             ax.grid(True, which="both", alpha=0.3)
             ax.set_xlabel("frequency (Hz)")
+            _minor_ticks_in_view(ax)
         ax_s.legend(fontsize=LEGEND_FONTSIZE - 1)
     # fixed margins instead of tight_layout: a grid of log-log axes whose layout pass (every tick
     # label measured) cost as much as rendering it, for the same margins every time (titles,
@@ -327,9 +358,10 @@ def plot_shaping_compare(res, out: OutputDir, name: str = "sweep_shaping_compare
         ax.loglog(shaped.freqs_hz, shaped.value("s_pseudo", s, noise_level), "o-", ms=3, color=SEQ_COLORS[s],
                   label=f"No.{s} with shaping")
     ax.loglog(plain.freqs_hz, plain.df_sensitivity, "k:", label="DF sensitivity")
-    ax.set_title(f"pseudo-sensitivity with {100 * noise_level:g} % noise: shaping filter")
+    _title(ax, f"pseudo-sensitivity with {100 * noise_level:g} % noise: shaping filter")
     ax.set_xlabel("frequency (Hz)")
     ax.grid(True, which="both", alpha=0.3)
+    _minor_ticks_in_view(ax)
     ax.legend(fontsize=LEGEND_FONTSIZE - 1)
     fig.tight_layout()
     return _save(out, fig, name, dpi=90)
@@ -346,8 +378,8 @@ def plot_steps(res, out: OutputDir, name: str = "steps.png") -> Drawn:
             ax.plot(tr.t_s, tr.position_m / amplitude_m, color=SEQ_COLORS[s], lw=1,
                     label=f"No.{s} {SEQUENCE_NAMES[s]}")
     axes[1].set_xlim(0, min(0.1, res.duration_s))
-    axes[0].set_title(f"step responses ({amplitude_m * 1e6:g} um step), y / r")
-    axes[1].set_title("first 100 ms")
+    _title(axes[0], f"step responses ({amplitude_m * 1e6:g} um step), y / r")
+    _title(axes[1], "first 100 ms")
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.set_xlabel("time (s)")
