@@ -149,7 +149,10 @@ def entry_key(spec: Spec) -> str:
     str
         64 hexadecimal digits.
     """
-    data = {"format": FORMAT, "spec": _canonical(spec), "dc": _canonical(discrete_controller(spec)),
+    # the spec's ``source`` (where it was read from) is no input of the search: the same spec read
+    # from another file, or built in Python, shares the entry
+    data = {"format": FORMAT, "spec": _canonical(dataclasses.replace(spec, source="")),
+            "dc": _canonical(discrete_controller(spec)),
             "source": _source_digest(), "versions": _versions(), "words": list(SEARCH_WORDS)}
     return hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
