@@ -86,14 +86,17 @@ def cmd_reproduce(args) -> int:
     from resetfx.reports.document import to_markdown
     from resetfx.reports.experiment_files import write_units_study
     from resetfx.reports.outputs import OutputDir
-    from resetfx.reports.paper_report import reproduction_document, write_reproduction
+    from resetfx.reports.figure_worker import figure_worker
+    from resetfx.reports.paper_report import prefetch_figures, reproduction_document, write_reproduction
     check_scale_options(args)
     spec = _paper_spec(args, "the paper's tables need the PI+CgLp structure")
     calibration = _calibration(args.calibrated) if args.calibrated is not None else None
     out = OutputDir(args.out, args.force)         # once: the units study goes into a subfolder of the same run
-    with scale_runner(args):
+    # the figures are drawn by a second process while the later parts run (the same bytes)
+    with figure_worker(), scale_runner(args):
         setup = setup_from_spec(spec)
-        res = reproduce(setup=setup, fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps)
+        res = reproduce(setup=setup, fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps,
+                        on_result=prefetch_figures)
         report = write_reproduction(out, res)
         if not args.quiet:
             print(to_markdown(reproduction_document(res)))

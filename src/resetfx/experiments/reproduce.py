@@ -59,7 +59,8 @@ class Reproduction:
 
 
 def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = None, fast: bool = False,
-              quiet: bool = False, sweeps: bool = True, steps: bool = True, ideal_sweep: bool = True) -> Reproduction:
+              quiet: bool = False, sweeps: bool = True, steps: bool = True, ideal_sweep: bool = True,
+              on_result=None) -> Reproduction:
     """Run Tables IV, V and VI and the sweeps and step responses behind
     the simulation claims on the fixed-point emulator, and check the paper's claims on them.
 
@@ -77,6 +78,11 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     sweeps, ideal_sweep, steps : bool
         Also the pseudo-sensitivity sweeps (on the hardware loop, and on the idealised loop of the
         paper's simulation section) and the step responses.
+    on_result : callable, optional
+        Called as ``on_result(part, result)`` as soon as each part is done: ``"sweep_hardware"`` and
+        ``"sweep_ideal"`` with their ``(sweep, shaping)`` pair, ``"steps"`` with the step responses
+        (the objects the returned :class:`Reproduction` holds), so that a caller can start on
+        them (e.g. draw their figures) while the rest runs.
 
     Returns
     -------
@@ -106,6 +112,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
         claims += sweep_claims(sw, "hardware", shaped)
         hardware = (sw, shaped)
         timings["sweep_hardware_s"] = time.perf_counter() - t0
+        if on_result is not None:
+            on_result("sweep_hardware", hardware)
         if ideal_sweep:
             t0 = time.perf_counter()
             idl = PaperSetup.ideal(setup.kp_native)
@@ -119,11 +127,15 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
             claims += sweep_claims(swi, "ideal", shi)
             ideal = (swi, shi)
             timings["sweep_ideal_s"] = time.perf_counter() - t0
+            if on_result is not None:
+                on_result("sweep_ideal", ideal)
     if steps:
         t0 = time.perf_counter()
         st = closed_loop.step_responses(setup, quiet=quiet)
         claims += step_claims(st)
         timings["steps_s"] = time.perf_counter() - t0
+        if on_result is not None:
+            on_result("steps", st)
     timings["total_s"] = time.perf_counter() - t_start
     metrics = {"table1": match_metrics(tables.error_01um, PAPER_TABLE1_ERROR_01UM),
                "table2": match_metrics(tables.dac, PAPER_TABLE2_DAC)}

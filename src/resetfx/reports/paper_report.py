@@ -15,6 +15,7 @@ from pathlib import Path
 
 from resetfx.experiments.paper_tables import (PAPER_TABLE1_ERROR_01UM, PAPER_TABLE2_DAC, PAPER_TABLE3_ERROR_01UM,
                                               TABLE3_SEQUENCES, match_metrics)
+from resetfx.reports import figure_worker, plots
 from resetfx.reports.data_files import as_output_dir, write_json
 from resetfx.reports.document import Document, Section, Table, to_markdown
 from resetfx.reports.experiment_files import write_shaping, write_steps, write_sweep
@@ -113,6 +114,26 @@ def reproduction_figures(res) -> list[str]:
     if res.steps is not None:
         names.append("steps/steps.png")
     return sorted(names)
+
+
+def prefetch_figures(part: str, result) -> None:
+    """Start drawing the figures :func:`write_reproduction` writes for one part of a reproduction
+    (``reproduce(on_result=prefetch_figures)``) in the figure worker of the current
+    :func:`resetfx.reports.figure_worker.figure_worker` block, if any.
+
+    Parameters
+    ----------
+    part : str
+        ``"sweep_hardware"``, ``"sweep_ideal"`` (``result``: the (sweep, shaping) pair) or ``"steps"``.
+    result : object
+        That part of the :class:`resetfx.experiments.reproduce.Reproduction`.
+    """
+    # the calls write_sweep, write_shaping and write_steps make below, with the same names
+    if part in ("sweep_hardware", "sweep_ideal"):
+        figure_worker.prefetch(plots.plot_pseudo_sensitivity, result[0], "sweep.png")
+        figure_worker.prefetch(plots.plot_shaping_compare, result[1], "sweep_shaping_compare.png")
+    elif part == "steps":
+        figure_worker.prefetch(plots.plot_steps, result, "steps.png")
 
 
 def write_reproduction(outdir, res) -> Path:

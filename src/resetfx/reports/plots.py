@@ -20,6 +20,7 @@ import numpy as np
 
 from resetfx.analysis.hosidf import controller_hosidf, open_loop_hosidf
 from resetfx.model.controller import SEQUENCE_NAMES, build_controller
+from resetfx.reports import figure_worker
 from resetfx.reports.drawn import Drawn, read_figure
 from resetfx.reports.outputs import OutputDir
 
@@ -321,6 +322,9 @@ def plot_orderings(parts, plant, scores, band_hz, out: OutputDir, name: str = "o
 def plot_pseudo_sensitivity(res, out: OutputDir, name: str) -> Drawn:
     """Pseudo-sensitivity and maximum DAC code per noise level (one row of axes each), DF
     sensitivity dashed (paper Fig. 7); ``res`` is a :class:`resetfx.experiments.paper.SweepResult`."""
+    drawn = figure_worker.take(plot_pseudo_sensitivity, res, out, name)      # drawn by a worker process already
+    if drawn is not None:
+        return drawn
     plt = pyplot()
     n = len(res.noise_levels)
     fig, axes = plt.subplots(n, 2, figsize=(11, 3.2 * n), squeeze=False)
@@ -349,6 +353,9 @@ def plot_pseudo_sensitivity(res, out: OutputDir, name: str) -> Drawn:
 def plot_shaping_compare(res, out: OutputDir, name: str = "sweep_shaping_compare.png") -> Drawn:
     """Pseudo-sensitivity with and without the shaping filter (paper Fig. 10);
     ``res`` is a :class:`resetfx.experiments.paper.ShapingResult`."""
+    drawn = figure_worker.take(plot_shaping_compare, res, out, name)      # drawn by a worker process already
+    if drawn is not None:
+        return drawn
     plain, shaped, noise_level = res.plain, res.shaped, res.noise_level
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -370,6 +377,9 @@ def plot_shaping_compare(res, out: OutputDir, name: str = "sweep_shaping_compare
 def plot_steps(res, out: OutputDir, name: str = "steps.png") -> Drawn:
     """Step responses y / r of the sequences, whole run and first 100 ms (paper
     Fig. 11); ``res`` is a :class:`resetfx.experiments.paper.StepResult`."""
+    drawn = figure_worker.take(plot_steps, res, out, name)      # drawn by a worker process already
+    if drawn is not None:
+        return drawn
     plt = pyplot()
     amplitude_m = res.amplitude_m
     fig, axes = plt.subplots(2, 1, figsize=(8, 6.5))
