@@ -246,8 +246,11 @@ def _shared_signals(jobs: list[Job], cfg: LoopConfig, record: bool) -> list | No
     """The signals of ``jobs``, made once per distinct scenario: the sequences of a table or a sweep
     run the same scenarios (reference, noise and disturbance are functions of the scenario and the
     loop alone), and making them cost more than simulating them.  Checked against the memory budget
-    first, as :func:`resetfx.emulation.batch.run_batch` does when it makes them; None (run_batch
-    makes them) when a scenario cannot be a dictionary key."""
+    first, as :func:`resetfx.emulation.batch.run_batch` does when it makes them.  None (run_batch
+    makes them) with ``record`` (each trace holds its own arrays) or when a scenario cannot be a
+    dictionary key."""
+    if record:
+        return None
     total_n = sum(j.scenario.n_samples(cfg.rate_hz) for j in jobs)
     budget.check_memory("loop.rate_hz", budget.loop_batch_bytes(total_n, record),
                         f"a batch of {len(jobs)} closed-loop runs ({total_n} samples)",
