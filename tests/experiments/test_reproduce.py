@@ -20,9 +20,20 @@ from resetfx.reports.paper_report import write_reproduction
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
-    res = rp.reproduce(fast=True, quiet=True)
+    calls = []
+    res = rp.reproduce(fast=True, quiet=True, on_result=lambda part, r: calls.append((part, r)),
+                       before_ideal=lambda: calls.append(("before_ideal", None)))
     # the study writes nothing; the report and experiment files are written from its result
-    return SimpleNamespace(tables=res.tables, claims=res.claims, report_path=write_reproduction(out, res))
+    return SimpleNamespace(tables=res.tables, claims=res.claims, report_path=write_reproduction(out, res),
+                           calls=calls, res=res)
+
+
+def test_each_part_is_handed_over_when_done_and_is_the_result_s(result):
+    # the figure worker draws what on_result hands over: it must be the very objects written later
+    assert [c[0] for c in result.calls] == ["sweep_hardware", "before_ideal", "sweep_ideal", "steps"]
+    got = dict(result.calls)
+    assert got["sweep_hardware"] is result.res.sweep_hardware and got["sweep_ideal"] is result.res.sweep_ideal
+    assert got["steps"] is result.res.steps
 
 
 def test_paper_numbers_are_verbatim():

@@ -82,7 +82,7 @@ def _reproduce_arguments(p):
 def cmd_reproduce(args) -> int:
     """``resetfx reproduce``: the paper's tables and claims (and the units study); returns the exit status."""
     from resetfx.experiments.paper import setup_from_spec
-    from resetfx.experiments.reproduce import reproduce, units_study
+    from resetfx.experiments.reproduce import ideal_kernels, reproduce, units_study
     from resetfx.reports.document import to_markdown
     from resetfx.reports.experiment_files import write_units_study
     from resetfx.reports.outputs import OutputDir
@@ -92,11 +92,13 @@ def cmd_reproduce(args) -> int:
     spec = _paper_spec(args, "the paper's tables need the PI+CgLp structure")
     calibration = _calibration(args.calibrated) if args.calibrated is not None else None
     out = OutputDir(args.out, args.force)         # once: the units study goes into a subfolder of the same run
-    # the figures are drawn by a second process while the later parts run (the same bytes)
-    with figure_worker(), scale_runner(args):
+    # a second process compiles the idealised sweeps' kernels while the tables run, and draws the
+    # figures while the later parts run (the same bytes as drawn here)
+    with figure_worker() as worker, scale_runner(args):
         setup = setup_from_spec(spec)
+        ready = worker.call(ideal_kernels, setup.kp_native) if not args.no_sweeps else None
         res = reproduce(setup=setup, fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps,
-                        on_result=prefetch_figures)
+                        on_result=prefetch_figures, before_ideal=ready)
         report = write_reproduction(out, res)
         if not args.quiet:
             print(to_markdown(reproduction_document(res)))

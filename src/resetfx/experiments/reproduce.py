@@ -35,7 +35,7 @@ from resetfx.experiments.paper_tables import (PAPER_EXPERIMENT_NOISE_M, PAPER_KP
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.model.plant import PlantSpec
 
-__all__ = ["Reproduction", "UnitsStudy", "reproduce", "units_study", "kp_candidates", "UNIT_READINGS",
+__all__ = ["Reproduction", "UnitsStudy", "reproduce", "ideal_kernels", "units_study", "kp_candidates", "UNIT_READINGS",
            "Claim", "ReproSettings", "Tables", "match_metrics", "run_tables", "PAPER_EXPERIMENT_NOISE_M",
            "PAPER_KP", "PAPER_NOISE_LEVEL_PCT", "PAPER_REFERENCE_AMPLITUDE_01UM", "PAPER_TABLE1_ERROR_01UM",
            "PAPER_TABLE2_DAC", "PAPER_TABLE3_ERROR_01UM", "TABLE3_SEQUENCES", "TABLE_FREQS_HZ"]
@@ -60,7 +60,7 @@ class Reproduction:
 
 def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = None, fast: bool = False,
               quiet: bool = False, sweeps: bool = True, steps: bool = True, ideal_sweep: bool = True,
-              on_result=None) -> Reproduction:
+              on_result=None, before_ideal=None) -> Reproduction:
     """Run Tables IV, V and VI and the sweeps and step responses behind
     the simulation claims on the fixed-point emulator, and check the paper's claims on them.
 
@@ -83,6 +83,9 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
         ``"sweep_ideal"`` with their ``(sweep, shaping)`` pair, ``"steps"`` with the step responses
         (the objects the returned :class:`Reproduction` holds), so that a caller can start on
         them (e.g. draw their figures) while the rest runs.
+    before_ideal : callable, optional
+        Called (and waited for) before the sweeps of the idealised loop: e.g. the wait for
+        :func:`ideal_kernels` running in another process.
 
     Returns
     -------
@@ -116,6 +119,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
             on_result("sweep_hardware", hardware)
         if ideal_sweep:
             t0 = time.perf_counter()
+            if before_ideal is not None:
+                before_ideal()
             idl = PaperSetup.ideal(setup.kp_native)
             # the idealised loop's shaped sweep is too short per IR (about 0.6 M samples) for run_batch
             # to compile its batched kernel by itself, so every run paid 1-2 s of generic kernel for it:
@@ -142,6 +147,21 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     if tables.table3:
         metrics["table3"] = match_metrics(tables.table3, PAPER_TABLE3_ERROR_01UM)
     return Reproduction(setup.describe(), settings, tables, tuple(claims), metrics, timings, hardware, ideal, st)
+
+
+def ideal_kernels(kp_native: float | None = None) -> None:
+    """Compile (or load from the on-disk kernel cache) the batched kernels of the idealised loop's
+    IRs, the ones :func:`reproduce`'s idealised sweeps run: another process can do this while the
+    tables run (a first run compiles them on both cores at once); the results do not depend on it.
+
+    Parameters
+    ----------
+    kp_native : float, optional
+        The setup's ``kp_native`` (:meth:`PaperSetup.ideal`).
+    """
+    idl = PaperSetup.ideal(kp_native)
+    irs = [idl.ir(s) for s in PAPER_SEQUENCES] + [idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES]
+    batch.prepare_fast_kernels(irs, idl.cfg, scalar=False)
 
 
 # ---------------------------------------------------------------------------------------------

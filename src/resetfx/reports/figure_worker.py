@@ -3,7 +3,9 @@
 Owns :class:`FigureWorker` and :func:`figure_worker`, the block inside which a command may hand a
 result's figures to a child process as soon as the result exists (:func:`prefetch`), and the plot
 functions of :mod:`resetfx.reports.plots` that support it take the drawn PNG from there
-(:func:`take`) instead of drawing it themselves.  Drawing a figure is pure Python in matplotlib
+(:func:`take`) instead of drawing it themselves.  The same child runs other work handed to it
+with :meth:`FigureWorker.call` (``reproduce`` has it compile the kernels of its later parts into the
+on-disk kernel cache while the first parts run).  Drawing a figure is pure Python in matplotlib
 (seconds per figure) and a run's simulations leave a core idle part of the time, so ``resetfx
 reproduce`` draws its sweep figures while the later sweeps and the step responses run.
 
@@ -108,6 +110,25 @@ class FigureWorker:
             return
         # the result is kept referenced: its id names the figure until take() collects it
         self._pending[(fn.__qualname__, id(res), name)] = (fut, res)
+
+    def call(self, fn, *args):
+        """Run ``fn(*args)`` in the child (any picklable function: e.g. compiling kernels the command
+        will need later into the on-disk cache).  Returns a function that waits for it and returns
+        its result, or None when it failed or there is no child; without a child, None."""
+        if self._pool is None:
+            return None
+        try:
+            fut = self._pool.submit(fn, *args)
+        except Exception:  # noqa: BLE001 - a broken pool: nothing runs ahead
+            self._close_pool()
+            return None
+
+        def wait():
+            try:
+                return fut.result()
+            except Exception:  # noqa: BLE001 - whatever the child did, the caller goes on without it
+                return None
+        return wait
 
     def take(self, fn, res, name: str):
         """The (PNG files, drawn record) of a figure handed to :meth:`submit`, or None (not handed
