@@ -28,7 +28,7 @@ def test_calibrate_end_to_end(tmp_path):
     m = tmp_path / "m.toml"
     m.write_text(SMALL)
     out = tmp_path / "cal"
-    r = run_resetfx("calibrate", "builtin:paper", str(m), "-o", str(out), "--max-steps", "3")
+    r = run_resetfx("calibrate", "builtin:paper", str(m), "-o", str(out), "--rounds", "1")
     assert r.returncode == 0, r.stderr
     assert "plant_gain = " in r.stdout and "within x1.5: V " in r.stdout
     for name in ("report.md", "calibration.toml", "calibrated_spec.toml", "cells.csv", "cells.json", "ratios.png"):

@@ -58,7 +58,7 @@ CASES = {
     "float-vs-fixed": (["-o", "{out}", "--freqs", "100"], ["float_vs_fixed.json"], False),
     "study": (["{tmp}/tiny.toml", "-o", "{out}"], ["study.json"], False),
     "fuzz": (["-o", "{out}", "--designs", "1", "--samples", "200"], ["fuzz_summary.json"], False),
-    "calibrate": (["builtin:paper", "{tmp}/measured.toml", "-o", "{out}", "--max-steps", "2", "--no-holdout"],
+    "calibrate": (["builtin:paper", "{tmp}/measured.toml", "-o", "{out}", "--rounds", "1", "--no-holdout"],
                   ["cells.json"], False),
 }
 

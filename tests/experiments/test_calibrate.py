@@ -59,7 +59,7 @@ def _tiny(setup, values: dict):
 def test_a_fit_recovers_the_gain_that_made_the_data(setup):
     measured = _tiny(setup, {"plant_gain": 0.8})
     cal = calibrate(setup, measured, fit=(("plant_gain", (0.5, 1.5)),), holdout_hz=(20.0,), seeds=(0,),
-                    settings=SHORT, quiet=True, max_steps=6)
+                    settings=SHORT, quiet=True)
     # within 5 %: one seed's maxima are a rough function of the gain (a few % of jitter between
     # neighbouring gains, hence no measurement noise in this file: with it, the jitter is ~10 %)
     assert cal.fit.values[0] == pytest.approx(0.8, rel=0.05)
@@ -92,8 +92,8 @@ def _within(ev, measured, keep=lambda c: True):
     return out
 
 
-#: docs/reproduce.md: cells within x1.5 at the pinned calibration (fit seeds): all but Table V 1 Hz No.1.
-PINNED_WITHIN = {"IV": [20, 20], "V": [19, 20], "VI": [9, 9]}
+#: docs/reproduce.md: cells within x1.5 at the pinned calibration (fit seeds): all 49.
+PINNED_WITHIN = {"IV": [20, 20], "V": [20, 20], "VI": [9, 9]}
 
 
 def _rows_out_of_order(ev, measured):
@@ -105,8 +105,9 @@ def _rows_out_of_order(ev, measured):
     return {k for k, cs in rows.items() if any(a[0] < b[0] and not a[1] < b[1] for a in cs for b in cs)}
 
 
-#: docs/calibration.md: the two rankings that stay different (No.1/No.4 at 5 Hz, No.2/No.3 at 20 Hz).
-PINNED_OUT_OF_ORDER = {("IV", "5 Hz"), ("IV", "20 Hz")}
+#: docs/calibration.md: the rankings that stay different; all but IV 5 Hz (No.1/No.4) within the model's
+#: seed-to-seed spread.
+PINNED_OUT_OF_ORDER = {("IV", "5 Hz"), ("IV", "10 Hz"), ("IV", "15 Hz"), ("IV", "20 Hz"), ("V", "15 Hz")}
 
 
 def test_the_papers_pinned_calibration(setup):
@@ -114,6 +115,16 @@ def test_the_papers_pinned_calibration(setup):
     ev = Evaluator(setup, m, m.seeds, ReproSettings())
     assert _within(ev(PAPER_CALIBRATION), m) == PINNED_WITHIN
     assert _rows_out_of_order(ev(PAPER_CALIBRATION), m) == PINNED_OUT_OF_ORDER
+    # every inverted pair but IV 5 Hz's No.1/No.4 differs by no more than either cell's seed spread
+    per = ev(PAPER_CALIBRATION).per_seed
+    cell = {(c.table, c.row, m.experiments[c.experiment].sequence): (c.value, per[c.experiment, :, c.stat_index])
+            for c in m.cells}
+    for t, r in PINNED_OUT_OF_ORDER:
+        row = {k[2]: v for k, v in cell.items() if k[:2] == (t, r)}
+        pairs = [(a, b) for a in row for b in row if row[a][0] < row[b][0] and not row[a][1].mean() < row[b][1].mean()]
+        near = all(abs(row[a][1].mean() - row[b][1].mean()) <= max(np.ptp(row[a][1]), np.ptp(row[b][1]))
+                   for a, b in pairs)
+        assert pairs and near == ((t, r) != ("IV", "5 Hz")), (t, r)
     held = {e for e in range(len(m.experiments)) if m.experiments[e].freq_hz in m.holdout_hz}
     assert all(v[0] == v[1] for v in _within(ev(PAPER_HOLDOUT), m, lambda c: c.experiment in held).values())
 
@@ -147,3 +158,16 @@ def test_stiffness_moves_the_spring_term_and_a_free_mass_refuses_it(setup):
     with pytest.raises(SpecError) as ei:
         calibrate(free, shape, fit=(("stiffness_scale", (0.5, 2.0)),), holdout_hz=(), seeds=(0,), quiet=True)
     assert ei.value.field == "calibrate.fit.stiffness_scale"
+
+
+def test_an_order_within_the_seed_spread_is_told_apart_from_a_real_one():
+    from resetfx.experiments.calibrate import Calibration, CellResult
+
+    def cell(row, seq, measured, model, spread):
+        return CellResult("T", row, seq, "max_dac", 1.0, measured, model, model, False, float("nan"), spread)
+    cells = (cell("a", 1, 10, 12, 3), cell("a", 2, 11, 11, 0),      # inverted by 1 <= spread 3: not resolved
+             cell("b", 1, 10, 15, 1), cell("b", 2, 11, 11, 1),      # inverted by 4 > spread: real
+             cell("c", 1, 10, 10, 0), cell("c", 2, 11, 12, 0))      # in order
+    cal = Calibration("x", None, None, (), cells, (0, 1), "uniform", {}, 0.0, 0, 0)
+    assert [r[2] for r in cal.rankings()] == [False, False, True]
+    assert cal.within_spread() == [("T", "a")]

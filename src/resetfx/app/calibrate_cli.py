@@ -54,7 +54,8 @@ def _arguments(p):
     p.add_argument("--no-holdout", action="store_true", help="no hold-out fit")
     p.add_argument("--seeds", nargs="+", type=int, default=None, metavar="SEED",
                    help="noise seeds, the same at every evaluation, 1..16 of them (default: MEASURED's, else 0 1)")
-    p.add_argument("--max-steps", type=int, default=8, help="iterations per fit, 2..100, each 1 + (number of unknowns) evaluations (default: 8)")
+    p.add_argument("--rounds", type=int, default=2, help="response-surface rounds per fit, 1..6, each 1 + 2p + 2^p "
+                   "evaluations for p unknowns; the hold-out and the full fit share the first (default: 2)")
     add_scale_options(p)
 
 
@@ -76,9 +77,17 @@ def _check(args, measured):
         if not 1 <= len(args.seeds) <= 16 or len(set(args.seeds)) != len(args.seeds) or min(args.seeds) < 0:
             raise SpecError("--seeds", f"{args.seeds!r:.60}", "1..16 distinct non-negative seeds")
         seeds = tuple(args.seeds)
-    if not 2 <= args.max_steps <= 100:
-        raise SpecError("--max-steps", f"{args.max_steps} is out of range", "2..100")
+    if not 1 <= args.rounds <= 6:
+        raise SpecError("--rounds", f"{args.rounds} is out of range", "1..6")
     return fit, hz, seeds
+
+
+def _unresolved(cal) -> str:
+    """How many of the rows out of order differ by less than the model's own seed spread."""
+    bad = sum(not r[2] for r in cal.rankings())
+    if not bad:
+        return ""
+    return f" ({len(cal.within_spread())} of the {bad} rows out of order within the model's seed-to-seed spread)"
 
 
 def cmd_calibrate(args) -> int:
@@ -100,7 +109,7 @@ def cmd_calibrate(args) -> int:
     fit, hz, seeds = _check(args, measured)
     setup = setup_from_spec(spec)
     with scale_runner(args):
-        cal = calibrate(setup, measured, fit, hz, seeds, quiet=args.quiet, max_steps=args.max_steps)
+        cal = calibrate(setup, measured, fit, hz, seeds, quiet=args.quiet, rounds=args.rounds)
     point = cal.fit.point()
     out = OutputDir(args.out, args.force)
     report = write_calibration(out, cal, spec_data, point.loop(setup.cfg).plant, setup.kp_native_value)
@@ -109,6 +118,8 @@ def cmd_calibrate(args) -> int:
              f"{f.cells} cells):"]
     lines += [f"  {n} = {v:.4g} +- {s:.2g} (misfit), +- {b:.2g} (seeds)" for n, v, s, b in
               zip(f.names, f.values, f.stderr, f.seed_sd)]
+    if f.valley_text():
+        lines.append(f"  least determined (one sd along the objective's valley): {f.valley_text()}")
     if cal.holdout is not None:
         lines.append("hold-out fit (without " + ", ".join(f"{x:g}" for x in hz) + " Hz): "
                      + ", ".join(f"{n} = {v:.4g}" for n, v in zip(cal.holdout.names, cal.holdout.values)))
@@ -123,7 +134,7 @@ def cmd_calibrate(args) -> int:
     ranks = cal.rankings()
     print("within x1.5: " + ", ".join(f"{t} {a}/{b}" for t, (a, b) in within.items())
           + (("; hold-out " + ", ".join(f"{t} {a}/{b}" for t, (a, b) in hold.items())) if hold else "")
-          + f"; rankings {sum(r[2] for r in ranks)}/{len(ranks)}; {cal.wall_s:.1f} s; report {report}")
+          + f"; rankings {sum(r[2] for r in ranks)}/{len(ranks)}{_unresolved(cal)}; {cal.wall_s:.1f} s; report {report}")
     emit_summary(args, summary_of_files(out, "cells.json"))
     return EXIT_OK
 

@@ -165,11 +165,11 @@ def experiment_key(e: Experiment) -> tuple:
 #: (docs/reproduce.md), on the firmware ``generate`` writes (each sequence's searched word lengths):
 #: what ``resetfx reproduce --calibrated`` uses without a file, and what
 #: tests/experiments/test_calibrate.py pins (cells near x1.5 move with the last digits).
-PAPER_CALIBRATION = ModelPoint((("actuator_tau_ms", 0.3652561048084455), ("noise_scale", 0.5930422781001415),
-                                ("plant_gain", 0.6536416958283326)))
+PAPER_CALIBRATION = ModelPoint((("actuator_tau_ms", 0.579689044), ("noise_scale", 0.7306949456158043),
+                                ("plant_gain", 0.8553769201366865)))
 #: The hold-out fit of the same run (without 5 and 15 Hz); its predictions of those cells are pinned too.
-PAPER_HOLDOUT = ModelPoint((("actuator_tau_ms", 0.34371925285206106), ("noise_scale", 0.5388546575011831),
-                            ("plant_gain", 0.67682331075311)))
+PAPER_HOLDOUT = ModelPoint((("actuator_tau_ms", 0.576200169), ("noise_scale", 0.7542002650787129),
+                            ("plant_gain", 0.8874540350625945)))
 PAPER_NOISE_MODEL = "uniform"
 
 

@@ -135,7 +135,9 @@ def calibration_document(cal: Calibration) -> Document:
                    [[n, _fmt(v), _fmt(s), _fmt(b), UNKNOWNS[n].unit, UNKNOWNS[n].meaning]
                     for n, v, s, b in zip(f.names, f.values, f.stderr, f.seed_sd)])
     blocks: list = [params, f"objective (sum of squared log ratios) {f.cost:.3f} over {f.cells} cells; "
-                    f"{f.evaluations} evaluations in the last fit; {f.converged}"]
+                    f"{f.evaluations} evaluations in the last fit; {f.converged}"
+                    + (f"; least determined (one sd along the objective's valley): {f.valley_text()}"
+                       if f.valley_text() else "")]
     if cal.holdout is not None:
         h = cal.holdout
         blocks.append(f"hold-out fit (without {', '.join(f'{x:g}' for x in cal.holdout_hz)} Hz): "
@@ -153,6 +155,9 @@ def calibration_document(cal: Calibration) -> Document:
     bad = [f"{t} {r}" for t, r, ok in ranks if not ok]
     if bad:
         rank_line += "; differing rows: " + "; ".join(bad)
+        near = cal.within_spread()
+        rank_line += (f" ({len(near)} of them within the model's seed-to-seed spread: "
+                      + ("; ".join(f"{t} {r}" for t, r in near) or "none") + ")")
     cells = Table(["table", "row", "No.", "statistic", "measured", "as printed (ratio)", "calibrated (ratio)",
                    "hold-out prediction (ratio)"],
                   [[c.table, c.row, str(c.sequence), c.statistic, _fmt(c.measured),
@@ -169,7 +174,7 @@ def calibration_document(cal: Calibration) -> Document:
 def _rows(cal: Calibration) -> list[dict]:
     return [{"table": c.table, "row": c.row, "sequence": c.sequence, "statistic": c.statistic, "freq_hz": c.freq_hz,
              "measured": c.measured, "nominal": c.nominal, "nominal_ratio": c.nominal_ratio,
-             "calibrated": c.calibrated, "ratio": c.ratio, "held_out": c.held_out,
+             "calibrated": c.calibrated, "ratio": c.ratio, "seed_spread": c.spread, "held_out": c.held_out,
              "holdout_model": c.holdout_model if c.held_out else None,
              "holdout_ratio": c.holdout_ratio if c.held_out else None} for c in cal.cells]
 
@@ -234,7 +239,9 @@ def write_calibration(out: OutputDir, cal: Calibration, spec_data: dict, plant, 
                                    "holdout_fit": cal.holdout.as_dict() if cal.holdout else None,
                                    "within": {k: list(v) for k, v in cal.within().items()},
                                    "holdout_within": {k: list(v) for k, v in cal.within("holdout").items()},
-                                   "rankings": [list(r) for r in cal.rankings()], "cells": _rows(cal),
+                                   "rankings": [list(r) for r in cal.rankings()],
+                                   "rankings_within_seed_spread": [list(r) for r in cal.within_spread()],
+                                   "cells": _rows(cal),
                                    "seeds": list(cal.seeds), "setup": cal.setup}, newline=True)
     _plot(out, cal)
     return out.write_text("report.md", to_markdown(calibration_document(cal)))
