@@ -30,9 +30,12 @@ def result(tmp_path_factory):
 
 def test_each_part_is_handed_over_when_done_and_is_the_result_s(result):
     # the figure worker draws what on_result hands over: it must be the very objects written later
-    assert [c[0] for c in result.calls] == ["sweep_hardware", "before_ideal", "sweep_ideal", "steps"]
+    assert [c[0] for c in result.calls] == ["sensitivity_hardware", "sweep_hardware", "before_ideal",
+                                            "sensitivity_ideal", "sweep_ideal", "steps"]
     got = dict(result.calls)
     assert got["sweep_hardware"] is result.res.sweep_hardware and got["sweep_ideal"] is result.res.sweep_ideal
+    assert got["sensitivity_hardware"] is result.res.sweep_hardware[0]
+    assert got["sensitivity_ideal"] is result.res.sweep_ideal[0]
     assert got["steps"] is result.res.steps
 
 

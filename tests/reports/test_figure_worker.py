@@ -3,6 +3,7 @@ and drawn record the parent draws itself, and the parent really did not draw it 
 is broken on purpose while it takes the child's); a child that fails leaves the figure to the
 parent; RESETFX_FIGURE_WORKER=0 means no child."""
 import os
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -72,11 +73,36 @@ def test_a_failing_child_leaves_the_figure_to_the_parent(tmp_path, worker_on):
     alone = plots.plot_steps(res, OutputDir(tmp_path / "alone"))
     with figure_worker.figure_worker() as w:
         figure_worker.prefetch(plots.plot_steps, res, "steps.png")
-        assert w._pending
+        (fut, _), = w._pending.values()
+        assert isinstance(fut.exception(timeout=120), Exception)       # the child failed on it
         got = plots.plot_steps(res, OutputDir(tmp_path / "fallback"))
         assert not w._pending
     assert _png(tmp_path / "fallback", "steps.png") == _png(tmp_path / "alone", "steps.png")
     assert repr(got) == repr(alone)
+
+
+def test_a_figure_the_child_has_not_started_is_drawn_here(tmp_path, monkeypatch, worker_on):
+    res = _steps()
+    alone = plots.plot_steps(res, OutputDir(tmp_path / "alone"))
+    drew = []
+    real = plots._save
+    monkeypatch.setattr(plots, "_save", lambda *a, **k: drew.append(1) or real(*a, **k))
+    with figure_worker.figure_worker() as w:
+        busy = [w.call(time.sleep, 1) for _ in range(3)]        # the child (and its queue) busy
+        figure_worker.prefetch(plots.plot_steps, res, "steps.png")
+        got = plots.plot_steps(res, OutputDir(tmp_path / "here"))
+        assert drew == [1] and not w._pending                  # not waited for: drawn here
+        assert all(b is not None for b in busy)
+    assert _png(tmp_path / "here", "steps.png") == _png(tmp_path / "alone", "steps.png")
+    assert repr(got) == repr(alone)
+
+
+def test_a_block_left_while_the_child_works_ends_the_child(worker_on):
+    t0 = time.perf_counter()
+    with figure_worker.figure_worker() as w:
+        w.call(time.sleep, 60)
+        (proc,) = w._pool._processes.values()
+    assert time.perf_counter() - t0 < 30 and not proc.is_alive()
 
 
 def test_off_means_no_child(tmp_path, monkeypatch):

@@ -79,7 +79,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
         Also the pseudo-sensitivity sweeps (on the hardware loop, and on the idealised loop of the
         paper's simulation section) and the step responses.
     on_result : callable, optional
-        Called as ``on_result(part, result)`` as soon as each part is done: ``"sweep_hardware"`` and
+        Called as ``on_result(part, result)`` as soon as each part is done: ``"sensitivity_hardware"``
+        and ``"sensitivity_ideal"`` with the pseudo-sensitivity sweep, then ``"sweep_hardware"`` and
         ``"sweep_ideal"`` with their ``(sweep, shaping)`` pair, ``"steps"`` with the step responses
         (the objects the returned :class:`Reproduction` holds), so that a caller can start on
         them (e.g. draw their figures) while the rest runs.
@@ -111,6 +112,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     if sweeps:
         t0 = time.perf_counter()
         sw = closed_loop.sensitivity_sweep(setup, freqs, **sweep_kw)
+        if on_result is not None:
+            on_result("sensitivity_hardware", sw)
         shaped = closed_loop.shaping_sweep(setup, freqs, **sweep_kw)
         claims += sweep_claims(sw, "hardware", shaped)
         hardware = (sw, shaped)
@@ -128,6 +131,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
             batch.prepare_fast_kernels([idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES], idl.cfg,
                                        scalar=False)
             swi = closed_loop.sensitivity_sweep(idl, freqs, **sweep_kw)
+            if on_result is not None:
+                on_result("sensitivity_ideal", swi)
             shi = closed_loop.shaping_sweep(idl, freqs, **sweep_kw)
             claims += sweep_claims(swi, "ideal", shi)
             ideal = (swi, shi)

@@ -84,13 +84,14 @@ class FigureWorker:
     def __init__(self):
         self._pool = None
         self._pending: dict[tuple, tuple] = {}
+        self._submitted: list = []          # every future handed to the child
         if _enabled():
             try:
                 self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
                                                  initializer=_child_init)
                 # fork now: the command has not started any thread yet (numba's come with the
                 # first parallel simulation)
-                self._pool.submit(int)
+                self._submitted.append(self._pool.submit(int))
             except Exception:  # noqa: BLE001 - no worker (e.g. no processes left): draw in-process
                 self._close_pool()
 
@@ -105,6 +106,7 @@ class FigureWorker:
             return
         try:
             fut = self._pool.submit(_draw, fn, res, name)
+            self._submitted.append(fut)
         except Exception:  # noqa: BLE001 - a broken pool: the parent draws
             self._close_pool()
             return
@@ -119,6 +121,7 @@ class FigureWorker:
             return None
         try:
             fut = self._pool.submit(fn, *args)
+            self._submitted.append(fut)
         except Exception:  # noqa: BLE001 - a broken pool: nothing runs ahead
             self._close_pool()
             return None
@@ -136,6 +139,10 @@ class FigureWorker:
         hit = self._pending.pop((fn.__qualname__, id(res), name), None)
         if hit is None:
             return None
+        if hit[0].cancel():
+            # the child has not started it (busy with earlier figures): drawing it here is sooner
+            # than waiting, and keeps both processes busy
+            return None
         try:
             return hit[0].result()
         except Exception:  # noqa: BLE001 - whatever went wrong in the child, the parent draws
@@ -143,8 +150,19 @@ class FigureWorker:
 
     def _close_pool(self) -> None:
         pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        if pool is None:
+            return
+        busy = any(not f.done() for f in self._submitted)
+        # taken before shutdown, which lets the pool forget them
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=not busy, cancel_futures=True)
+        if busy:
+            # work nobody waits for any more (a command that stopped early while the child compiled
+            # kernels ahead, for minutes on a first run): the child is ended, not waited for.
+            # ProcessPoolExecutor has no public way to end a running worker before Python 3.14
+            for proc in procs:
+                proc.terminate()
+                proc.join(5)
 
     def close(self) -> None:
         """End the child (figures not taken are dropped)."""

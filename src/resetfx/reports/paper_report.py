@@ -124,13 +124,15 @@ def prefetch_figures(part: str, result) -> None:
     Parameters
     ----------
     part : str
-        ``"sweep_hardware"``, ``"sweep_ideal"`` (``result``: the (sweep, shaping) pair) or ``"steps"``.
+        ``"sensitivity_hardware"``, ``"sensitivity_ideal"`` (``result``: the sweep),
+        ``"sweep_hardware"``, ``"sweep_ideal"`` (the (sweep, shaping) pair) or ``"steps"``.
     result : object
         That part of the :class:`resetfx.experiments.reproduce.Reproduction`.
     """
     # the calls write_sweep, write_shaping and write_steps make below, with the same names
-    if part in ("sweep_hardware", "sweep_ideal"):
-        figure_worker.prefetch(plots.plot_pseudo_sensitivity, result[0], "sweep.png")
+    if part in ("sensitivity_hardware", "sensitivity_ideal"):
+        figure_worker.prefetch(plots.plot_pseudo_sensitivity, result, "sweep.png")
+    elif part in ("sweep_hardware", "sweep_ideal"):
         figure_worker.prefetch(plots.plot_shaping_compare, result[1], "sweep_shaping_compare.png")
     elif part == "steps":
         figure_worker.prefetch(plots.plot_steps, result, "steps.png")
