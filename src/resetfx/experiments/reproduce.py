@@ -20,7 +20,8 @@ from dataclasses import dataclass, replace
 from resetfx.analysis.margins import crossover_hz, phase_margin_deg
 from resetfx.core.errors import SpecError
 
-from resetfx.emulation import batch
+from resetfx.emulation import batch, batch_kernel
+from resetfx.emulation.kernel_args import controller_tables
 from resetfx.emulation.config import LoopConfig
 from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.experiments import closed_loop
@@ -166,7 +167,11 @@ def ideal_kernels(kp_native: float | None = None) -> None:
     """
     idl = PaperSetup.ideal(kp_native)
     irs = [idl.ir(s) for s in PAPER_SEQUENCES] + [idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES]
-    batch.prepare_fast_kernels(irs, idl.cfg, scalar=False)
+    # only those not compiled yet: loading a cached one here would be work the sweep does again
+    missing = [ir for ir in irs if not batch_kernel.batch_kernel_available(
+        ir, int(controller_tables([ir], idl.cfg).phi1_all[0].shape[0]))]
+    if missing:
+        batch.prepare_fast_kernels(missing, idl.cfg, scalar=False)
 
 
 # ---------------------------------------------------------------------------------------------
