@@ -128,9 +128,11 @@ def _calibrated_reproduction(args, out, setup, res, point, noise_model):
                                                TABLE3_SEQUENCES, reproduce)
     from resetfx.reports.calibrate_files import calibrated_comparison_document
     from resetfx.reports.document import to_markdown
-    from resetfx.reports.paper_report import write_reproduction
+    from resetfx.reports.paper_report import prefetch_figures, write_reproduction
     settings = point.settings(replace(res.settings, noise_model=noise_model))
-    cal = reproduce(setup=point.setup(setup), settings=settings, quiet=args.quiet, sweeps=not args.no_sweeps)
+    # inside reproduce's figure-worker block: its figures too are drawn while the later parts run
+    cal = reproduce(setup=point.setup(setup), settings=settings, quiet=args.quiet, sweeps=not args.no_sweeps,
+                    on_result=prefetch_figures)
     write_reproduction(out.sub("calibrated"), cal)
     doc = calibrated_comparison_document(res, cal, point, {
         "Table IV: max steady-state |e| (0.1 um)": (PAPER_TABLE1_ERROR_01UM, "error_01um", (1, 2, 3, 4)),
