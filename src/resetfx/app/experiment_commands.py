@@ -82,18 +82,23 @@ def _reproduce_arguments(p):
 def cmd_reproduce(args) -> int:
     """``resetfx reproduce``: the paper's tables and claims (and the units study); returns the exit status."""
     from resetfx.experiments.paper import setup_from_spec
-    from resetfx.experiments.reproduce import reproduce, units_study
+    from resetfx.experiments.reproduce import ideal_kernels, reproduce, units_study
     from resetfx.reports.document import to_markdown
     from resetfx.reports.experiment_files import write_units_study
     from resetfx.reports.outputs import OutputDir
-    from resetfx.reports.paper_report import reproduction_document, write_reproduction
+    from resetfx.reports.figure_worker import figure_worker
+    from resetfx.reports.paper_report import prefetch_figures, reproduction_document, write_reproduction
     check_scale_options(args)
     spec = _paper_spec(args, "the paper's tables need the PI+CgLp structure")
     calibration = _calibration(args.calibrated) if args.calibrated is not None else None
     out = OutputDir(args.out, args.force)         # once: the units study goes into a subfolder of the same run
-    with scale_runner(args):
+    # a second process compiles the idealised sweeps' kernels while the tables run, and draws the
+    # figures while the later parts run (the same bytes as drawn here)
+    with figure_worker() as worker, scale_runner(args):
         setup = setup_from_spec(spec)
-        res = reproduce(setup=setup, fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps)
+        ready = worker.call(ideal_kernels, setup.kp_native) if not args.no_sweeps else None
+        res = reproduce(setup=setup, fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps,
+                        on_result=prefetch_figures, before_ideal=ready)
         report = write_reproduction(out, res)
         if not args.quiet:
             print(to_markdown(reproduction_document(res)))
@@ -123,9 +128,11 @@ def _calibrated_reproduction(args, out, setup, res, point, noise_model):
                                                TABLE3_SEQUENCES, reproduce)
     from resetfx.reports.calibrate_files import calibrated_comparison_document
     from resetfx.reports.document import to_markdown
-    from resetfx.reports.paper_report import write_reproduction
+    from resetfx.reports.paper_report import prefetch_figures, write_reproduction
     settings = point.settings(replace(res.settings, noise_model=noise_model))
-    cal = reproduce(setup=point.setup(setup), settings=settings, quiet=args.quiet, sweeps=not args.no_sweeps)
+    # inside reproduce's figure-worker block: its figures too are drawn while the later parts run
+    cal = reproduce(setup=point.setup(setup), settings=settings, quiet=args.quiet, sweeps=not args.no_sweeps,
+                    on_result=prefetch_figures)
     write_reproduction(out.sub("calibrated"), cal)
     doc = calibrated_comparison_document(res, cal, point, {
         "Table IV: max steady-state |e| (0.1 um)": (PAPER_TABLE1_ERROR_01UM, "error_01um", (1, 2, 3, 4)),

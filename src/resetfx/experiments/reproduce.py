@@ -20,6 +20,8 @@ from dataclasses import dataclass, replace
 from resetfx.analysis.margins import crossover_hz, phase_margin_deg
 from resetfx.core.errors import SpecError
 
+from resetfx.emulation import batch, batch_kernel
+from resetfx.emulation.kernel_args import controller_tables
 from resetfx.emulation.config import LoopConfig
 from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.experiments import closed_loop
@@ -34,7 +36,7 @@ from resetfx.experiments.paper_tables import (PAPER_EXPERIMENT_NOISE_M, PAPER_KP
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.model.plant import PlantSpec
 
-__all__ = ["Reproduction", "UnitsStudy", "reproduce", "units_study", "kp_candidates", "UNIT_READINGS",
+__all__ = ["Reproduction", "UnitsStudy", "reproduce", "ideal_kernels", "units_study", "kp_candidates", "UNIT_READINGS",
            "Claim", "ReproSettings", "Tables", "match_metrics", "run_tables", "PAPER_EXPERIMENT_NOISE_M",
            "PAPER_KP", "PAPER_NOISE_LEVEL_PCT", "PAPER_REFERENCE_AMPLITUDE_01UM", "PAPER_TABLE1_ERROR_01UM",
            "PAPER_TABLE2_DAC", "PAPER_TABLE3_ERROR_01UM", "TABLE3_SEQUENCES", "TABLE_FREQS_HZ"]
@@ -58,7 +60,8 @@ class Reproduction:
 
 
 def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = None, fast: bool = False,
-              quiet: bool = False, sweeps: bool = True, steps: bool = True, ideal_sweep: bool = True) -> Reproduction:
+              quiet: bool = False, sweeps: bool = True, steps: bool = True, ideal_sweep: bool = True,
+              on_result=None, before_ideal=None) -> Reproduction:
     """Run Tables IV, V and VI and the sweeps and step responses behind
     the simulation claims on the fixed-point emulator, and check the paper's claims on them.
 
@@ -76,6 +79,15 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     sweeps, ideal_sweep, steps : bool
         Also the pseudo-sensitivity sweeps (on the hardware loop, and on the idealised loop of the
         paper's simulation section) and the step responses.
+    on_result : callable, optional
+        Called as ``on_result(part, result)`` as soon as each part is done: ``"sensitivity_hardware"``
+        and ``"sensitivity_ideal"`` with the pseudo-sensitivity sweep, then ``"sweep_hardware"`` and
+        ``"sweep_ideal"`` with their ``(sweep, shaping)`` pair, ``"steps"`` with the step responses
+        (the objects the returned :class:`Reproduction` holds), so that a caller can start on
+        them (e.g. draw their figures) while the rest runs.
+    before_ideal : callable, optional
+        Called (and waited for) before the sweeps of the idealised loop: e.g. the wait for
+        :func:`ideal_kernels` running in another process.
 
     Returns
     -------
@@ -101,29 +113,65 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     if sweeps:
         t0 = time.perf_counter()
         sw = closed_loop.sensitivity_sweep(setup, freqs, **sweep_kw)
+        if on_result is not None:
+            on_result("sensitivity_hardware", sw)
         shaped = closed_loop.shaping_sweep(setup, freqs, **sweep_kw)
         claims += sweep_claims(sw, "hardware", shaped)
         hardware = (sw, shaped)
         timings["sweep_hardware_s"] = time.perf_counter() - t0
+        if on_result is not None:
+            on_result("sweep_hardware", hardware)
         if ideal_sweep:
             t0 = time.perf_counter()
+            if before_ideal is not None:
+                before_ideal()
             idl = PaperSetup.ideal(setup.kp_native)
+            # the idealised loop's shaped sweep is too short per IR (about 0.6 M samples) for run_batch
+            # to compile its batched kernel by itself, so every run paid 1-2 s of generic kernel for it:
+            # compiled once here (later runs load it from the kernel cache); the same bits either way
+            batch.prepare_fast_kernels([idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES], idl.cfg,
+                                       scalar=False)
             swi = closed_loop.sensitivity_sweep(idl, freqs, **sweep_kw)
+            if on_result is not None:
+                on_result("sensitivity_ideal", swi)
             shi = closed_loop.shaping_sweep(idl, freqs, **sweep_kw)
             claims += sweep_claims(swi, "ideal", shi)
             ideal = (swi, shi)
             timings["sweep_ideal_s"] = time.perf_counter() - t0
+            if on_result is not None:
+                on_result("sweep_ideal", ideal)
     if steps:
         t0 = time.perf_counter()
         st = closed_loop.step_responses(setup, quiet=quiet)
         claims += step_claims(st)
         timings["steps_s"] = time.perf_counter() - t0
+        if on_result is not None:
+            on_result("steps", st)
     timings["total_s"] = time.perf_counter() - t_start
     metrics = {"table1": match_metrics(tables.error_01um, PAPER_TABLE1_ERROR_01UM),
                "table2": match_metrics(tables.dac, PAPER_TABLE2_DAC)}
     if tables.table3:
         metrics["table3"] = match_metrics(tables.table3, PAPER_TABLE3_ERROR_01UM)
     return Reproduction(setup.describe(), settings, tables, tuple(claims), metrics, timings, hardware, ideal, st)
+
+
+def ideal_kernels(kp_native: float | None = None) -> None:
+    """Compile (or load from the on-disk kernel cache) the batched kernels of the idealised loop's
+    IRs, the ones :func:`reproduce`'s idealised sweeps run: another process can do this while the
+    tables run (a first run compiles them on both cores at once); the results do not depend on it.
+
+    Parameters
+    ----------
+    kp_native : float, optional
+        The setup's ``kp_native`` (:meth:`PaperSetup.ideal`).
+    """
+    idl = PaperSetup.ideal(kp_native)
+    irs = [idl.ir(s) for s in PAPER_SEQUENCES] + [idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES]
+    # only those not compiled yet: loading a cached one here would be work the sweep does again
+    missing = [ir for ir in irs if not batch_kernel.batch_kernel_available(
+        ir, int(controller_tables([ir], idl.cfg).phi1_all[0].shape[0]))]
+    if missing:
+        batch.prepare_fast_kernels(missing, idl.cfg, scalar=False)
 
 
 # ---------------------------------------------------------------------------------------------
