@@ -15,10 +15,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from resetfx.core.errors import SpecError
 from resetfx.model import exact
+from resetfx.model.canonical import ss2tf
 from resetfx.model.controller import Controller
 from resetfx.model.reset_law import reset_fires, trigger_sign
 from resetfx.model.statespace import StateSpace, siso_arrays, siso_tuples, transfer_at
@@ -69,7 +69,7 @@ class DiscreteSS:
     def zeros(self) -> np.ndarray:
         if self.order == 0:
             return np.array([], dtype=complex)
-        num, den = signal.ss2tf(*self.matrices())
+        num, den = ss2tf(*self.matrices())
         return np.roots(np.trim_zeros(np.asarray(num[0]), "f")) if np.any(num[0]) else np.array([], dtype=complex)
 
 

@@ -35,9 +35,10 @@ import math
 import sys
 
 import numpy as np
-from scipy import linalg, signal
+from scipy import linalg
 
 from resetfx.core.errors import SpecError
+from resetfx.model.canonical import ss2tf, tf2ss
 
 #: What the readers accept, for the ``allowed`` part of their errors.
 ACCEPTED = ("a python-control TransferFunction or StateSpace, a scipy.signal lti/dlti "
@@ -68,6 +69,12 @@ def _control_module():
     return sys.modules.get("control")
 
 
+def _signal_module():
+    """scipy.signal if anything imported it (an object of it exists only then), else None: resetfx
+    itself does not import it (2-3 s of start-up; :mod:`resetfx.model.canonical`)."""
+    return sys.modules.get("scipy.signal")
+
+
 def is_lti(obj) -> bool:
     """Whether ``obj`` is a linear system object this module reads (not a pair or quadruple of arrays).
 
@@ -84,7 +91,8 @@ def is_lti(obj) -> bool:
     ctl = _control_module()
     if ctl is not None and isinstance(obj, (ctl.TransferFunction, ctl.StateSpace)):
         return True
-    return isinstance(obj, (signal.lti, signal.dlti))
+    signal = _signal_module()
+    return signal is not None and isinstance(obj, (signal.lti, signal.dlti))
 
 
 def _system_tuple(obj) -> bool:
@@ -108,7 +116,8 @@ def _read(obj, field_name: str):
         if isinstance(obj, ctl.TransferFunction):
             return "tf", (as_array(obj.num[0][0], f"{field_name}.num", 1), as_array(obj.den[0][0], f"{field_name}.den", 1)), dt
         return "ss", (obj.A, obj.B, obj.C, obj.D), dt
-    if isinstance(obj, (signal.lti, signal.dlti)):
+    signal = _signal_module()
+    if signal is not None and isinstance(obj, (signal.lti, signal.dlti)):
         dt = obj.dt if isinstance(obj, signal.dlti) else None
         if isinstance(obj, (signal.StateSpace,)):
             A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (obj.A, obj.B, obj.C, obj.D))
@@ -221,13 +230,13 @@ def _tf_to_ss(num, den, field_name: str):
         raise SpecError(f"{field_name}.den", "denominator is zero", "a non-zero polynomial")
     if den.size == 1:
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[float(np.sum(num)) / den[0]]])
-    return signal.tf2ss(num, den)
+    return tf2ss(num, den)
 
 
 def _ss_to_tf(A, B, C, D):
     if A.shape[0] == 0:
         return np.array([float(D[0, 0])]), np.array([1.0])
-    num, den = signal.ss2tf(A, B, C, D)
+    num, den = ss2tf(A, B, C, D)
     num = np.asarray(num[0], dtype=float)
     # ss2tf leaves round-off where leading numerator coefficients are exactly zero
     num = np.where(np.abs(num) <= 1e-12 * np.max(np.abs(num), initial=0.0), 0.0, num)

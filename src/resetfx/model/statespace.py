@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy import signal
 
 from resetfx.core.errors import SpecError
+from resetfx.model.canonical import ss2tf, tf2ss
 from resetfx.model.lti_objects import as_array, is_lti, ss_matrices, tf_coefficients
 
 TWO_PI = 2.0 * math.pi
@@ -166,7 +166,8 @@ class StateSpace:
             Not a SISO linear system, or discrete-time.
         """
         ctl = sys.modules.get("control")
-        if isinstance(system, signal.StateSpace) or ctl is not None and isinstance(system, ctl.StateSpace) \
+        sig = sys.modules.get("scipy.signal")     # a scipy.signal object exists only once it is imported
+        if sig is not None and isinstance(system, sig.StateSpace) or ctl is not None and isinstance(system, ctl.StateSpace) \
                 or isinstance(system, (tuple, list)) and len(system) == 4:
             return StateSpace.from_matrices(*ss_matrices(system, field_name))
         return StateSpace.from_tf(*tf_coefficients(system, field_name), field_name)
@@ -219,7 +220,7 @@ class StateSpace:
                 raise SpecError(field_name, "the gain num/den is not finite", "finite coefficients")
             return StateSpace((), (), (), d)
         with np.errstate(all="ignore"):
-            A, B, C, D = signal.tf2ss(num, den)
+            A, B, C, D = tf2ss(num, den)
         ss = StateSpace.from_matrices(A, B, C, D) if all(np.all(np.isfinite(m)) for m in (A, B, C, D)) else None
         if ss is None or not ss.round_trips():
             # e.g. den = [1e-308, 1]: normalising by 1e-308 gives a realisation whose poles, or the
@@ -242,7 +243,7 @@ class StateSpace:
         """Numerator and denominator coefficients (highest power of s first)."""
         if self.order == 0:
             return np.array([self.D]), np.array([1.0])
-        num, den = signal.ss2tf(*self.matrices())
+        num, den = ss2tf(*self.matrices())
         num = np.asarray(num[0], dtype=float)
         # ss2tf leaves round-off (~1e-16 relative) where leading numerator coefficients are exactly
         # zero (e.g. a constant numerator over a 2nd-order denominator); their roots would be
