@@ -66,6 +66,14 @@ CHUNK = 64
 #: Lanes per block: a multiple of the vector width (4 int64 in 256-bit, 8 in 512-bit registers);
 #: more lanes amortise the per-sample work of a block, fewer keep more blocks for the threads.
 BLOCK_LANES = 16
+#: Vectors of lanes one iteration of the lane loop steps, statement group by statement group (the
+#: template's ``halves``).  One: two (lane l beside lane l + 8, two independent chains in the
+#: out-of-order window) ran the paper's PI+CgLp IRs 8 % faster per lane-sample but took 10 s more
+#: to compile per kernel, and LLVM stopped vectorising the lane loop of the larger shaping IRs
+#: (160 instead of 26 ns per lane-sample).
+CHAINS = 1
+#: Rows per chain (lanes l and l + HALF share an iteration when CHAINS is 2).
+HALF = BLOCK_LANES // CHAINS
 #: Environment variable: ``0``/``off`` never uses the batched kernel.
 BATCH_ENV = "RESETFX_BATCH_KERNEL"
 #: Plant orders the kernel is rendered for (each order is a separate kernel; higher ones fall back).
@@ -124,8 +132,13 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
     cl = CHUNK * L
     cbuf = {"noise": 0, "dist": cl, "trace": [(2 + i) * cl for i in range(7)], "size": 9 * cl}
     carried = [dict(r, row=r["slot"] * L, i32=_fits_int32(ir.registers[r["index"]])) for r in carried]
+    # a run-time coefficient is a register local, one per lane (the template suffixes it per half)
+    steps = [dict(st, ops=[dict(op, terms=[dict(t, coef_var=bool(o.terms[i].coef_reg))
+                                           for i, t in enumerate(op["terms"])]) if op["kind"] == "node" else op
+                           for op, o in zip(st["ops"], step.ops)]) for st, step in zip(ctx["steps"], ir.steps)]
     ctx.update({
-        "abi": BATCH_ABI, "order": n, "plant_range": list(range(n)), "plant": plant, "carried": carried,
+        "abi": BATCH_ABI, "steps": steps, "order": n, "half": HALF,
+        "halves": [{"s": "" if c == 0 else f"_{c}", "off": c * HALF} for c in range(CHAINS)], "plant_range": list(range(n)), "plant": plant, "carried": carried,
         "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK, "cbuf": cbuf,
         "vector_lanes": vector_lanes(),
         "raw_var": regs[ctx["raw_input"]]["var"], "out_var": regs[ctx["output"]]["var"],
@@ -506,6 +519,9 @@ def run_blocks(tasks: list[tuple], args, parallel: bool) -> BlockStats:
 
     def one(t):
         bk, q, lanes, regs0, pm, qdelay = t
+        # one argument layout, one compiled signature: a strided queue (queues_of deals every n-th
+        # job) typed the kernel anew (about 15 s of compiling per IR, cold)
+        q = np.ascontiguousarray(q, dtype=np.int64)
         c0 = time.thread_time()
         steps = (bk.module.block_record if record else bk.module.block)(q, int(lanes), regs0, pm, int(qdelay),
                                                                          args.hw, args.jobs, args.out)
