@@ -41,7 +41,7 @@ sys.path.insert(0, str(HERE))
 
 import numba  # noqa: E402
 
-import bench_batch as bb  # noqa: E402
+import bench_common as bb  # noqa: E402
 import bench_loop as bl  # noqa: E402
 from resetfx.emulation import batch_kernel, kernel_args as ka, signals, vector_width  # noqa: E402
 from resetfx.emulation.batch import Job, prepare_fast_kernels  # noqa: E402

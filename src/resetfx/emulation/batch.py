@@ -33,7 +33,7 @@ import numpy as np
 
 from resetfx.core import budget
 from resetfx.core.errors import SpecError
-from resetfx.emulation import batch_kernel, emulate
+from resetfx.emulation import batch_kernel, batch_queues, emulate
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.emulation.float_controller import Controllerish, _as_controller
 from resetfx.emulation.kernel import job_entries, run_fast, run_generic
@@ -237,13 +237,13 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
 
     t0 = time.perf_counter()
     tasks = []
-    n_queues = batch_kernel.queues_per_ir(np.array([lens[idx].sum() for _, _, idx in batched]),
+    n_queues = batch_queues.queues_per_ir(np.array([lens[idx].sum() for _, _, idx in batched]),
                                           numba.get_num_threads() if parallel else 1)
     for (c, bk, idx), nq in zip(batched, n_queues):
         pv = _plant_view(c, ctrl)
         pm = batch_kernel.plant_vector(pv.phi1, pv.gam1, pv.phi2, pv.gam2, pv.cvec, pv.dfeed)
         tasks += [(bk, q, lanes, _registers(c, ctrl), pm, int(pv.qdelay), work)
-                  for q, lanes, work in batch_kernel.queues_of(idx, lens[idx], int(nq))]
+                  for q, lanes, work in batch_queues.queues_of(idx, lens[idx], int(nq))]
     lane_stats = batch_kernel.BlockStats()
     if tasks:
         tasks.sort(key=lambda t: -t[6])                           # the most work first: load balance

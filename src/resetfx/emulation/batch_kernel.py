@@ -4,9 +4,9 @@ Owns the kernel specialised per (IR, plant order) that :func:`resetfx.emulation.
 uses when a batch holds several fault-free jobs of one IR: its render context
 (:func:`batch_context`, for ``templates/python/batch_kernel.py.j2``), its compilation and cache
 (:func:`batch_kernel`, beside the specialised kernels of :func:`resetfx.emulation.emulate.fast_kernel`),
-the plant as one vector (:func:`plant_vector`), the queues of jobs and their lane counts
-(:func:`queues_of`, :func:`queues_per_ir`, :func:`best_lanes` on the schedule model
-:func:`lane_steps`) and the driver over queues (:func:`run_blocks`).
+the plant as one vector (:func:`plant_vector`), which jobs it runs (:func:`plan`) and the driver
+over queues (:func:`run_blocks`).  The queues of jobs and their lane counts are
+:mod:`resetfx.emulation.batch_queues` (re-exported here).
 
 The generated module also holds ``sim_fixed``, one simulation of a fault-free job without traces
 with the plant unrolled for its order (what a single run calls: :func:`sim_entry`).
@@ -20,7 +20,10 @@ LLVM's loop vectoriser, which must prove the lanes independent with few run-time
 (it gives up above eight): the state of every lane lives in the rows of two lane-minor arrays
 (int64 registers and counters, float64 plant and statistics); a scalar loop transposes each
 lane's signals into lane-minor chunk columns of :data:`CHUNK` samples (one int64 and one float64
-array, small enough for L1), which the lane loop reads in place; it steps whole vectors of lanes
+array, small enough for L1), which the lane loop reads in place, and while a chunk computes the
+loop over its samples prefetches each lane's next chunk a few lines per sample
+(:mod:`resetfx.emulation.prefetch`: sixteen lanes of three arrays are too many streams for the
+hardware prefetchers, and the transposition waited on DRAM); it steps whole vectors of lanes
 (:func:`resetfx.emulation.vector_width.vector_lanes`: 8 with AVX-512), the controller is spelled in
 select form (saturation, rounding, gating, reset tests), registers of at most 32 bits are loaded
 sign-extended (32 x 32-bit products) and the plant is unrolled for its order (known at render
@@ -37,7 +40,6 @@ longest first, so the runs the lanes drain on are the shortest.
 from __future__ import annotations
 
 import hashlib
-import heapq
 import os
 import threading
 import time
@@ -48,6 +50,8 @@ import numba
 import numpy as np
 
 from resetfx.core.templates import render
+from resetfx.emulation.batch_queues import (BLOCK_LANES, LANE_CHOICES, best_lanes, lane_steps,  # noqa: F401
+                                            queues_of, queues_per_ir)
 from resetfx.emulation.emulate import import_generated, kernel_cache_dir
 from resetfx.emulation.kernel_source import dependency_fingerprint, kernel_context
 from resetfx.emulation.loop_blocks import N_ACC
@@ -63,9 +67,6 @@ BATCH_ABI = 3
 #: stay in L1 while a lane's column is written (with 256 samples, 96 KiB, every store of the
 #: transposition missed L1: it took more time than the whole controller).
 CHUNK = 64
-#: Lanes per block: a multiple of the vector width (4 int64 in 256-bit, 8 in 512-bit registers);
-#: more lanes amortise the per-sample work of a block, fewer keep more blocks for the threads.
-BLOCK_LANES = 16
 #: Vectors of lanes one iteration of the lane loop steps, statement group by statement group (the
 #: template's ``halves``).  One: two (lane l beside lane l + 8, two independent chains in the
 #: out-of-order window) ran the paper's PI+CgLp IRs 8 % faster per lane-sample but took 10 s more
@@ -351,128 +352,6 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
             if bk is not None:
                 out.append((c, bk, idx))
     return out
-
-
-#: Lane counts a queue may run on: multiples of the 4 int64 of a 256-bit vector, so no lane loop
-#: ends in a scalar remainder; per lane-sample they cost about the same.  With 512-bit vectors
-#: (:func:`resetfx.emulation.vector_width.vector_lanes` = 8) the kernel steps lanes in groups of 8
-#: and a queue takes 8 or 16 (4 or 12 would step idle lanes).
-LANE_CHOICES = (4, 8, 12, 16)
-
-
-def lane_steps(lens, lanes: int) -> int:
-    """Time steps of the batched kernel for runs ``lens`` (in queue order) on ``lanes`` refilling
-    lanes: the makespan of list scheduling (each lane takes the next run when its run ends, as the
-    kernel does; a run that ends mid-chunk ends the chunk there, so no step is lost).
-
-    Parameters
-    ----------
-    lens : sequence of int
-        Samples per run, in the order they start.
-    lanes : int
-        Lanes.
-
-    Returns
-    -------
-    int
-    """
-    free = [0] * max(1, min(int(lanes), len(lens)))
-    for n in lens:
-        heapq.heapreplace(free, free[0] + int(n))
-    return max(free) if len(lens) else 0
-
-
-def best_lanes(lens, most: int = BLOCK_LANES, granule: int = LANE_CHOICES[0]) -> int:
-    """The lane count of :data:`LANE_CHOICES` (at most ``most``, a multiple of ``granule``: the lanes
-    the kernel steps together) that keeps lanes busiest for runs ``lens`` (queue order), the larger
-    on a tie; ``granule`` runs or fewer get one lane each.
-
-    Parameters
-    ----------
-    lens : sequence of int
-        Samples per run, in the order they start.
-    most : int
-        Largest lane count allowed.
-    granule : int
-        The kernel's lane group (:func:`resetfx.emulation.vector_width.vector_lanes`): 4 or 8.
-
-    Returns
-    -------
-    int
-    """
-    n = len(lens)
-    choices = [c for c in LANE_CHOICES if c <= most and c % int(granule) == 0]
-    if n <= max(int(granule), LANE_CHOICES[0]) or not choices:
-        return max(1, min(n, int(most)))
-    total = float(sum(int(x) for x in lens))
-    best, best_busy = choices[0], -1.0
-    for lanes in choices:
-        busy = total / (lanes * max(1, lane_steps(lens, lanes)))
-        if busy >= best_busy - 1e-12:
-            best, best_busy = lanes, busy
-    return best
-
-
-def queues_of(jobs: np.ndarray, lens: np.ndarray, n_queues: int = 1, lanes: int = BLOCK_LANES) -> list[tuple]:
-    """Split ``jobs`` (indices) into at most ``n_queues`` queues for lanes that refill: each queue
-    sorted longest first (the last runs to start, those the lanes drain on, are the shortest),
-    dealt in turn so the queues hold similar work, each on the lane count (:func:`best_lanes`, at
-    most ``lanes``) that keeps its lanes busiest.
-
-    Parameters
-    ----------
-    jobs : numpy.ndarray
-        Job indices (int64).
-    lens : numpy.ndarray
-        Samples of each of ``jobs``.
-    n_queues : int
-        How many queues (threads that share the IR's work); fewer when there are fewer jobs.
-    lanes : int
-        Most lanes per queue (at most :data:`BLOCK_LANES`).
-
-    Returns
-    -------
-    list of tuple
-        ``(queue, lanes, work)`` per queue: job indices (int64) in the order they start, lanes, and
-        the lane-samples it will step (its cost); the costliest first.
-    """
-    if not 1 <= int(lanes) <= BLOCK_LANES:
-        raise ValueError(f"lanes {lanes} outside 1..{BLOCK_LANES}")
-    lens = np.asarray(lens, dtype=np.int64)
-    perm = np.argsort(-lens, kind="stable")
-    order = np.asarray(jobs, dtype=np.int64)[perm]
-    sorted_lens = lens[perm]
-    q = max(1, min(int(n_queues), order.shape[0]))
-    out = []
-    for i in range(q):
-        part = sorted_lens[i::q].tolist()
-        n_l = best_lanes(part, int(lanes), vector_lanes())
-        out.append((order[i::q], n_l, n_l * lane_steps(part, n_l)))
-    out.sort(key=lambda t: -t[2])
-    return out
-
-
-def queues_per_ir(work: np.ndarray, threads: int) -> np.ndarray:
-    """How many queues each IR's jobs form when a batch of IRs with ``work`` samples each shares
-    ``threads`` threads: one (all its jobs on one set of lanes: the busiest) when the IR's work
-    fits in one thread's share, else one per thread.
-
-    Parameters
-    ----------
-    work : numpy.ndarray
-        Samples per IR.
-    threads : int
-        Threads.
-
-    Returns
-    -------
-    numpy.ndarray
-        int64, one count per IR.
-    """
-    work = np.asarray(work, dtype=np.float64)
-    t = max(1, int(threads))
-    share = work.sum() / t
-    return np.where(work <= share * (1 + 1e-9), 1, t).astype(np.int64)
 
 
 @dataclass(frozen=True)
