@@ -265,9 +265,10 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
             dac, cmd = v.tr_dac.copy(), v.tr_cmd.copy()
             if isinstance(ctrls[cidx[i]], ControllerIR) or ctrls[cidx[i]].dac_rounding == "half_up":
                 dac, cmd = dac.astype(np.int64), cmd.astype(np.int64)
-            traces.append(Trace(np.arange(v.tr_y.shape[0]) / cfg.rate_hz, s.ref_counts, v.tr_y.copy(),
-                                v.tr_cnt.copy(), v.tr_e.copy(), dac, v.tr_res.copy(), s.noise_m, s.dist_in, s.k_ss,
-                                cmd))
+            # the signals' arrays may be shared, read-only (signals._PART_CACHE): a trace owns copies
+            traces.append(Trace(np.arange(v.tr_y.shape[0]) / cfg.rate_hz, s.ref_counts.copy(), v.tr_y.copy(),
+                                v.tr_cnt.copy(), v.tr_e.copy(), dac, v.tr_res.copy(), s.noise_m.copy(),
+                                s.dist_in.copy(), s.k_ss, cmd))
     return BatchResult(jobs, args.out.summ, traces, wall, total, lane_stats.samples, lane_stats.lane_samples,
                        lane_stats.cpu_s)
 

@@ -320,9 +320,10 @@ def job_tables(jobs, signals, cidx) -> JobTables:
         cidx=np.array(cidx, dtype=np.int64),
         feedback=np.array([1 if j.feedback else 0 for j in jobs], dtype=np.int64),
         sig_off=np.concatenate([[0], np.cumsum(lens)]).astype(np.int64),
-        ref_all=np.concatenate([s.ref_counts for s in signals]).astype(np.int64),
-        noise_all=np.concatenate([s.noise_m for s in signals]).astype(np.float64),
-        dist_all=np.concatenate([s.dist_in for s in signals]).astype(np.float64),
+        # one copy, not two: the signals are int64 / float64 already (astype copies by default)
+        ref_all=np.concatenate([s.ref_counts for s in signals]).astype(np.int64, copy=False),
+        noise_all=np.concatenate([s.noise_m for s in signals]).astype(np.float64, copy=False),
+        dist_all=np.concatenate([s.dist_in for s in signals]).astype(np.float64, copy=False),
         k_ss=np.array([s.k_ss for s in signals], dtype=np.int64),
         gl_off=np.concatenate([[0], np.cumsum([g.shape[0] for g in gl_l])]).astype(np.int64),
         gl_all=np.ascontiguousarray(np.concatenate(gl_l).astype(np.int64).reshape(-1, 2)),

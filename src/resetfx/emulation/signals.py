@@ -41,6 +41,30 @@ class Signals:
 
 _DIST_CACHE: dict = {}
 _DIST_CACHE_BYTES = 256 << 20
+#: The plant-independent signals (reference counts, measurement noise, the disturbance's white noise
+#: spectrum) by what makes them: a calibration runs the same scenarios on many plants, a sweep the
+#: same noise on many IRs.  Read-only arrays, bounded like the disturbance cache.
+_PART_CACHE: dict = {}
+
+
+def _kept(key, make):
+    """``make()``'s read-only array(s), from :data:`_PART_CACHE` when ``key`` was made before."""
+    hit = _PART_CACHE.get(key)
+    if hit is not None:
+        return hit
+    out = make()
+    for a in (out if isinstance(out, tuple) else (out,)):
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    size = sum(a.nbytes for a in (out if isinstance(out, tuple) else (out,)) if isinstance(a, np.ndarray))
+    if len(_PART_CACHE) > 512 or sum(_nbytes(v) for v in _PART_CACHE.values()) + size > _DIST_CACHE_BYTES:
+        _PART_CACHE.clear()
+    _PART_CACHE[key] = out
+    return out
+
+
+def _nbytes(v) -> int:
+    return sum(a.nbytes for a in (v if isinstance(v, tuple) else (v,)) if isinstance(a, np.ndarray))
 
 
 def _bandlimited(seed_seq, n: int, fs: float, band, plant: PlantSpec, target_dev_m: float) -> np.ndarray:
@@ -57,15 +81,18 @@ def _bandlimited(seed_seq, n: int, fs: float, band, plant: PlantSpec, target_dev
     if hit is not None:
         return hit
     from scipy.fft import irfft, next_fast_len, rfft, rfftfreq
-    rng = np.random.default_rng(seed_seq)
     m = next_fast_len(n, real=True)
-    spec = rfft(rng.standard_normal(m))
-    f = rfftfreq(m, 1.0 / fs)
-    mask = (f >= band[0]) & (f <= band[1])
-    if not np.any(mask):             # run too short for the band: use the nearest bin
-        mask[np.argmin(np.abs(f[1:] - band[0])) + 1] = True
-    spec = np.where(mask, spec, 0.0)
-    d = irfft(spec, m)[:n]
+
+    def white():
+        rng = np.random.default_rng(seed_seq)
+        spec = rfft(rng.standard_normal(m))
+        f = rfftfreq(m, 1.0 / fs)
+        mask = (f >= band[0]) & (f <= band[1])
+        if not np.any(mask):             # run too short for the band: use the nearest bin
+            mask[np.argmin(np.abs(f[1:] - band[0])) + 1] = True
+        spec = np.where(mask, spec, 0.0)
+        return spec, f, mask, irfft(spec, m)[:n]
+    spec, f, mask, d = _kept(("white",) + key[:5], white)
     y = irfft(spec * plant.freq_response(2 * np.pi * np.where(mask, f, 1.0)) * mask, m)[:n]
     peak_m = np.max(np.abs(y)) * plant.metres_per_output()
     out = np.zeros(n) if peak_m <= 0.0 else d * (target_dev_m / peak_m)
@@ -98,7 +125,9 @@ def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
     t = np.arange(n) / fs
     res = cfg.encoder_resolution_m
     if sc.reference == "sine":
-        r_m = sc.amplitude_m * np.sin(2 * np.pi * sc.freq_hz * t + sc.phase_rad)
+        r_m = None
+        ref_counts = _kept(("sine", sc.amplitude_m, sc.freq_hz, sc.phase_rad, n, fs, res), lambda: np.floor(
+            sc.amplitude_m * np.sin(2 * np.pi * sc.freq_hz * t + sc.phase_rad) / res + 0.5).astype(np.int64))
     elif sc.reference == "step":
         r_m = np.where(t >= sc.step_time_s, sc.amplitude_m, 0.0)
     elif sc.reference == "user":
@@ -116,17 +145,17 @@ def make_signals(sc: Scenario, cfg: LoopConfig) -> Signals:
                             f"{res:g} m encoder counts", f"|value| < {(2.0 ** 31 - 1) * res:g} m")
     else:
         r_m = np.zeros(n)
-    ref_counts = np.floor(r_m / res + 0.5).astype(np.int64)
+    if r_m is not None:
+        ref_counts = np.floor(r_m / res + 0.5).astype(np.int64)
     ss_noise, ss_dist = np.random.SeedSequence(int(sc.seed)).spawn(2)
-    rng_noise = np.random.default_rng(ss_noise)
     a = sc.noise_amplitude_m
-    if a > 0.0:
+
+    def measurement_noise():
+        rng_noise = np.random.default_rng(ss_noise)
         if sc.noise_model == "gaussian":
-            noise = rng_noise.standard_normal(n) * a
-        else:
-            noise = rng_noise.uniform(-a, a, n)
-    else:
-        noise = np.zeros(n)
+            return rng_noise.standard_normal(n) * a
+        return rng_noise.uniform(-a, a, n)
+    noise = _kept(("noise", int(sc.seed), sc.noise_model, a, n), measurement_noise) if a > 0.0 else np.zeros(n)
     dist = _bandlimited(ss_dist, n, fs, sc.disturbance_band_hz, cfg.plant, sc.disturbance_level * sc.amplitude_m)
     if sc.noise_at == "plant_input" and a > 0.0:
         # the plant's gain as users read it: DC, or |P| at gain_ref_hz for an integrating plant
