@@ -124,6 +124,11 @@ class Progress:
         self._task = [what, max(1, int(total)), 0, unit, time.monotonic()]
         self._show(self.line())
 
+    def rename_task(self, what: str) -> None:
+        """The running task is now called ``what`` (its count, rate and ETA go on); shown at the next update."""
+        if self._task is not None:
+            self._task[0] = what
+
     def advance(self, n: int = 1) -> None:
         """``n`` more pieces of the running task are done."""
         if self._task is not None:

@@ -136,12 +136,7 @@ class SharedProgress:
             return
         with self._lock:
             if who is not None:
-                rename = getattr(self._progress, "rename_task", None)
-                if rename is not None:
-                    rename(who)
-                elif getattr(self._progress, "_task", None) is not None:
-                    # core.progress.Progress has no rename yet: its task is [what, total, done, unit, t0]
-                    self._progress._task[0] = who
+                self._progress.rename_task(who)
             self._progress.advance(n)
 
     def for_target(self, who: str) -> "_TargetProgress":
