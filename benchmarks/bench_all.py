@@ -144,7 +144,9 @@ def main(argv=None) -> int:
         env = dict(os.environ)
         with tempfile.TemporaryDirectory() as td:
             tdp = Path(td)
-            cold_env = dict(env, RESETFX_KERNEL_CACHE=str(tdp / "kernels"), NUMBA_CACHE_DIR=str(tdp / "numba"))
+            # cold: every cache empty (numba's, the kernel sources, the design searches, the tool builds)
+            cold_env = dict(env, RESETFX_KERNEL_CACHE=str(tdp / "kernels"), NUMBA_CACHE_DIR=str(tdp / "numba"),
+                            RESETFX_CACHE_DIR=str(tdp / "cache"), RESETFX_HDL_CACHE=str(tdp / "hdl"))
             say(f"3. commands (wall / CPU seconds; load {bb.load()}):")
             times = {}
             times["reproduce cold"] = bb.cli(["reproduce", "-q", "-o", str(tdp / "r0")], cold_env, td)
@@ -152,8 +154,10 @@ def main(argv=None) -> int:
             warm = [bb.cli(["reproduce", "-q", "-o", str(tdp / f"r{i + 1}")], cold_env, td) for i in range(1 if a.quick else 2)]
             times["reproduce warm"] = min(warm, key=lambda t: t[1])
             say(f"   resetfx reproduce warm {times['reproduce warm'][0]:6.1f} / {times['reproduce warm'][1]:6.1f}")
+            # warm: the same output folder again (its verify/build holds the tool builds, as a user's rerun)
             bb.cli(["build", "-q", "-o", str(tdp / "b0")], cold_env, td)
-            builds = [bb.cli(["build", "-q", "-o", str(tdp / f"b{i + 1}")], cold_env, td) for i in range(1 if a.quick else 2)]
+            builds = [bb.cli(["build", "-q", "--force", "-o", str(tdp / "b0")], cold_env, td)
+                      for _ in range(1 if a.quick else 2)]
             times["build warm"] = min(builds, key=lambda t: t[1])
             say(f"   resetfx build warm     {times['build warm'][0]:6.1f} / {times['build warm'][1]:6.1f}")
             say("   targets (wall): " + ", ".join(f"{k} < {v:g} s {'met' if times[k][0] < v else 'NOT met'}"
