@@ -108,7 +108,9 @@ def test_ghdl_simulations_side_by_side_give_the_same_verdicts(tmp_path):
     assert [r.n_samples for r in par] == [300, 200, 250]
 
 
-def test_one_bar_for_every_target_naming_the_one_heard_from_last():
+def test_one_bar_for_every_target_naming_the_one_heard_from_last(monkeypatch):
+    # a wide line: a narrow terminal (or COLUMNS=80) shortens the names, which is not what is tested
+    monkeypatch.setenv("COLUMNS", "200")
     from resetfx.core.progress import Progress
     from resetfx.verification.concurrency import SharedProgress
     p = Progress("build", 7, quiet=True)
