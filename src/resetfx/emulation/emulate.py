@@ -21,13 +21,13 @@ reset law and the schedule all come from the IR.  The closed loop (plant, encode
 from __future__ import annotations
 
 import os
-import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from resetfx.core.cache_dirs import default_dirs, first_writable
 from resetfx.fixedpoint import arithmetic as fixedpoint
 from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
@@ -272,18 +272,7 @@ def kernel_cache_dir() -> Path | None:
     ``$XDG_CACHE_HOME/resetfx/kernels`` (``~/.cache/resetfx/kernels``), else a per-user folder in the
     temporary directory; None when none is writable."""
     env = os.environ.get(KERNEL_CACHE_ENV)
-    cands = [Path(env)] if env else []
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    cands.append((Path(xdg) if xdg else Path.home() / ".cache") / "resetfx" / "kernels")
-    cands.append(Path(tempfile.gettempdir()) / f"resetfx-kernels-{os.getuid() if hasattr(os, 'getuid') else 'u'}")
-    for c in cands:
-        try:
-            c.mkdir(parents=True, exist_ok=True)
-            if os.access(c, os.W_OK):
-                return c
-        except OSError:
-            continue
-    return None
+    return first_writable(([Path(env)] if env else []) + default_dirs("kernels"))
 
 
 _SOURCE_CACHE: dict[int, tuple] = {}    # id(ir) -> (weakref to ir, source, key): renders once per IR object

@@ -32,12 +32,12 @@ import math
 import os
 import platform
 import sys
-import tempfile
 import threading
 from pathlib import Path
 
 import numpy as np
 
+from resetfx.core.cache_dirs import default_dirs, first_writable
 from resetfx.core.version import VERSION
 from resetfx.flow.compare import SweepRow, uniform_policy
 from resetfx.flow.pipeline import Design, design_from_spec, discrete_controller
@@ -67,21 +67,7 @@ def cache_dir() -> Path | None:
     if os.environ.get(DISABLE_ENV, "").strip().lower() in ("0", "off", "no", "false"):
         return None
     env = os.environ.get(CACHE_ENV)
-    if env:
-        cands = [Path(env) / "designs"]
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        uid = os.getuid() if hasattr(os, "getuid") else "u"
-        cands = [(Path(xdg) if xdg else Path.home() / ".cache") / "resetfx" / "designs",
-                 Path(tempfile.gettempdir()) / f"resetfx-designs-{uid}"]
-    for c in cands:
-        try:
-            c.mkdir(parents=True, exist_ok=True)
-            if os.access(c, os.W_OK):
-                return c
-        except OSError:
-            continue
-    return None
+    return first_writable([Path(env) / "designs"] if env else default_dirs("designs"))
 
 
 def _source_digest() -> str:

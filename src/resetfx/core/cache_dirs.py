@@ -1,0 +1,34 @@
+"""Where resetfx keeps its on-disk caches (compiled kernels, the firmware's word-length searches).
+
+Owns :func:`default_dirs` (the per-user candidates of one cache: ``$XDG_CACHE_HOME/resetfx/<name>``,
+else ``~/.cache/resetfx/<name>``, then a per-user folder in the temporary directory) and
+:func:`first_writable` (the first candidate that can be made and written).  Each cache puts its own
+environment variable in front of the candidates.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["default_dirs", "first_writable"]
+
+
+def default_dirs(name: str) -> list[Path]:
+    """The per-user candidate folders of the cache ``name`` (module docstring), in order."""
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    uid = os.getuid() if hasattr(os, "getuid") else "u"
+    return [(Path(xdg) if xdg else Path.home() / ".cache") / "resetfx" / name,
+            Path(tempfile.gettempdir()) / f"resetfx-{name}-{uid}"]
+
+
+def first_writable(candidates) -> Path | None:
+    """The first of ``candidates`` that exists or can be created and is writable; None if none is."""
+    for c in candidates:
+        try:
+            c.mkdir(parents=True, exist_ok=True)
+            if os.access(c, os.W_OK):
+                return c
+        except OSError:
+            continue
+    return None
