@@ -209,9 +209,9 @@ def _design(fit: tuple) -> list[dict]:
     return pts
 
 
-def _cost(ev: Evaluation, measured: Measured, mask: np.ndarray) -> float:
-    meas = np.array([c.value for c in measured.cells])
-    r = np.log(np.maximum(_model_cells(ev, measured)[mask], 1e-9) / meas[mask])
+def _cost(space: "_Space", ev: Evaluation, mask: np.ndarray) -> float:
+    """The objective on the cells of ``mask``: the sum of squared log ratios."""
+    r = space.residuals(ev)[mask]
     return float(np.sum(r * r))
 
 
@@ -290,7 +290,7 @@ def _fit(evaluate: Evaluator, space: _Space, mask: np.ndarray, start: np.ndarray
     x = np.asarray(start, dtype=float)
     for _ in range(rounds):
         rnd = _round(evaluate, space, x, RADIUS, prog)
-        costs = [float(np.sum(space.residuals(ev)[mask] ** 2)) for ev in rnd.evaluations]
+        costs = [_cost(space, ev, mask) for ev in rnd.evaluations]
         x = _snap(minimise(rnd.surface, mask, [rnd.surface.center, rnd.points[int(np.argmin(costs))], x]))
     ev = evaluate(space.point(x))
     surf = rnd.surface
@@ -385,7 +385,7 @@ def calibrate(setup: PaperSetup, measured: Measured, fit: tuple | None = None, h
     design = [(pt, evaluate(ModelPoint.of(pt))) for pt in _design(fit)]
     prog.step("evaluations", len(design) - 1)
     fitted = ~held if hz else np.ones(len(measured.cells), dtype=bool)
-    start = space.x_of(min(design, key=lambda d: _cost(d[1], measured, fitted))[0])
+    start = space.x_of(min(design, key=lambda d: _cost(space, d[1], fitted))[0])
     hold = None
     hold_cells = np.full(len(measured.cells), np.nan)
     if hz:
