@@ -86,6 +86,17 @@ def _in(folder: str, images) -> list[Image]:
     return [Image(f"{folder}/{i.path}", i.caption) for i in images]
 
 
+def _reuse_blocks(vrep) -> list[str]:
+    """The sentence naming the rows that were reused rather than run (none: nothing)."""
+    reused = [r for r in vrep.results if r.reused]
+    if not reused:
+        return []
+    return ["Not run again in this build (a row with the same key passed before, and the key covers the "
+            "sources the tool compiles, the testbench, every input vector, the emulator's expected outputs "
+            "computed in this build, and the tool's path, version and flags; `resetfx build --reverify` runs "
+            "them): " + "; ".join(f"{r.target}: {r.reuse_note}" for r in reused) + "."]
+
+
 def _formats_section(spec: Spec, design) -> Section:
     ir = design.ir
     how = (f"chosen as the cheapest uniform word length meeting the error budget of "
@@ -121,6 +132,11 @@ def _copy_spec(spec: Spec, out: OutputDir) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def _reused_summary(vrep) -> str:
+    n = sum(bool(r.reused) for r in vrep.results)
+    return f"; {n} of {len(vrep.results)} rows reused: identical sources, vectors and tool" if n else ""
+
+
 def summary_table(spec: Spec, design, vrep, figures: dict, compare_verdict: str, spec_sha: str,
                   tools: dict) -> Table:
     """The build at a glance, the first thing the report shows: the design, what was proven (the
@@ -137,7 +153,8 @@ def summary_table(spec: Spec, design, vrep, figures: dict, compare_verdict: str,
             ["verification", "PASSED" if vrep.ok else "FAILED"]]
     for r in vrep.results:
         rows.append([f"bit-exact: {r.target}", f"{'yes' if r.ok else 'NO'}, {r.n_samples:,} samples "
-                     f"({r.n_unsaturated:,} with the DAC inside its range) in {len(r.families)} families"])
+                     f"({r.n_unsaturated:,} with the DAC inside its range) in {len(r.families)} families"
+                     + (f"; {r.reuse_note}" if r.reused else "")])
     held = sum(c.holds for c in vrep.range_checks)
     rows.append(["overflow-free registers", f"{held} of {len(vrep.range_checks)} reach at most their proven bound "
                  "under attack"])
@@ -158,7 +175,8 @@ def summary_table(spec: Spec, design, vrep, figures: dict, compare_verdict: str,
 
 def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool | None = None,
           n_c: int | None = None, n_verilog: int | None = None, design=None, icarus: bool = True,
-          timing: bool = False, verify_vhdl: bool = False, n_vhdl: int | None = None) -> BuildResult:
+          timing: bool = False, verify_vhdl: bool = False, n_vhdl: int | None = None,
+          reverify: bool = False) -> BuildResult:
     """The main job: analyse, choose formats, generate, verify, compare, experiments, report.
 
     Parameters
@@ -184,6 +202,9 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
         Verify the VHDL under GHDL too (the CLI turns it on when GHDL is found).
     n_vhdl : int, optional
         Random samples of the VHDL row (default: the plan's).
+    reverify : bool
+        Run every verification row's tool even when a row with identical sources, vectors and tool
+        passed before (by default such a row is reused and says so: :mod:`resetfx.verification.reuse`).
 
     Returns
     -------
@@ -246,11 +267,11 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     vdir = out.sub("verify")      # before the tools write verify/build: the folder is resetfx's
     vrep = verify_design(ir, n_c or ex.verify_samples_c, n_verilog or ex.verify_samples_verilog, verilog,
                          closed_loop=closed_loop_trace(spec, design), workdir=vdir.path / BUILD_DIR, icarus=icarus and verilog,
-                         vhdl=verify_vhdl, n_vhdl=n_vhdl, progress=prog)
+                         vhdl=verify_vhdl, n_vhdl=n_vhdl, progress=prog, reuse=not reverify)
     table = write_verification(vdir, None, vrep)
     sections.append(Section(SECTION_TITLES[3], [
         f"Verification {'PASSED' if vrep.ok else 'FAILED'}: every output sample and every persisting register "
-        "compared bit for bit.", *(r.detail for r in vrep.results if r.detail), table,
+        "compared bit for bit.", *(r.detail for r in vrep.results if r.detail), *_reuse_blocks(vrep), table,
         "Each vector family runs from the power-up state in its own simulation. \"DAC at a limit\" counts "
         "samples whose code is the DAC's minimum or maximum (there the compared bits are mostly the output "
         "clamp); the firmware's linear region is the rest, and the sized families (sines, ramps and steps, "
@@ -304,7 +325,7 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     summary_rows = [("design", f"{spec.name} ({spec.controller.sequence_name})"), ("policy", design.policy.label()),
                     ("latency", f"{ir.latency_cycles} cycles"), ("IR digest", ir.digest()),
                     *([("timing", verdict)] if verdict else []),
-                    ("verification", "PASSED (bit-exact)" if vrep.ok else "FAILED"),
+                    ("verification", ("PASSED (bit-exact)" if vrep.ok else "FAILED") + _reused_summary(vrep)),
                     ("report", str(out.path / "report.html")), ("code", str(out.path / "code"))]
     w = max(len(k) for k, _ in summary_rows)
     summary = "\n".join(f"{k:<{w}}  {v}" for k, v in summary_rows)

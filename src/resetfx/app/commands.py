@@ -200,6 +200,9 @@ def _build_arguments(p):
     p.add_argument("--timing", action="store_true",
                    help="add the placed-and-routed timing (Yosys synth_ecp5 + nextpnr-ecp5 on a Lattice ECP5: does the "
                         "datapath meet the loop clock?) and the synth_xilinx estimate to the report (minutes, cached)")
+    p.add_argument("--reverify", action="store_true",
+                   help="run every verification row's tool again, even when a row with identical sources, vectors "
+                        "and tool passed before (such a row is otherwise reused, and the report says so)")
     add_sample_options(p)
 
 
@@ -226,7 +229,7 @@ def cmd_build(args) -> int:
     vhdl, n_h = vhdl_plan(args)
     res = build(spec, out, quiet=args.quiet, verify_verilog=False if args.no_verilog else None,
                 n_c=n_c, n_verilog=n_v, design=design, icarus=not args.no_icarus, timing=args.timing,
-                verify_vhdl=vhdl, n_vhdl=n_h)
+                verify_vhdl=vhdl, n_vhdl=n_h, reverify=args.reverify)
     print(res.summary)
     emit_summary(args, summary_of_files(res.out, "manifest.json"))
     return EXIT_OK if res.ok else EXIT_FAIL

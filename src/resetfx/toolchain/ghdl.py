@@ -37,7 +37,7 @@ from resetfx.toolchain import run as toolrun
 from resetfx.toolchain.hdl_work import work_folder
 from resetfx.toolchain.tools import ghdl_command
 
-__all__ = ["WARNINGS", "STANDARDS", "GhdlLibrary", "ghdl_version", "ghdl_backend", "analyse_flags", "lint_vhdl",
+__all__ = ["WARNINGS", "STANDARDS", "GhdlLibrary", "ghdl_version", "ghdl_version_text", "ghdl_backend", "analyse_flags", "lint_vhdl",
            "analyse", "simulate"]
 
 #: Every warning class GHDL 2.0 accepts as ``-W<name>`` (``ghdl --options-help`` lists only some),
@@ -88,6 +88,17 @@ def ghdl_backend() -> str:
     # "llvm code generator", "mcode code generator", "GCC back-end code generator"
     m = re.search(r"\b(llvm|gcc|mcode)\b[^\n]*code generator", _version_text(ghdl_command()), re.I)
     return m.group(1).lower() if m else "unknown"
+
+
+def ghdl_version_text() -> str:
+    """The whole ``ghdl --version`` text of the GHDL :func:`ghdl_command` finds now (it names the
+    code generator; part of the tool's identity, :mod:`resetfx.toolchain.identity`).
+
+    Returns
+    -------
+    str
+    """
+    return _version_text(ghdl_command())
 
 
 @lru_cache(maxsize=None)

@@ -21,6 +21,7 @@ per target); its table is :func:`resetfx.reports.verify_report.verification_tabl
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -82,11 +83,20 @@ class TargetResult:
     detail: str = ""
     latency_measured: int | None = None
     families: tuple[FamilyCount, ...] = ()
+    #: The key digest (:func:`resetfx.verification.reuse.row_key`) when the row was not run again
+    #: but reused (identical sources, vectors and tool); empty when its tool ran.
+    reused: str = ""
 
     @property
     def n_unsaturated(self) -> int:
         """Samples with the DAC code strictly inside its range."""
         return self.n_samples - self.n_dac_saturations
+
+    @property
+    def reuse_note(self) -> str:
+        """``"reused: identical sources, vectors and tool (key ...)"`` for a reused row, else empty."""
+        from resetfx.verification.reuse import REUSED_NOTE
+        return f"{REUSED_NOTE} (key {self.reused})" if self.reused else ""
 
     def to_dict(self) -> dict:
         """The JSON form of the row."""
@@ -164,10 +174,11 @@ def _gain_writes(ir: ControllerIR, families: dict, seed: int) -> list:
 
 
 def _c_target(name: str, ir: ControllerIR, families: dict, workdir, sanitize: bool, seed: int = 0,
-              progress=None) -> TargetResult:
+              progress=None, traces=None) -> TargetResult:
     """The C target over ``families``: one build, one harness run per family (each from power-up),
     with the gain writes of :func:`_gain_writes`; ``progress`` (anything with ``advance(n)``)
-    advances by each family's samples."""
+    advances by each family's samples; ``traces`` the emulator's runs of the families when the
+    caller has them already (else each is run here)."""
     import tempfile
     from pathlib import Path
     from resetfx.toolchain import run as toolrun
@@ -179,7 +190,7 @@ def _c_target(name: str, ir: ControllerIR, families: dict, workdir, sanitize: bo
         build = build_c(ir, folder, sanitize)
         counts, details = [], []
         for i, ((fam, v), w) in enumerate(zip(families.items(), _gain_writes(ir, families, seed))):
-            r = verify_build(build, v, tag=f"{tag}-f{i}", gain_writes=w)
+            r = verify_build(build, v, trace=None if traces is None else traces[i], tag=f"{tag}-f{i}", gain_writes=w)
             _advance(progress, len(v))
             fam = fam if w is None else f"{fam} + gain writes"
             counts.append(FamilyCount(fam, r.ok, r.n_samples, r.n_resets, r.n_dac_saturations))
@@ -270,10 +281,34 @@ def _ghdl_target(ir: ControllerIR, families: dict, workdir, seed: int = 0, progr
     return combine("VHDL (GHDL)", counts, details, lats.pop() if len(lats) == 1 else max(lats))
 
 
+def _reusing(ir: ControllerIR, target: str, families: dict, writes: list, kind: str, go, progress, shared,
+             cache) -> TargetResult:
+    """One row under reuse (:mod:`resetfx.verification.reuse`): the emulator's runs of its families
+    and the key first; a kept record of the key is the row (every count from this run's emulator);
+    otherwise the row runs, and is recorded when it passed with exactly those counts."""
+    from resetfx.toolchain.identity import IDENTITIES
+    from resetfx.verification import reuse as rz
+    traces, runs = rz.expected_runs(ir, families, writes)
+    latency = None if kind.startswith("c") else ir.latency_cycles
+    key = rz.row_key(target, ir, families, writes, traces, IDENTITIES[kind]())
+    hit = rz.lookup(key, target, runs, latency, cache)
+    if hit is not None:
+        if shared is not None:
+            shared.advance(sum(r.n_samples for r in runs), f"{target} {rz.REUSED_NOTE}")
+        counts = [FamilyCount(r.family, True, r.n_samples, r.n_resets, r.n_dac_saturations) for r in runs]
+        return dataclasses.replace(combine(target, counts, (), latency), reused=key)
+    res = go(families, progress, traces)
+    ran = [(c.family, c.n_samples, c.n_resets, c.n_dac_saturations) for c in res.families]
+    if res.ok and res.latency_measured == latency and ran == [(r.family, r.n_samples, r.n_resets,
+                                                              r.n_dac_saturations) for r in runs]:
+        rz.record(key, target, runs, latency, cache)
+    return res
+
+
 def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_000, verilog: bool = True,
                   closed_loop: np.ndarray | None = None, workdir=None, seed: int = 0, progress=None,
                   icarus: bool = False, vhdl: bool = False, n_vhdl: int | None = None,
-                  jobs: int | None = None) -> VerifyReport:
+                  jobs: int | None = None, reuse: bool = False, reuse_cache=None) -> VerifyReport:
     """Verify the C (``-O2`` and sanitizer builds) and, if ``verilog``, the Verilog of ``ir`` (and its
     VHDL if ``vhdl``), each over the vector families of :func:`vector_families`, every family from the
     power-up state.
@@ -308,6 +343,14 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         families too (the longest first); 1 runs everything one after another.  The report is the
         same whatever ``jobs`` is: rows in the order C, sanitizer C, Verilator, Icarus, GHDL, and
         every family in its row's order.
+    reuse : bool
+        Report a row as passed without running its tool when a row with the same key passed before
+        (:mod:`resetfx.verification.reuse`: identical sources, vectors, expected outputs and tool;
+        the emulator runs every time, for the key).  Such a row says so (``reused``: its key).  A
+        row that runs and passes is recorded.  Off by default (``resetfx build`` turns it on,
+        ``--reverify`` off).
+    reuse_cache : Path, optional
+        Where the records are (default: the shared HDL cache, ``$RESETFX_HDL_CACHE``).
 
     Returns
     -------
@@ -325,25 +368,29 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         n_vhdl = check_verify("--samples-vhdl", n_vhdl, MAX_VERIFY_SAMPLES_VERILOG, n_states)
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     # every row's vectors first (cheap, and deterministic: they do not depend on the order rows run in)
-    rows: list[tuple[str, dict, object]] = []      # (target, families, run(families, progress))
+    # (target, families, the seed of its gain writes, its tool kind, run(families, progress, traces))
+    rows: list[tuple[str, dict, int, str, object]] = []
     fams = vector_families(ir, n_c, seed, closed_loop)
-    rows.append(("C (gcc -O2)", fams,
-                 lambda f, p: _c_target("C (gcc -O2)", ir, f, workdir, False, seed, p)))
+    rows.append(("C (gcc -O2)", fams, seed, "c",
+                 lambda f, p, t: _c_target("C (gcc -O2)", ir, f, workdir, False, seed, p, t)))
     san = {"edge cases": vec.edge_cases(ir, seed), "random small (resets)": vec.random_small(ir, 50_000, seed + 5),
            "sines, linear range": linear.linear_sines(ir, 20_000, seed + 6)}
-    rows.append(("C (UBSan+ASan)", san,
-                 lambda f, p: _c_target("C (UBSan+ASan)", ir, f, workdir, True, seed + 20, p)))
+    rows.append(("C (UBSan+ASan)", san, seed + 20, "c-sanitize",
+                 lambda f, p, t: _c_target("C (UBSan+ASan)", ir, f, workdir, True, seed + 20, p, t)))
     if verilog:
         fams = vector_families(ir, n_verilog, seed + 10, None if closed_loop is None else closed_loop[: n_verilog // 2])
-        rows.append(("Verilog (Verilator)", fams, lambda f, p: _verilator_target(ir, f, workdir, seed + 10, p)))
+        rows.append(("Verilog (Verilator)", fams, seed + 10, "verilator",
+                     lambda f, p, t: _verilator_target(ir, f, workdir, seed + 10, p)))
     if icarus:
         fams = vector_families(ir, ICARUS_SAMPLES, seed + 20)
-        rows.append(("Verilog (Icarus)", fams, lambda f, p: _icarus_target(ir, f, workdir, seed + 20, p, jobs)))
+        rows.append(("Verilog (Icarus)", fams, seed + 20, "icarus",
+                     lambda f, p, t: _icarus_target(ir, f, workdir, seed + 20, p, jobs)))
     if vhdl:
         fams = vector_families(ir, n_vhdl, seed + 30, None if closed_loop is None else closed_loop[: n_vhdl // 2])
-        rows.append(("VHDL (GHDL)", fams, lambda f, p: _ghdl_target(ir, f, workdir, seed + 30, p, jobs)))
+        rows.append(("VHDL (GHDL)", fams, seed + 30, "ghdl",
+                     lambda f, p, t: _ghdl_target(ir, f, workdir, seed + 30, p, jobs)))
 
-    total = sum(len(v) for _, f, _ in rows for v in f.values())
+    total = sum(len(v) for _, f, _, _, _ in rows for v in f.values())
     # one bar for every target's samples; it names the target heard from last
     shared = SharedProgress(progress, rows[0][0], total, "samples") if progress is not None else None
     # each row in its own thread (its tools are separate processes); GHDL, the slowest per sample,
@@ -355,8 +402,11 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         kind, i = piece
         if kind == "range":
             return attack_interval(ir, RANGE_CHECK_SAMPLES, seed)
-        target, f, go = rows[i]
-        return go(f, None if shared is None else shared.for_target(target))
+        target, f, row_seed, kind, go = rows[i]
+        p = None if shared is None else shared.for_target(target)
+        if not reuse:
+            return go(f, p, None)
+        return _reusing(ir, target, f, _gain_writes(ir, f, row_seed), kind, go, p, shared, reuse_cache)
 
     out = concurrent_map(run, pieces, len(pieces) if jobs > 1 else 1)
     results = {piece: r for piece, r in zip(pieces, out)}
