@@ -210,34 +210,45 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
     -------
     BuildResult
     """
+    from resetfx.flow.pipeline import design_from_spec
+    from resetfx.reports.figure_worker import figure_worker
+
+    t0 = time.monotonic()
+    design = design if design is not None else design_from_spec(spec)
+    # the second process, forked before anything here starts a thread: the analysis and the
+    # float-vs-fixed comparison run there while this one generates and verifies (app/build_side)
+    with figure_worker() as worker:
+        return _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, timing, verify_vhdl,
+                      n_vhdl, reverify, worker, t0)
+
+
+def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, timing, verify_vhdl, n_vhdl,
+           reverify, worker, t0) -> BuildResult:
+    """:func:`build`'s stages, with ``worker`` the child process of :mod:`resetfx.app.build_side`."""
+    from resetfx.app import build_side
     from resetfx.app.build_experiments import closed_loop_blocks, reproduce_blocks
     from resetfx.experiments.paper import setup_from_spec
     from resetfx.flow.generate import generated_files
-    from resetfx.flow.pipeline import design_from_spec
-    from resetfx.reports.analysis_report import analyse
-    from resetfx.reports.compare_report import run_compare
     from resetfx.reports.verify_report import family_table, range_table, write_verification
     from resetfx.verification.plan import verify_design
 
-    t0 = time.monotonic()
     ex = spec.experiments
     verilog = ex.verilog if verify_verilog is None else verify_verilog
     # one phase per stage below, named when it starts ("build 4/7 verifying (C, Verilator)...")
     prog = Progress("build", 6 + int(ex.reproduce) + int(ex.step_response or ex.float_vs_fixed), quiet)
     sections: list[Section] = []
 
-    # 1. analysis
-    prog.phase("analysing (DF/HOSIDF)")
-    an = analyse(spec, out.sub("analysis"))
-    sections.append(Section(SECTION_TITLES[0], [
-        f"Spec: {spec.source}. Controller {spec.controller.sequence_name}; plant "
-        f"{spec.plant.describe()} with input in {spec.plant.input_unit} "
-        f"and output in {spec.plant.output_unit} (units gain to counts -> DAC codes: {spec.units_gain:.6g}).",
-        *an.lines, *_in("analysis", an.images)]))
+    # 1. analysis (and 5., the comparison with float): in the child while 2-4 run here
+    side = build_side.start(worker, spec, design)
+    prog.phase("analysing (DF/HOSIDF)" + (" and comparing with float, in a second process" if side else ""))
+    if side is None:
+        an, cmp = build_side.finish(None, spec, design, out)
+        side_done = True
+    else:
+        side_done = False
 
     # 2. formats
     prog.phase("choosing the formats")
-    design = design if design is not None else design_from_spec(spec)
     ir = design.ir
     sections.append(_formats_section(spec, design))
 
@@ -282,9 +293,15 @@ def build(spec: Spec, out: OutputDir, quiet: bool = False, verify_verilog: bool 
         f"({'no register exceeded its bound' if all(c.holds for c in vrep.range_checks) else 'A BOUND WAS EXCEEDED'}).",
         range_table(vrep)]))
 
-    # 5. float vs fixed
-    prog.phase("comparing with float")
-    cmp = run_compare(spec, out.sub("compare"), quiet=True, design=design)
+    # 5. float vs fixed (1. too, when the child ran them)
+    prog.phase("comparing with float" if side_done else "collecting the analysis and the comparison")
+    if not side_done:
+        an, cmp = build_side.finish(side, spec, design, out)
+    sections.insert(0, Section(SECTION_TITLES[0], [
+        f"Spec: {spec.source}. Controller {spec.controller.sequence_name}; plant "
+        f"{spec.plant.describe()} with input in {spec.plant.input_unit} "
+        f"and output in {spec.plant.output_unit} (units gain to counts -> DAC codes: {spec.units_gain:.6g}).",
+        *an.lines, *_in("analysis", an.images)]))
     sections.append(Section(SECTION_TITLES[4], [cmp.verdict, cmp.deviation, *_in("compare", cmp.images)]))
 
     # 6. closed loop (one setup for 6 and 7: each sequence's firmware is searched once)
