@@ -88,7 +88,8 @@ def test_a_figure_the_child_has_not_started_is_drawn_here(tmp_path, monkeypatch,
     real = plots._save
     monkeypatch.setattr(plots, "_save", lambda *a, **k: drew.append(1) or real(*a, **k))
     with figure_worker.figure_worker() as w:
-        busy = [w.call(time.sleep, 1) for _ in range(3)]        # the child (and its queue) busy
+        # every child busy, and the pool's call queue (children + 1 items) full
+        busy = [w.call(time.sleep, 1) for _ in range(2 * figure_worker.WORKERS + 2)]
         figure_worker.prefetch(plots.plot_steps, res, "steps.png")
         got = plots.plot_steps(res, OutputDir(tmp_path / "here"))
         assert drew == [1] and not w._pending                  # not waited for: drawn here
@@ -100,9 +101,11 @@ def test_a_figure_the_child_has_not_started_is_drawn_here(tmp_path, monkeypatch,
 def test_a_block_left_while_the_child_works_ends_the_child(worker_on):
     t0 = time.perf_counter()
     with figure_worker.figure_worker() as w:
-        w.call(time.sleep, 60)
-        (proc,) = w._pool._processes.values()
-    assert time.perf_counter() - t0 < 30 and not proc.is_alive()
+        for _ in range(figure_worker.WORKERS):
+            w.call(time.sleep, 60)
+        procs = list(w._pool._processes.values())
+    assert len(procs) == figure_worker.WORKERS
+    assert time.perf_counter() - t0 < 30 and not any(p.is_alive() for p in procs)
 
 
 def test_off_means_no_child(tmp_path, monkeypatch):

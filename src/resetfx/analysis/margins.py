@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import optimize
 
 from resetfx.analysis.arguments import _freq_range_hz, _return_like
 from resetfx.analysis.hosidf import open_loop_hosidf
@@ -91,6 +90,7 @@ def crossover_hz(controller: Controller, plant: StateSpace, freq_min_hz: float =
         if g[k] == 0.0:
             return float(math.exp(log_f[k]))
         if g[k] * g[k + 1] < 0.0:
+            from scipy import optimize  # imported here: scipy.optimize costs ~1 s of every command's start-up
             root = optimize.brentq(log_gain, log_f[k], log_f[k + 1], xtol=1e-13, rtol=4 * np.finfo(float).eps)
             return float(math.exp(root))
     raise SpecError("controller", f"the DF open loop |L_1| does not cross 1 between {f_lo:g} Hz and {f_hi:g} Hz",

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, optimize
+from scipy import linalg
 
 from resetfx.analysis.arguments import _check_reset, _omega_scalar
 from resetfx.core.errors import SpecError, check_positive as _check_positive
@@ -169,6 +169,7 @@ def simulate_reset_sine(reset: ResetElement, omega_rad_s: float, amplitude: floa
         nxt = F_c @ state
         trig_next = float(c_trig @ nxt)
         if trig_prev * trig_next < 0.0:
+            from scipy import optimize  # imported here: scipy.optimize costs ~1 s of every command's start-up
             s = optimize.brentq(trig_at, 0.0, h_c, args=(state,), xtol=1e-15 * T, rtol=4 * np.finfo(float).eps)
             before = linalg.expm(M * s) @ state
             after = before.copy()

@@ -102,10 +102,11 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     # the firmware of every sequence (a word-length search each, with the spec's firmware), up front
     setup.prepare([(s, False) for s in PAPER_SEQUENCES] + [(s, True) for s in TABLE3_SEQUENCES], quiet)
     timings["designs_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    tables = run_tables(setup, settings, quiet)
-    timings["tables_s"] = time.perf_counter() - t0
-    claims = table_claims(tables)
+    # the tables run last: they draw no figure, so the figure worker draws the sweeps' and the step
+    # responses' figures while they run (run first, they left the worker idle, then the figures
+    # were the run's last seconds); every part is a pure function of its inputs, so the order
+    # changes nothing in the results
+    claims = []
     freqs = closed_loop.default_freqs_hz(settings.sweep_freqs)
     sweep_kw = dict(amplitude_m=settings.sweep_amplitude_m, disturbance_level=settings.disturbance_level,
                     noise_model=settings.noise_model, seeds=settings.sweep_seeds, quiet=quiet)
@@ -147,6 +148,10 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
         timings["steps_s"] = time.perf_counter() - t0
         if on_result is not None:
             on_result("steps", st)
+    t0 = time.perf_counter()
+    tables = run_tables(setup, settings, quiet)
+    timings["tables_s"] = time.perf_counter() - t0
+    claims = table_claims(tables) + claims
     timings["total_s"] = time.perf_counter() - t_start
     metrics = {"table1": match_metrics(tables.error_01um, PAPER_TABLE1_ERROR_01UM),
                "table2": match_metrics(tables.dac, PAPER_TABLE2_DAC)}

@@ -35,6 +35,8 @@ __all__ = ["FigureWorker", "figure_worker", "prefetch", "take", "ENV"]
 
 #: Environment variable: ``0`` (``off``, ``no``, ``false``) draws every figure in the command's process.
 ENV = "RESETFX_FIGURE_WORKER"
+#: Child processes of a worker: two at most (the figures of a run are a handful), one per core.
+WORKERS = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)))
 
 _ACTIVE: list["FigureWorker"] = []      # the worker of the current block (none in the child)
 
@@ -87,7 +89,10 @@ class FigureWorker:
         self._submitted: list = []          # every future handed to the child
         if _enabled():
             try:
-                self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
+                # two children where there are two cores: the figures of a reproduction come in a
+                # burst at the end of its sweeps, and one child drew them for seconds after the
+                # simulations had ended
+                self._pool = ProcessPoolExecutor(WORKERS, mp_context=multiprocessing.get_context("fork"),
                                                  initializer=_child_init)
                 # fork now: the command has not started any thread yet (numba's come with the
                 # first parallel simulation)

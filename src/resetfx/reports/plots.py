@@ -51,10 +51,20 @@ def _save(out: OutputDir, fig, name: str, dpi: int | None = None) -> Drawn:
 
 
 def _minor_ticks_in_view(*axes) -> None:
-    """Log axes' minor ticks made only where they show: matplotlib's log locator gives every minor
-    tick of the whole decades around the view, and each tick is a handful of artists built in
-    Python (a third of a log-log figure's draw), though only those in view are drawn."""
-    from matplotlib.ticker import Locator
+    """Log axes' minor grid lines and tick marks drawn cheaply: matplotlib builds every minor tick
+    as a handful of artists in Python (two thirds of a log-log sweep figure's draw went on them).
+
+    On an axis that spans a decade or more, the minor ticks (2..9 times each power of ten in view,
+    as matplotlib's log locator places them, unlabelled as it leaves them) become one collection
+    of grid lines (the callers' axes have a grid) and one of tick marks, styled as matplotlib's own.  A narrower axis keeps
+    matplotlib's minor ticks (it labels them there), limited to those in view: its log locator
+    gives every minor tick of the whole decades around the view, though only those in view are drawn.
+    Call it after the data are plotted (it reads the final view limits).
+    """
+    import matplotlib as mpl
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import TICKDOWN, TICKLEFT, Line2D
+    from matplotlib.ticker import Locator, NullLocator
 
     class InView(Locator):
         def __init__(self, inner):
@@ -67,10 +77,30 @@ def _minor_ticks_in_view(*axes) -> None:
         def tick_values(self, vmin, vmax):
             return self.inner.tick_values(vmin, vmax)
 
+    rc = mpl.rcParams
     for ax in axes:
-        for axis in (ax.xaxis, ax.yaxis):
-            if axis.get_scale() == "log":
+        for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y")):
+            if axis.get_scale() != "log":
+                continue
+            lo, hi = sorted(ax.get_xlim() if name == "x" else ax.get_ylim())
+            if not (lo > 0 and hi >= 10 * lo):
                 axis.set_minor_locator(InView(axis.get_minor_locator()))
+                continue
+            axis.set_minor_locator(NullLocator())
+            pos = [m * 10.0 ** k for k in range(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
+                   for m in range(2, 10) if lo <= m * 10.0 ** k <= hi]
+            # data coordinate along the axis, axes fraction (0..1) across it
+            along = ax.get_xaxis_transform() if name == "x" else ax.get_yaxis_transform()
+            segs = [[(p, 0.0), (p, 1.0)] if name == "x" else [(0.0, p), (1.0, p)] for p in pos]
+            ax.add_collection(LineCollection(segs, transform=along, colors=rc["grid.color"], alpha=0.3,
+                                             linewidths=rc["grid.linewidth"], linestyles=rc["grid.linestyle"],
+                                             zorder=1.5), autolim=False)
+            # the tick marks: an artist of the axes, not one of its lines (what a figure's data is read from)
+            zeros = [0.0] * len(pos)
+            ax.add_artist(Line2D(pos if name == "x" else zeros, zeros if name == "x" else pos, transform=along,
+                                 ls="none", marker=TICKDOWN if name == "x" else TICKLEFT,
+                                 ms=rc[f"{name}tick.minor.size"], mew=rc[f"{name}tick.minor.width"],
+                                 color=rc[f"{name}tick.color"], clip_on=False, zorder=2.01))
 
 
 def _title(ax, text: str, **kw) -> None:
