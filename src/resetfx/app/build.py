@@ -9,6 +9,7 @@ lists every file.  The exit status says whether verification passed.
 """
 from __future__ import annotations
 
+import concurrent.futures
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,6 +85,11 @@ def closed_loop_trace(spec, design, n: int = 40_000):
 def _in(folder: str, images) -> list[Image]:
     """Images of a stage's folder, with paths relative to the report."""
     return [Image(f"{folder}/{i.path}", i.caption) for i in images]
+
+
+def _tool_versions() -> dict:
+    from resetfx.app.about import versions
+    return versions()
 
 
 def _reuse_blocks(vrep) -> list[str]:
@@ -226,7 +232,7 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
            reverify, worker, t0) -> BuildResult:
     """:func:`build`'s stages, with ``worker`` the child process of :mod:`resetfx.app.build_side`."""
     from resetfx.app import build_side
-    from resetfx.app.build_experiments import closed_loop_blocks, reproduce_blocks
+    from resetfx.app.build_experiments import reproduce_blocks
     from resetfx.experiments.paper import setup_from_spec
     from resetfx.flow.generate import generated_files
     from resetfx.reports.verify_report import family_table, range_table, write_verification
@@ -238,14 +244,22 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
     prog = Progress("build", 6 + int(ex.reproduce) + int(ex.step_response or ex.float_vs_fixed), quiet)
     sections: list[Section] = []
 
-    # 1. analysis (and 5., the comparison with float): in the child while 2-4 run here
-    side = build_side.start(worker, spec, design)
-    prog.phase("analysing (DF/HOSIDF)" + (" and comparing with float, in a second process" if side else ""))
-    if side is None:
-        an, cmp = build_side.finish(None, spec, design, out)
-        side_done = True
-    else:
-        side_done = False
+    # 1. analysis, 5. float vs fixed and 6. the closed loop: handed to the child processes (longest
+    # first) while 2-4 run here; without children each runs here when its turn comes
+    experiments = bool(ex.step_response or ex.float_vs_fixed)
+    side = {"analysis": build_side.start(worker, build_side.analysis_stage, spec)}
+    if experiments:
+        side["experiments"] = build_side.start(worker, build_side.experiments_stage, spec, design, "experiments")
+    side["compare"] = build_side.start(worker, build_side.compare_stage, spec, design)
+    beside = worker is not None and worker.active
+    # the tools' version lines of the report (a --version run per tool, seconds of WebAssembly
+    # start-up for the yowasp tools): asked in a thread now, read when the report is written
+    versions = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="resetfx-versions")
+    tools_future = versions.submit(_tool_versions)
+    versions.shutdown(wait=False)
+    prog.phase("analysing (DF/HOSIDF)" + (", comparing with float and running the closed loop in child processes"
+                                          if beside else ""))
+    an = build_side.finish(side["analysis"], out.sub("analysis")) if not beside else None
 
     # 2. formats
     prog.phase("choosing the formats")
@@ -293,10 +307,11 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
         f"({'no register exceeded its bound' if all(c.holds for c in vrep.range_checks) else 'A BOUND WAS EXCEEDED'}).",
         range_table(vrep)]))
 
-    # 5. float vs fixed (1. too, when the child ran them)
-    prog.phase("comparing with float" if side_done else "collecting the analysis and the comparison")
-    if not side_done:
-        an, cmp = build_side.finish(side, spec, design, out)
+    # 5. float vs fixed (and 1., when a child ran it)
+    prog.phase("comparing with float" if not beside else "collecting the analysis and the comparison")
+    if an is None:
+        an = build_side.finish(side["analysis"], out.sub("analysis"))
+    cmp = build_side.finish(side["compare"], out.sub("compare"))
     sections.insert(0, Section(SECTION_TITLES[0], [
         f"Spec: {spec.source}. Controller {spec.controller.sequence_name}; plant "
         f"{spec.plant.describe()} with input in {spec.plant.input_unit} "
@@ -304,11 +319,11 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
         *an.lines, *_in("analysis", an.images)]))
     sections.append(Section(SECTION_TITLES[4], [cmp.verdict, cmp.deviation, *_in("compare", cmp.images)]))
 
-    # 6. closed loop (one setup for 6 and 7: each sequence's firmware is searched once)
-    setup = setup_from_spec(spec, design)
-    if ex.step_response or ex.float_vs_fixed:
+    # 6. closed loop (each sequence's firmware search is kept on disk: the child's and 7.'s setups
+    # read the same designs)
+    if experiments:
         prog.phase("closed-loop experiments")
-        blocks = closed_loop_blocks(spec, design, out.sub("experiments"), "experiments", setup)
+        blocks = build_side.finish(side["experiments"], out.sub("experiments"))
     else:
         blocks = ["not requested (experiments.step_response / float_vs_fixed = false)"]
     sections.append(Section(SECTION_TITLES[5], blocks))
@@ -316,16 +331,15 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
     # 7. reproduce
     if ex.reproduce:
         prog.phase("the paper's tables")
-        blocks = reproduce_blocks(spec, out.sub("reproduce"), "reproduce", setup=setup)
+        blocks = reproduce_blocks(spec, out.sub("reproduce"), "reproduce", setup=setup_from_spec(spec, design))
     else:
         blocks = ["not requested (set experiments.reproduce = true, or run `resetfx reproduce -o DIR`)"]
     sections.append(Section(SECTION_TITLES[6], blocks))
 
     # report: the summary first, then the sections
     prog.phase("writing the report")
-    from resetfx.app.about import versions
     spec_sha = _copy_spec(spec, out)
-    tools = versions()
+    tools = tools_future.result()
     subtitle = (f"resetfx {__version__}; design {spec.name} ({spec.controller.sequence_name}); verification "
                 f"{'PASSED' if vrep.ok else 'FAILED'}; built in {time.monotonic() - t0:.0f} s")
     intro = (subtitle, summary_table(spec, design, vrep, an.figures, cmp.verdict, spec_sha, tools))

@@ -1,15 +1,15 @@
-"""The stages of ``resetfx build`` that run in the second process, beside the verification.
+"""The stages of ``resetfx build`` that run in child processes, beside the verification.
 
-Owns which stages go to the other core and how their files come back.  The DF/HOSIDF analysis and the
-float-vs-fixed comparison are pure Python (matplotlib, the emulator) and depend on nothing the
-verification computes, so :func:`start` hands them to the build's child process
-(:class:`resetfx.reports.figure_worker.FigureWorker`, forked before the command starts any thread)
-while the parent generates the code and verifies it.  The child writes into :class:`Recorded`, a
-stand-in for the output folder that keeps each file's bytes (the same encoding as
+Owns which stages go to the other core and how their files come back.  The DF/HOSIDF analysis, the
+float-vs-fixed comparison and the closed-loop experiments are Python (matplotlib, the emulator, the
+loop kernels) and depend on nothing the verification computes, so :func:`start` hands each to the
+build's child processes (:class:`resetfx.reports.figure_worker.FigureWorker`: one per core, forked
+before the command starts any thread) while the parent generates the code and verifies it.
+The child writes into :class:`Recorded`, a stand-in for the output folder that keeps each file's bytes (the same encoding as
 :class:`~resetfx.reports.outputs.OutputDir`'s: text as UTF-8, figures through ``save_rendered``); the
-parent writes those bytes through its own folder (:func:`replay`), so every file is still written, and
+parent writes those bytes through its own folder (:func:`finish`), so every file is still written, and
 recorded for the next run's clean-up, by the parent.  When there is no child, or it failed in any way,
-:func:`finish` runs the stages in the parent as before: the child can only make a build faster.
+:func:`finish` runs the stage in the parent as before: the child can only make a build faster.
 """
 from __future__ import annotations
 
@@ -17,88 +17,108 @@ from dataclasses import dataclass
 
 from resetfx.reports.outputs import OutputDir
 
-__all__ = ["Recorded", "SideResult", "side_stages", "start", "finish"]
+__all__ = ["Recorded", "Pending", "analysis_stage", "compare_stage", "experiments_stage", "start", "finish"]
 
 
-class Recorded:
-    """The part of an :class:`~resetfx.reports.outputs.OutputDir` the analysis and comparison use,
-    keeping the bytes of each file (name -> bytes, in the order written) instead of writing them."""
+class Recorded(OutputDir):
+    """An :class:`~resetfx.reports.outputs.OutputDir` that keeps the bytes of each file (relative
+    name -> bytes, in the order written) instead of writing them: no folder, no lock, no record
+    (the parent's folder does all three when it writes the bytes).  Every writer of the real folder
+    (text, files, ``savefig``, ``save_rendered``) ends in :meth:`write_bytes`, so the bytes are the
+    ones the real folder would write."""
 
-    PNG_DPI = OutputDir.PNG_DPI
-    save_rendered = OutputDir.save_rendered      # the same PNG encoding as the real folder's
-
-    def __init__(self):
-        self.files: dict[str, bytes] = {}
+    def __init__(self, files: dict | None = None, prefix: str = ""):      # noqa: D107 - no folder opened
+        self.files: dict[str, bytes] = {} if files is None else files
+        self._prefix = prefix
+        self.path = None          # nothing is on disk: a caller that needs a path fails loudly
+        self.force = True
+        self.written = []
 
     def write_bytes(self, name: str, data: bytes) -> None:
         """Keep ``data`` as ``name``."""
-        self.files[name] = bytes(data)
+        self.files[self._prefix + name] = bytes(data)
 
     def write_text(self, name: str, text: str) -> None:
         """Keep ``text`` (UTF-8, as the real folder writes it) as ``name``."""
-        self.files[name] = text.encode("utf-8")
+        self.write_bytes(name, text.encode("utf-8"))
 
-    def write_files(self, files: dict[str, str]) -> dict[str, str]:
-        """Keep every ``name -> text`` of ``files``; returns ``files``."""
-        for name, text in files.items():
-            self.write_text(name, text)
-        return files
+    def sub(self, name: str) -> "Recorded":
+        """A subfolder: its files are kept in the same record, under ``name/``."""
+        return Recorded(self.files, f"{self._prefix}{name}/")
+
+    def finish(self) -> list:
+        """Nothing to finish: nothing was written."""
+        return []
+
+
+def analysis_stage(out, spec):
+    """The DF/HOSIDF analysis into ``out`` (:func:`resetfx.reports.analysis_report.analyse`)."""
+    from resetfx.reports.analysis_report import analyse
+    return analyse(spec, out)
+
+
+def compare_stage(out, spec, design):
+    """Float vs fixed point into ``out`` (:func:`resetfx.reports.compare_report.run_compare`)."""
+    from resetfx.reports.compare_report import run_compare
+    return run_compare(spec, out, quiet=True, design=design)
+
+
+def experiments_stage(out, spec, design, folder: str):
+    """The closed-loop experiments into ``out`` (:func:`resetfx.app.build_experiments.closed_loop_blocks`,
+    with the setup made here from the spec and the design)."""
+    from resetfx.app.build_experiments import closed_loop_blocks
+    from resetfx.experiments.paper import setup_from_spec
+    return closed_loop_blocks(spec, design, out, folder, setup_from_spec(spec, design))
+
+
+def _recorded(stage, args):
+    """In the child: ``stage(<recorded folder>, *args)``; returns (its result, the files by name)."""
+    rec = Recorded()
+    return stage(rec, *args), rec.files
 
 
 @dataclass(frozen=True)
-class SideResult:
-    """What the child computed: the analysis and comparison results and their files by folder."""
+class Pending:
+    """A stage handed to the child: what to run here instead if the child does not deliver."""
 
-    analysis: object
-    compare: object
-    files: dict
+    stage: object
+    args: tuple
+    wait: object
 
 
-def side_stages(spec, design) -> SideResult:
-    """In the child: the analysis and the comparison of ``design``, into :class:`Recorded` folders.
+def start(worker, stage, *args) -> Pending:
+    """Hand ``stage(<folder>, *args)`` to ``worker``'s child (nothing is handed over without one).
 
     Parameters
     ----------
-    spec : Spec
-        The design spec.
-    design : resetfx.flow.pipeline.Design
-        The built design.
+    worker : FigureWorker or None
+        The build's child processes.
+    stage : callable
+        One of the ``*_stage`` functions of this module.
+    *args
+        Its arguments after the folder (picklable).
 
     Returns
     -------
-    SideResult
+    Pending
     """
-    from resetfx.reports.analysis_report import analyse
-    from resetfx.reports.compare_report import run_compare
-    a, c = Recorded(), Recorded()
-    an = analyse(spec, a)
-    cmp = run_compare(spec, c, quiet=True, design=design)
-    return SideResult(an, cmp, {"analysis": a.files, "compare": c.files})
+    wait = worker.call(_recorded, stage, args) if worker is not None and worker.active else None
+    return Pending(stage, args, wait)
 
 
-def start(worker, spec, design):
-    """Hand :func:`side_stages` to ``worker``'s child; returns the waiter (None without a child)."""
-    if worker is None or not worker.active:
-        return None
-    return worker.call(side_stages, spec, design)
-
-
-def finish(waiter, spec, design, out: OutputDir):
-    """The analysis and comparison results, their files written into ``out`` (``analysis/``,
-    ``compare/``): the child's, or computed here when there was no child or it failed.
+def finish(pending: Pending, out: OutputDir):
+    """The stage's result, its files written into ``out``: the child's, or the stage run here
+    when there was no child or it failed in any way.
 
     Returns
     -------
-    tuple
-        (AnalysisReport, CompareReport)
+    object
+        What the stage returns.
     """
-    got = waiter() if waiter is not None else None
-    if isinstance(got, SideResult):
-        for folder, files in got.files.items():
-            sub = out.sub(folder)
-            for name, data in files.items():
-                sub.write_bytes(name, data)
-        return got.analysis, got.compare
-    from resetfx.reports.analysis_report import analyse
-    from resetfx.reports.compare_report import run_compare
-    return analyse(spec, out.sub("analysis")), run_compare(spec, out.sub("compare"), quiet=True, design=design)
+    got = pending.wait() if pending.wait is not None else None
+    if got is None:
+        return pending.stage(out, *pending.args)
+    res, files = got
+    for name, data in files.items():
+        out.write_bytes(name, data)
+    return res
