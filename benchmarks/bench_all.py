@@ -18,8 +18,9 @@ Prints, in this order (flushed after each line, so a slow section never hides a 
    to the scalar kernels (skipped with ``--quick``: the scalar kernels take seconds);
 3. unless ``--skip-cli``: ``resetfx reproduce`` warm and cold (cold: a fresh ``NUMBA_CACHE_DIR``
    and kernel cache in a temporary folder, so every kernel is compiled) and ``resetfx build`` of the
-   default design warm, as subprocesses, wall and CPU seconds, against the targets (< 5 s, < 15 s,
-   < 15 s wall).
+   default design warm (its verification rows reused: identical sources, vectors and tool), and
+   once more with ``--reverify`` (every row's tool run, tool builds cached), as subprocesses, wall
+   and CPU seconds, against the targets (< 5 s, < 15 s, < 15 s wall; the target is the warm build's).
 
 ``--quick``: 200 000 samples, 2 repeats, no scalar-kernel comparison, one warm run per command.
 The machine may be shared: compare ratios measured in the same run, and read the load lines.
@@ -159,7 +160,12 @@ def main(argv=None) -> int:
             builds = [bb.cli(["build", "-q", "--force", "-o", str(tdp / "b0")], cold_env, td)
                       for _ in range(1 if a.quick else 2)]
             times["build warm"] = min(builds, key=lambda t: t[1])
-            say(f"   resetfx build warm     {times['build warm'][0]:6.1f} / {times['build warm'][1]:6.1f}")
+            say(f"   resetfx build warm     {times['build warm'][0]:6.1f} / {times['build warm'][1]:6.1f}"
+                "   (verification rows reused: identical sources, vectors and tool)")
+            # the same, every verification row's tool run again (its builds cached): what a changed
+            # design or resetfx costs on top of the emulator
+            rever = bb.cli(["build", "-q", "--force", "--reverify", "-o", str(tdp / "b0")], cold_env, td)
+            say(f"   resetfx build --reverify {rever[0]:4.1f} / {rever[1]:6.1f}   (every row's tool run, tool builds cached)")
             say("   targets (wall): " + ", ".join(f"{k} < {v:g} s {'met' if times[k][0] < v else 'NOT met'}"
                                              for k, v in TARGETS.items()))
     say(f"load after: {bb.load()}")
