@@ -155,7 +155,8 @@ def main(argv=None) -> int:
             warm = [bb.cli(["reproduce", "-q", "-o", str(tdp / f"r{i + 1}")], cold_env, td) for i in range(1 if a.quick else 2)]
             times["reproduce warm"] = min(warm, key=lambda t: t[1])
             say(f"   resetfx reproduce warm {times['reproduce warm'][0]:6.1f} / {times['reproduce warm'][1]:6.1f}")
-            # warm: the same output folder again (its verify/build holds the tool builds, as a user's rerun)
+            # warm: the same output folder again, as a user's rerun (the shared HDL cache holds the tool
+            # builds and the records of the verified rows)
             bb.cli(["build", "-q", "-o", str(tdp / "b0")], cold_env, td)
             builds = [bb.cli(["build", "-q", "--force", "-o", str(tdp / "b0")], cold_env, td)
                       for _ in range(1 if a.quick else 2)]

@@ -26,7 +26,9 @@ __all__ = ["SECTION_TITLES", "BUILD_DIR", "BuildResult", "build", "closed_loop_t
 SECTION_TITLES = ("Design and DF/HOSIDF analysis", "Fixed-point formats", "Generated code", "Bit-exact verification",
                   "Float vs fixed point", "Closed-loop experiments", "Paper reproduction")
 
-#: The verification work folder (compiled harnesses, Verilator cache) inside ``verify/``.
+#: The verification work folder (the compiled C harnesses and their I/O) inside ``verify/``; the
+#: Verilator and GHDL builds are kept in the shared HDL cache (``$RESETFX_HDL_CACHE``), for every
+#: output folder.
 BUILD_DIR = "build"
 
 
@@ -236,6 +238,7 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
     from resetfx.experiments.paper import setup_from_spec
     from resetfx.flow.generate import generated_files
     from resetfx.reports.verify_report import family_table, range_table, write_verification
+    from resetfx.toolchain.hdl_work import default_workdir
     from resetfx.verification.plan import verify_design
 
     ex = spec.experiments
@@ -292,7 +295,8 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
     vdir = out.sub("verify")      # before the tools write verify/build: the folder is resetfx's
     vrep = verify_design(ir, n_c or ex.verify_samples_c, n_verilog or ex.verify_samples_verilog, verilog,
                          closed_loop=closed_loop_trace(spec, design), workdir=vdir.path / BUILD_DIR, icarus=icarus and verilog,
-                         vhdl=verify_vhdl, n_vhdl=n_vhdl, progress=prog, reuse=not reverify)
+                         vhdl=verify_vhdl, n_vhdl=n_vhdl, progress=prog, reuse=not reverify,
+                         hdl_workdir=default_workdir())
     table = write_verification(vdir, None, vrep)
     sections.append(Section(SECTION_TITLES[3], [
         f"Verification {'PASSED' if vrep.ok else 'FAILED'}: every output sample and every persisting register "

@@ -308,7 +308,8 @@ def _reusing(ir: ControllerIR, target: str, families: dict, writes: list, kind: 
 def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_000, verilog: bool = True,
                   closed_loop: np.ndarray | None = None, workdir=None, seed: int = 0, progress=None,
                   icarus: bool = False, vhdl: bool = False, n_vhdl: int | None = None,
-                  jobs: int | None = None, reuse: bool = False, reuse_cache=None) -> VerifyReport:
+                  jobs: int | None = None, reuse: bool = False, reuse_cache=None,
+                  hdl_workdir=None) -> VerifyReport:
     """Verify the C (``-O2`` and sanitizer builds) and, if ``verilog``, the Verilog of ``ir`` (and its
     VHDL if ``vhdl``), each over the vector families of :func:`vector_families`, every family from the
     power-up state.
@@ -332,6 +333,11 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         Error counts of a closed-loop run, one more vector family.
     workdir : str or Path, optional
         Tool work folder (builds, harness I/O).
+    hdl_workdir : str or Path, optional
+        The Verilator, Icarus and GHDL rows' work folder (default ``workdir``).  Their builds are
+        content-keyed and sealed and each simulation runs in a folder of its own, so the shared HDL
+        cache (:func:`resetfx.toolchain.hdl_work.default_workdir`) may hold them for every output
+        folder (``resetfx build`` and ``verify`` pass it); the C harnesses stay in ``workdir``.
     seed : int
         Seed of the random families.
     progress : Progress, optional
@@ -367,6 +373,7 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         n_vhdl = min(n_verilog, N_VHDL_DEFAULT) if n_vhdl is None else n_vhdl
         n_vhdl = check_verify("--samples-vhdl", n_vhdl, MAX_VERIFY_SAMPLES_VERILOG, n_states)
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
+    hdl_dir = workdir if hdl_workdir is None else hdl_workdir
     # every row's vectors first (cheap, and deterministic: they do not depend on the order rows run in)
     # (target, families, the seed of its gain writes, its tool kind, run(families, progress, traces))
     rows: list[tuple[str, dict, int, str, object]] = []
@@ -380,15 +387,15 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
     if verilog:
         fams = vector_families(ir, n_verilog, seed + 10, None if closed_loop is None else closed_loop[: n_verilog // 2])
         rows.append(("Verilog (Verilator)", fams, seed + 10, "verilator",
-                     lambda f, p, t: _verilator_target(ir, f, workdir, seed + 10, p)))
+                     lambda f, p, t: _verilator_target(ir, f, hdl_dir, seed + 10, p)))
     if icarus:
         fams = vector_families(ir, ICARUS_SAMPLES, seed + 20)
         rows.append(("Verilog (Icarus)", fams, seed + 20, "icarus",
-                     lambda f, p, t: _icarus_target(ir, f, workdir, seed + 20, p, jobs)))
+                     lambda f, p, t: _icarus_target(ir, f, hdl_dir, seed + 20, p, jobs)))
     if vhdl:
         fams = vector_families(ir, n_vhdl, seed + 30, None if closed_loop is None else closed_loop[: n_vhdl // 2])
         rows.append(("VHDL (GHDL)", fams, seed + 30, "ghdl",
-                     lambda f, p, t: _ghdl_target(ir, f, workdir, seed + 30, p, jobs)))
+                     lambda f, p, t: _ghdl_target(ir, f, hdl_dir, seed + 30, p, jobs)))
 
     total = sum(len(v) for _, f, _, _, _ in rows for v in f.values())
     # one bar for every target's samples; it names the target heard from last
