@@ -167,6 +167,7 @@ def plot_df_bode(out: OutputDir, f, c1, l1, s, title: str, name: str = "df_bode.
     a1.legend(fontsize=LEGEND_FONTSIZE)
     a2.legend(fontsize=LEGEND_FONTSIZE)
     a1.set_title(f"DF Bode plot: {title}")
+    _minor_ticks_in_view(a1, a2)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -182,6 +183,7 @@ def plot_l3_sequences(out: OutputDir, f, l3s: dict, name: str = "l3_sequences.pn
     ax.set_title("third-harmonic open loop of the four sequences (Table I)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=LEGEND_FONTSIZE)
+    _minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -231,6 +233,7 @@ def plot_block_responses(dc, ir, out: OutputDir, name: str = "block_responses.pn
     a1.legend(fontsize=LEGEND_FONTSIZE, ncol=min(3, len(dc.blocks)))
     a3.legend(fontsize=LEGEND_FONTSIZE, ncol=min(3, len(dc.blocks)))
     a1.set_title(f"float64 vs quantised blocks ({ir.meta_dict().get('policy', '')})")
+    _minor_ticks_in_view(a1, a2, a3)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -270,6 +273,7 @@ def plot_sweep(rows, out: OutputDir, name: str = "wordlength_sweep.png", budget_
     ax.set_title("word length vs deviation of the DAC code from the float64 controller")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=LEGEND_FONTSIZE)
+    _minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -305,6 +309,7 @@ def plot_fixed_point_hosidf(out: OutputDir, data, name: str = "fixed_point_hosid
                  f"bound by the {lin.kind}, register {lin.node}, at {lin.freq_hz:g} Hz)", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=LEGEND_FONTSIZE, ncol=3)
+    _minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -341,6 +346,7 @@ def plot_orderings(parts, plant, scores, band_hz, out: OutputDir, name: str = "o
     ax.set_title("orderings ranked by the HOSIDF criterion (smallest J first)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=LEGEND_FONTSIZE)
+    _minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -508,5 +514,6 @@ def plot_study_lines(out: OutputDir, name: str, lines: dict, xlabel: str, ylabel
     ax.grid(True, which="both", alpha=0.3)
     if len(lines) > 1 or next(iter(lines), "") != "":
         ax.legend(fontsize=LEGEND_FONTSIZE)
+    _minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name, dpi=90)
