@@ -92,8 +92,8 @@ def cmd_reproduce(args) -> int:
     spec = _paper_spec(args, "the paper's tables need the PI+CgLp structure")
     calibration = _calibration(args.calibrated) if args.calibrated is not None else None
     out = OutputDir(args.out, args.force)         # once: the units study goes into a subfolder of the same run
-    # a second process compiles the idealised sweeps' kernels while the tables run, and draws the
-    # figures while the later parts run (the same bytes as drawn here)
+    # child processes compile the idealised sweeps' kernels while the hardware sweeps run, and draw
+    # the figures while the later parts run (the same bytes as drawn here)
     with figure_worker() as worker, scale_runner(args):
         setup = setup_from_spec(spec)
         ready = worker.call(ideal_kernels, setup.kp_native) if not args.no_sweeps else None

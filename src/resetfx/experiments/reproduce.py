@@ -163,7 +163,7 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
 def ideal_kernels(kp_native: float | None = None) -> None:
     """Compile (or load from the on-disk kernel cache) the batched kernels of the idealised loop's
     IRs, the ones :func:`reproduce`'s idealised sweeps run: another process can do this while the
-    tables run (a first run compiles them on both cores at once); the results do not depend on it.
+    hardware sweeps run (a first run compiles them on both cores at once); the results do not depend on it.
 
     Parameters
     ----------
