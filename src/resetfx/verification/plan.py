@@ -294,7 +294,7 @@ def _reusing(ir: ControllerIR, target: str, families: dict, writes: list, kind: 
     hit = rz.lookup(key, target, runs, latency, cache)
     if hit is not None:
         if shared is not None:
-            shared.advance(sum(r.n_samples for r in runs), f"{target} {rz.REUSED_NOTE}")
+            shared.advance(sum(r.n_samples for r in runs), f"{target}: {rz.REUSED_NOTE} (key {key[:16]})")
         counts = [FamilyCount(r.family, True, r.n_samples, r.n_resets, r.n_dac_saturations) for r in runs]
         return dataclasses.replace(combine(target, counts, (), latency), reused=key)
     res = go(families, progress, traces)
