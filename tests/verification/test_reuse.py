@@ -81,8 +81,14 @@ def test_a_passing_row_is_recorded_then_reused_without_running_its_tool(tmp_path
     recs = _records(tmp_path)
     assert len(recs) == 2
     monkeypatch.setattr(plan, "_c_target", _Counting(plan._c_target, refuse=True))
-    again = _verify(tmp_path)
+    monkeypatch.setenv("COLUMNS", "300")        # the whole line: a narrow one shortens the names
+    from resetfx.core.progress import Progress
+    prog = Progress("build", 7, quiet=True)
+    prog.phase("verifying (C)")
+    again = _verify(tmp_path, progress=prog)
     assert again.ok
+    # the progress line says so, with the key
+    assert f"{rz.REUSED_NOTE} (key {again.results[-1].reused[:16]})" in prog.line()
     assert sorted(r.reused for r in again.results) == sorted(p.stem for p in recs)
     for a, b in zip(first.results, again.results):
         assert a.reuse_note == "" and b.reuse_note == f"{rz.REUSED_NOTE} (key {b.reused})"
