@@ -42,10 +42,14 @@ class BuildResult:
     sections: tuple[Section, ...]
 
 
+#: The build's manifest, at the top of the folder.
+MANIFEST = "manifest.json"
+
+
 def manifest_files(root: Path) -> list[str]:
     """The report's files below ``root``, relative and sorted: everything but resetfx's own
-    bookkeeping (markers, temporary files of an atomic write) and the verification work folder
-    ``verify/build``.  Paths are tested relative to ``root``, so an output folder that is itself
+    bookkeeping (markers, temporary files of an atomic write), the verification work folder
+    ``verify/build`` and the manifest itself (:data:`MANIFEST`).  Paths are tested relative to ``root``, so an output folder that is itself
     called ``build`` (or lies below one) still lists its files."""
     from resetfx.reports.outputs import MARKER
     from resetfx.toolchain.run import TMP_MARKER
@@ -57,6 +61,8 @@ def manifest_files(root: Path) -> list[str]:
         name = rel.parts[-1]
         if name in (MARKER, TMP_MARKER) or (name.startswith(".") and name.endswith(".tmp")):
             continue
+        if rel.as_posix() == MANIFEST:
+            continue               # the list is written into it: a rerun would list it, a first run not
         files.append(rel.as_posix())
     return sorted(files)
 
@@ -350,7 +356,7 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
     doc = Document(f"resetfx build report: {spec.name}", intro, tuple(sections), numbered=True)
     out.write_text("report.md", to_markdown(doc))
     out.write_text("report.html", to_html(doc, out.path))
-    write_json(out, "manifest.json", {"resetfx": __version__, "design": spec.name, "ir_digest": ir.digest(),
+    write_json(out, MANIFEST, {"resetfx": __version__, "design": spec.name, "ir_digest": ir.digest(),
                                       "spec_sha256": spec_sha, "spec_file": SPEC_COPY, "tools": tools,
                                       "verified": vrep.ok, "latency_cycles": ir.latency_cycles,
                                       "policy": design.policy.label(), "timing": verdict,

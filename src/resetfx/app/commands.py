@@ -164,7 +164,6 @@ def cmd_verify(args) -> int:
     from resetfx.flow.spec import load_spec
     from resetfx.reports.outputs import OutputDir
     from resetfx.reports.verify_report import write_verification
-    from resetfx.toolchain.hdl_work import default_workdir
     from resetfx.verification.plan import verify_design
     spec = load_spec(args.spec)
     n_c, n_v = sample_counts(args, spec)
@@ -180,7 +179,7 @@ def cmd_verify(args) -> int:
     prog.phase("verifying")      # each target a task of it: samples, rate, ETA
     rep = verify_design(design.ir, n_c, n_v, verilog,
                         closed_loop=closed_loop_trace(spec, design), workdir=out.path / BUILD_DIR, progress=prog,
-                        icarus=icarus, vhdl=vhdl, n_vhdl=n_h, hdl_workdir=default_workdir())
+                        icarus=icarus, vhdl=vhdl, n_vhdl=n_h)
     prog.done()
     table = write_verification(out, spec.name, rep)
     say(args, table.markdown(), f"verification {'PASSED' if rep.ok else 'FAILED'}; wrote {out.path}/verify.md")

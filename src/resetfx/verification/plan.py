@@ -337,7 +337,8 @@ def verify_design(ir: ControllerIR, n_c: int = 1_000_000, n_verilog: int = 100_0
         The Verilator, Icarus and GHDL rows' work folder (default ``workdir``).  Their builds are
         content-keyed and sealed and each simulation runs in a folder of its own, so the shared HDL
         cache (:func:`resetfx.toolchain.hdl_work.default_workdir`) may hold them for every output
-        folder (``resetfx build`` and ``verify`` pass it); the C harnesses stay in ``workdir``.
+        folder (``resetfx build`` passes it; ``verify`` keeps every build in its ``-o`` folder); the C
+        harnesses stay in ``workdir``.
     seed : int
         Seed of the random families.
     progress : Progress, optional
