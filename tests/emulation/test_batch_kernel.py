@@ -220,6 +220,37 @@ def test_plant_with_input_delay(monkeypatch):
     assert not np.array_equal(plain.summary, got.summary)        # the delay matters
 
 
+def test_a_huge_finite_output_latches_the_rail_the_exact_loop_latches(setup, monkeypatch):
+    """A disturbance of 1e30 drives y far beyond the int64 range of the counts while it stays finite:
+    every kernel latches the int32 rail of the exact arithmetic (reference_loop: Python integers).
+    (numba's floor converts to int64, undefined there: the vectorised kernel latched the negative
+    rail for a huge positive output, the scalar ones the positive rail.)"""
+    from resetfx.emulation.reference_loop import reference_closed_loop
+    ir, cfg = setup.ir(1), setup.cfg
+    n = 600
+    scs, sigs = [], []
+    for i in range(4):
+        d = np.zeros(n)
+        d[100 + 10 * i:] = (1e30, -1e30, 3e28, -5e27)[i]
+        sigs.append(signals.Signals(np.zeros(n, dtype=np.int64), np.zeros(n), d, 10))
+        scs.append(Scenario(duration_s=n / cfg.rate_hz, t_ss_s=0.0))
+    fbs = [True] * 4
+    ref = reference(ir, cfg, scs, sigs, fbs, monkeypatch)
+    got = run_batch([Job(ir, sc) for sc in scs], cfg, record=True, signals=sigs, fast=True)
+    one = run_batch([Job(ir, scs[0])], cfg, signals=sigs[:1], fast=True)        # the scalar sim_fixed
+    np.testing.assert_array_equal(one.summary[0], ref.summary[0])
+    rails = set()
+    for i in range(4):
+        counts, dac = reference_closed_loop(ir, cfg, sigs[i])
+        assert counts.shape[0] == n                                             # y stayed finite
+        np.testing.assert_array_equal(ref.traces[i].counts, counts, err_msg=f"generic, job {i}")
+        np.testing.assert_array_equal(ref.traces[i].dac, dac, err_msg=f"generic, job {i}")
+        assert_same_job(got, i, ref, i, f"batched, job {i}")
+        rails |= set(np.unique(counts[np.abs(counts) > 2**30]).tolist())
+        assert np.abs(ref.traces[i].position_m).max() / cfg.encoder_resolution_m > 2.0**66   # beyond int64
+    assert rails == {2147483647, -2147483648}                                  # both rails latched
+
+
 def test_queues_are_balanced_and_sorted_by_length():
     lens = np.array([5, 50, 7, 40, 9] + [10] * 12)
     qs = batch_kernel.queues_of(np.arange(17), lens, 2)

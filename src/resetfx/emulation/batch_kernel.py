@@ -62,7 +62,7 @@ from resetfx.fixedpoint.ir import ControllerIR
 #: Template of the generated batched kernel module.
 BATCH_TEMPLATE = "python/batch_kernel.py.j2"
 #: Bumped when the generated module's interface changes.
-BATCH_ABI = 3
+BATCH_ABI = 4
 #: Samples per chunk of the lane-minor signal buffers: 3 x 8 bytes x CHUNK x BLOCK_LANES = 24 KiB
 #: stay in L1 while a lane's column is written (with 256 samples, 96 KiB, every store of the
 #: transposition missed L1: it took more time than the whole controller).
@@ -133,15 +133,20 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
     cl = CHUNK * L
     cbuf = {"noise": 0, "dist": cl, "trace": [(2 + i) * cl for i in range(7)], "size": 9 * cl}
     carried = [dict(r, row=r["slot"] * L, i32=_fits_int32(ir.registers[r["index"]])) for r in carried]
-    # a run-time coefficient is a register local, one per lane (the template suffixes it per half)
+    # a run-time coefficient is a register local, one per lane (the template suffixes it per half);
+    # a node whose fit limits lie in int32 is sign-extended from 32 bits after its fit (the same
+    # value: LLVM then knows the products that read it are 32 x 32 -> 64-bit)
     steps = [dict(st, ops=[dict(op, terms=[dict(t, coef_var=bool(o.terms[i].coef_reg))
-                                           for i, t in enumerate(op["terms"])]) if op["kind"] == "node" else op
+                                           for i, t in enumerate(op["terms"])],
+                                i32=_limits_int32(ir.reg(o.dst).fit_min, ir.reg(o.dst).fit_max))
+                           if op["kind"] == "node" else op
                            for op, o in zip(st["ops"], step.ops)]) for st, step in zip(ctx["steps"], ir.steps)]
+    rt_coefs = _run_time_coefficients(steps, ir)
     ctx.update({
-        "abi": BATCH_ABI, "steps": steps, "order": n, "half": HALF,
+        "abi": BATCH_ABI, "batch_steps": steps, "order": n, "half": HALF,
         "halves": [{"s": "" if c == 0 else f"_{c}", "off": c * HALF} for c in range(CHAINS)], "plant_range": list(range(n)), "plant": plant, "carried": carried,
         "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK, "cbuf": cbuf,
-        "vector_lanes": vector_lanes(),
+        "vector_lanes": vector_lanes(), "rt_coefs": rt_coefs,
         "raw_var": regs[ctx["raw_input"]]["var"], "out_var": regs[ctx["output"]]["var"],
         "flags": [r["var"] for r in ctx["flags"]],
         "deps": dependency_fingerprint(),
@@ -149,13 +154,37 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
     return ctx
 
 
+def _run_time_coefficients(steps: list, ir: ControllerIR) -> list[int]:
+    """Turn the literal int32 coefficients and the alignments of aligned terms (``(c * x) << align``)
+    of ``steps`` into the kernel's run-time constants ``kc<j>``, ``ka<j>`` (rewriting their terms in
+    place) and return their values, coefficient and alignment in turn (the generated module's
+    ``COEFS``, which the driver passes as the ``kc`` argument).  LLVM reads a shift by a constant as
+    a product and folds it into the coefficient (``x * (c << align)``: a factor beyond int32, so a
+    64-bit product, vpmullq: 3 uops, 15 cycles of latency on the loop's longest chain); values it
+    cannot see stay an int32 factor (vpmuldq, 5 cycles) and a shift.  Same product, same bits."""
+    values: list[int] = []
+    for st, step in zip(steps, ir.steps):
+        for op, o in zip(st["ops"], step.ops):
+            if op["kind"] != "node":
+                continue
+            for t, term in zip(op["terms"], o.terms):
+                if t["align"] and not term.coef_reg and _limits_int32(term.coef, term.coef):
+                    j = len(values) // 2
+                    t.update(coef=f"kc{j}", coef_var=False, align=f"ka{j}")
+                    values += [int(term.coef), int(term.align)]
+    return values
+
+
 def _fits_int32(reg) -> bool:
     """True when every value register ``reg`` can hold (its format, its fit limits and its initial
     value) lies in int32: the kernel then loads it sign-extended from 32 bits, which lets LLVM
     multiply it with one 32 x 32 -> 64-bit instruction (vpmuldq) instead of a 64-bit product."""
-    lo = min(reg.fmt.min_int, reg.fit_min, reg.init)
-    hi = max(reg.fmt.max_int, reg.fit_max, reg.init)
-    return -(1 << 31) <= lo and hi < (1 << 31)
+    return _limits_int32(min(reg.fmt.min_int, reg.fit_min, reg.init), max(reg.fmt.max_int, reg.fit_max, reg.init))
+
+
+def _limits_int32(lo: int, hi: int) -> bool:
+    """True when ``[lo, hi]`` lies in int32."""
+    return -(1 << 31) <= int(lo) and int(hi) < (1 << 31)
 
 
 def plant_vector(phi1, gam1, phi2, gam2, cvec, dfeed) -> np.ndarray:
@@ -403,7 +432,7 @@ def run_blocks(tasks: list[tuple], args, parallel: bool) -> BlockStats:
         q = np.ascontiguousarray(q, dtype=np.int64)
         c0 = time.thread_time()
         steps = (bk.module.block_record if record else bk.module.block)(q, int(lanes), regs0, pm, int(qdelay),
-                                                                         args.hw, args.jobs, args.out)
+                                                                         args.hw, args.jobs, args.out, bk.module.COEFS)
         return int(lens[q].sum()), int(steps) * min(int(lanes), q.shape[0]), time.thread_time() - c0
 
     n_threads = numba.get_num_threads() if parallel else 1

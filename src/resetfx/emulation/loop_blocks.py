@@ -83,22 +83,29 @@ def _latch(x, cvec, dfeed, code_prev, in_per_code, dk, out_to_counts, noise_k, i
     return y, np.int64(_encoder_count(y, out_to_counts, noise_k, inv_res, enc_round, enc_off)), True
 
 
+#: The latch clamps ``y * out_to_counts + noise`` to +-2**62 before its floor: numba's
+#: ``math.floor`` converts to int64, and a float outside the int64 range converts to an undefined
+#: value (LLVM poison; x86 gives INT64_MIN), so a huge but finite output latched the negative rail
+#: in the vectorised kernel and the positive one in the scalar kernels.  Within +-2**62 the floor is
+#: exact; beyond it, the glitch offset and the int32 clamp give the rail the exact arithmetic gives
+#: (``reference_loop``: Python integers) for any offset under 2**61.
+_PC_LIMIT = 4611686018427387904.0
+
+
 @njit(cache=True, inline="always")
 def _encoder_count(y, out_to_counts, noise_k, inv_res, enc_round, enc_off):
-    """The count the encoder latches for a finite output ``y`` (as a float64 holding an integer in
-    the int32 range; the caller converts).  Pure and branch-light, so the batched kernel
-    (``templates/python/batch_kernel.py.j2``) vectorises it across simulations."""
+    """The count the encoder latches for a finite output ``y``: an int64 in the int32 range.  Pure
+    and branch-light, so the batched kernel (``templates/python/batch_kernel.py.j2``) vectorises it
+    across simulations."""
     pc = y * out_to_counts + noise_k * inv_res
     if enc_round == 1:
         pc = pc + 0.5
-    pf = math.floor(pc)
+    pc = _PC_LIMIT if pc > _PC_LIMIT else pc
+    pc = pc if pc >= -_PC_LIMIT else -_PC_LIMIT        # (and a NaN, were the noise not finite)
+    pf = np.int64(math.floor(pc))
     if enc_off != 0:
         pf = pf + enc_off
-    if pf > 2147483647:
-        pf = 2147483647.0
-    elif pf < -2147483648:
-        pf = -2147483648.0
-    return pf
+    return min(max(pf, np.int64(-2147483648)), np.int64(2147483647))
 
 
 @njit(cache=True)
