@@ -21,7 +21,9 @@ numba's on-disk cache keys a compiled function by its own file only: after editi
 njit code these kernels call (loop_blocks, kernel_args, float_controller, emulate), clear the
 ``__pycache__`` entries of this module (``kernel.*.nbi``/``.nbc``) or numba may load the old code.
 The specialised kernels do not have this problem (their source names a hash of those modules,
-:func:`resetfx.emulation.kernel_source.dependency_fingerprint`).
+:func:`resetfx.emulation.kernel_source.dependency_fingerprint`).  (Last such edit: the encoder
+latch's clamp before its floor, ``loop_blocks._encoder_count``; this note changed with it so that
+the stamp numba checks changed too.)
 """
 from __future__ import annotations
 
