@@ -21,7 +21,7 @@ import numba
 import numpy as np
 import pytest
 
-from resetfx.emulation import batch_kernel, emulate, kernel_args as ka, signals
+from resetfx.emulation import batch_kernel, batch_queues, emulate, kernel_args as ka, signals
 from resetfx.emulation.batch import Job, run_batch
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.emulation.faults import Faults, StuckDac
@@ -261,6 +261,9 @@ def test_queues_are_balanced_and_sorted_by_length():
     for q, lanes, work in qs:                                            # the work is the kernel's steps
         assert lanes in batch_kernel.LANE_CHOICES
         assert work == lanes * batch_kernel.lane_steps(lens[q].tolist(), lanes)
+    # a queue steps whole vectors of lanes: five jobs cost 8 lanes (4 or 8 per vector), not 5
+    (q5, lanes5, work5), = batch_kernel.queues_of(np.arange(5), np.full(5, 100), 1)
+    assert lanes5 == 5 and work5 == 8 * 100 == batch_queues.stepped_lanes(5) * 100
     assert len(batch_kernel.queues_of(np.arange(3), lens[:3], 8)) == 3      # no empty queue
     with pytest.raises(ValueError):
         batch_kernel.queues_of(np.arange(3), lens[:3], 1, batch_kernel.BLOCK_LANES + 1)
@@ -276,6 +279,30 @@ def test_lane_schedule_and_choice():
     assert batch_kernel.best_lanes([7, 5, 3]) == 3
     assert list(batch_kernel.queues_per_ir(np.array([10, 10, 10, 10]), 2)) == [1, 1, 1, 1]
     assert list(batch_kernel.queues_per_ir(np.array([90, 10]), 2)) == [2, 1]
+
+
+def test_the_tables_split_no_ir_into_queues_that_cost_more(setup):
+    """The jobs of the paper's tables (seven IRs, three of them with five jobs): costed in whole
+    vectors of lanes, no five-job IR is split in two (two vectors of mostly idle lanes), and the
+    threads' makespan is shorter than with the split the busy-lane count chose (1.89 -> 1.96 cores)."""
+    from resetfx.experiments import paper_tables
+    by: dict = {}
+    for j in paper_tables.table_jobs(setup, paper_tables.ReproSettings()):
+        by.setdefault(j.controller, []).append(j.scenario.n_samples(setup.cfg.rate_hz))
+    lens = [np.array(v) for v in by.values()]
+    work = np.array([l.sum() for l in lens])
+
+    def tasks_of(i, n):
+        return [w for _, _, w in batch_kernel.queues_of(np.arange(len(lens[i])), lens[i], n)]
+
+    def span(qs):
+        return batch_queues.makespan([c for i, n in enumerate(qs.tolist()) for c in tasks_of(i, n)], 2)
+
+    costed = batch_kernel.queues_per_ir(work, 2, tasks_of)
+    busy_only = batch_kernel.queues_per_ir(work, 2)
+    assert all(n == 1 for n, l in zip(costed.tolist(), lens) if len(l) <= 8)
+    assert any(n > 1 for n, l in zip(busy_only.tolist(), lens) if len(l) <= 8)      # what it did before
+    assert span(costed) < span(busy_only)
 
 
 def test_faults_and_lone_jobs_fall_back_with_the_same_results(setup, monkeypatch):

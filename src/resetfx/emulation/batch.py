@@ -237,8 +237,9 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
 
     t0 = time.perf_counter()
     tasks = []
-    n_queues = batch_queues.queues_per_ir(np.array([lens[idx].sum() for _, _, idx in batched]),
-                                          numba.get_num_threads() if parallel else 1)
+    n_queues = batch_queues.queues_per_ir(
+        np.array([lens[idx].sum() for _, _, idx in batched]), numba.get_num_threads() if parallel else 1,
+        lambda i, n: [w for _, _, w in batch_queues.queues_of(batched[i][2], lens[batched[i][2]], n)])
     for (c, bk, idx), nq in zip(batched, n_queues):
         pv = _plant_view(c, ctrl)
         pm = batch_kernel.plant_vector(pv.phi1, pv.gam1, pv.phi2, pv.gam2, pv.cvec, pv.dfeed)

@@ -80,6 +80,24 @@ def best_lanes(lens, most: int = BLOCK_LANES, granule: int = LANE_CHOICES[0]) ->
     return best
 
 
+def stepped_lanes(lanes: int) -> int:
+    """Lanes the kernel steps for a queue on ``lanes`` lanes: whole vectors
+    (:func:`resetfx.emulation.vector_width.vector_lanes`), so a queue of 5 jobs costs 8 lanes with
+    512-bit vectors, and splitting it into queues of 3 and 2 costs twice that.
+
+    Parameters
+    ----------
+    lanes : int
+        Lanes the queue runs on.
+
+    Returns
+    -------
+    int
+    """
+    v = vector_lanes()
+    return min(BLOCK_LANES, -(-max(1, int(lanes)) // v) * v)
+
+
 def queues_of(jobs: np.ndarray, lens: np.ndarray, n_queues: int = 1, lanes: int = BLOCK_LANES) -> list[tuple]:
     """Split ``jobs`` (indices) into at most ``n_queues`` queues for lanes that refill: each queue
     sorted longest first (the last runs to start, those the lanes drain on, are the shortest),
@@ -101,7 +119,8 @@ def queues_of(jobs: np.ndarray, lens: np.ndarray, n_queues: int = 1, lanes: int 
     -------
     list of tuple
         ``(queue, lanes, work)`` per queue: job indices (int64) in the order they start, lanes, and
-        the lane-samples it will step (its cost); the costliest first.
+        the lane-samples it will step (its cost: whole vectors of lanes, :func:`stepped_lanes`);
+        the costliest first.
     """
     if not 1 <= int(lanes) <= BLOCK_LANES:
         raise ValueError(f"lanes {lanes} outside 1..{BLOCK_LANES}")
@@ -114,7 +133,7 @@ def queues_of(jobs: np.ndarray, lens: np.ndarray, n_queues: int = 1, lanes: int 
     for i in range(q):
         part = sorted_lens[i::q].tolist()
         n_l = best_lanes(part, int(lanes), vector_lanes())
-        out.append((order[i::q], n_l, n_l * lane_steps(part, n_l)))
+        out.append((order[i::q], n_l, stepped_lanes(n_l) * lane_steps(part, n_l)))
     out.sort(key=lambda t: -t[2])
     return out
 
@@ -141,7 +160,7 @@ def makespan(work, threads: int) -> float:
     return max(free)
 
 
-def queues_per_ir(work: np.ndarray, threads: int) -> np.ndarray:
+def queues_per_ir(work: np.ndarray, threads: int, tasks_of=None) -> np.ndarray:
     """How many queues each IR's jobs form when a batch of IRs with ``work`` samples each shares
     ``threads`` threads: one (all its jobs on one set of lanes: the busiest) unless splitting the
     IR into one queue per thread shortens the batch (:func:`makespan`).  IRs are tried from the
@@ -156,6 +175,9 @@ def queues_per_ir(work: np.ndarray, threads: int) -> np.ndarray:
         Samples per IR.
     threads : int
         Threads.
+    tasks_of : callable, optional
+        ``tasks_of(i, n)``: the costs of the ``n`` queues IR ``i`` forms (what :func:`queues_of`
+        returns as work: whole vectors of lanes).  Default: ``n`` equal shares of ``work[i]``.
 
     Returns
     -------
@@ -167,9 +189,18 @@ def queues_per_ir(work: np.ndarray, threads: int) -> np.ndarray:
     q = np.ones(work.shape[0], dtype=np.int64)
     if t == 1 or work.shape[0] == 0:
         return q
+    if tasks_of is None:
+        def tasks_of(i, n):
+            return [work[i] / n] * n
+    memo: dict = {}
 
     def span(qs):
-        return makespan([w / n for w, n in zip(work.tolist(), qs.tolist()) for _ in range(int(n))], t)
+        costs = []
+        for i, n in enumerate(qs.tolist()):
+            if (i, n) not in memo:
+                memo[(i, n)] = [float(c) for c in tasks_of(i, int(n))]
+            costs += memo[(i, n)]
+        return makespan(costs, t)
 
     best = span(q)
     for i in np.argsort(work, kind="stable").tolist():
