@@ -132,11 +132,12 @@ def test_every_lane_count_gives_the_same_samples(setup, monkeypatch, lanes):
         np.testing.assert_array_equal(out.summ[:-1], ref.summary, err_msg=f"{lanes} lanes, record={record}")
         assert out.summ[-1, 8] == 0.0 and out.summ[-1, 4] == 0.0    # the empty run: nothing counted
         assert stats.samples == lens.sum()
-        # lanes refill: the kernel stepped no more lane-samples than the queue dealt on its lanes
-        # in order, and far fewer than with every lane waiting for the longest run (no refill)
-        assert stats.lane_samples < lanes * lens.max() * -(-len(order) // lanes)
+        # lanes refill: the kernel took fewer time steps than with every lane waiting for the
+        # longest run (no refill); it steps whole vectors of lanes
+        steps, rest = divmod(stats.lane_samples, batch_queues.stepped_lanes(lanes))
+        assert rest == 0 and steps < lens.max() * -(-len(order) // lanes)
         if lanes == 1:
-            assert stats.lane_samples == lens.sum()                   # one lane is never idle
+            assert steps == lens.sum()                                # one lane is never idle
         if record:
             for i, t in enumerate(ref.traces):
                 v = ka._trace_view(i, jt, out)

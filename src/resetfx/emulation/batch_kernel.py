@@ -51,7 +51,7 @@ import numpy as np
 
 from resetfx.core.templates import render
 from resetfx.emulation.batch_queues import (BLOCK_LANES, LANE_CHOICES, best_lanes, lane_steps,  # noqa: F401
-                                            queues_of, queues_per_ir)
+                                            queues_of, queues_per_ir, stepped_lanes)
 from resetfx.emulation.emulate import import_generated, kernel_cache_dir
 from resetfx.emulation.kernel_source import dependency_fingerprint, kernel_context
 from resetfx.emulation.loop_blocks import N_ACC
@@ -386,7 +386,7 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
 @dataclass(frozen=True)
 class BlockStats:
     """What the batched kernel did in one batch: samples of the runs, and lane-samples it stepped
-    (lanes x time steps; the difference is lanes idle)."""
+    (whole vectors of lanes x time steps; the difference is lanes idle)."""
 
     samples: int = 0
     lane_samples: int = 0
@@ -433,7 +433,8 @@ def run_blocks(tasks: list[tuple], args, parallel: bool) -> BlockStats:
         c0 = time.thread_time()
         steps = (bk.module.block_record if record else bk.module.block)(q, int(lanes), regs0, pm, int(qdelay),
                                                                          args.hw, args.jobs, args.out, bk.module.COEFS)
-        return int(lens[q].sum()), int(steps) * min(int(lanes), q.shape[0]), time.thread_time() - c0
+        # lane-samples as the kernel steps them: whole vectors of lanes (a queue of 5 steps 8)
+        return int(lens[q].sum()), int(steps) * stepped_lanes(min(int(lanes), q.shape[0])), time.thread_time() - c0
 
     n_threads = numba.get_num_threads() if parallel else 1
     if n_threads > 1 and len(tasks) > 1:
