@@ -223,7 +223,7 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     order = np.argsort(-lens, kind="stable").astype(np.int64)     # longest first: good load balance
     # several fault-free jobs of one IR: its batched kernel (SIMD across the jobs); the rest in
     # the scalar kernels (specialised or generic)
-    batched = batch_kernel.plan(ctrls, ctrl, jt, lens, mode, FAST_MIN_SAMPLES)
+    batched = batch_kernel.plan(ctrls, ctrl, jt, lens, mode, FAST_MIN_SAMPLES, "block_record" if record else "block")
     in_batched = np.zeros(len(jobs), dtype=bool)
     for _, _, idx in batched:
         in_batched[idx] = True

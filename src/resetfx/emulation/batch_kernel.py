@@ -338,11 +338,14 @@ def batch_enabled() -> bool:
     return os.environ.get(BATCH_ENV, "").strip().lower() not in ("0", "false", "no", "off")
 
 
-def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int) -> list[tuple]:
+def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int,
+         entry: str = "block") -> list[tuple]:
     """Which jobs of a batch run in batched kernels: ``(controller row, BatchKernel, job indices)``
     per IR with at least :data:`BATCH_MIN_JOBS` fault-free jobs, when ``mode`` is ``"on"``, or
-    ``"auto"`` and the kernel is already compiled (in this process or on disk) or the IR's jobs
-    simulate at least ``min_samples`` samples (they pay for the compile).
+    ``"auto"`` and the kernel's ``entry`` (``"block"``, or ``"block_record"`` for a batch that
+    keeps traces) is already compiled (in this process or on disk) or the IR's jobs simulate at
+    least ``min_samples`` samples (they pay for the compile: ``block_record`` took 14 s of CPU
+    per IR, and a few short recorded runs did not repay it when ``block`` alone was compiled).
 
     Parameters
     ----------
@@ -358,6 +361,8 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
         ``"on"``, ``"auto"`` or ``"off"`` (:func:`resetfx.emulation.batch._fast_mode`).
     min_samples : int
         The ``"auto"`` threshold.
+    entry : str
+        The kernel function the batch calls.
 
     Returns
     -------
@@ -376,7 +381,7 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
         order = int(ctrl_tables.phi1_all[c].shape[0])
         if order > MAX_PLANT_ORDER:
             continue
-        if mode == "on" or lens[idx].sum() >= min_samples or batch_kernel_available(ctl, order):
+        if mode == "on" or lens[idx].sum() >= min_samples or batch_kernel_available(ctl, order, entry):
             bk = batch_kernel(ctl, order)
             if bk is not None:
                 out.append((c, bk, idx))
