@@ -13,7 +13,8 @@ Prints, in this order (flushed after each line, so a slow section never hides a 
    least) and the ratio; checked bit for bit against the C;
 2. the batched kernel on the paper's sweep mix (the jobs of the sensitivity sweep and of the
    tables, kernels compiled ahead): aggregate M samples/s over all threads (kernel wall time), CPU
-   ns per sample and per lane-sample, lanes busy, the ratio to the scalar limit of the machine (two
+   ns per sample and per lane-sample (lanes as the kernel steps them: whole vectors), cores busy
+   (kernel CPU / kernel wall), lanes busy, the ratio to the scalar limit of the machine (two
    gcc -O2 single-simulation runs at once, measured here) and the per-core equivalent; checked equal
    to the scalar kernels (skipped with ``--quick``: the scalar kernels take seconds);
 3. unless ``--skip-cli``: ``resetfx reproduce`` warm and cold (cold: a fresh ``NUMBA_CACHE_DIR``
@@ -128,7 +129,8 @@ def main(argv=None) -> int:
     per = bat[5] / max(1, bat[3]) * 1e9
     say(f"2. paper sweep mix: {sum(len(j) for j in studies)} jobs of {len(irs)} IRs, {bat[1] / 1e6:.1f} M samples, "
         f"{numba.get_num_threads()} threads (kernels ready in {t_prep:.1f} s; load {bb.load()}):")
-    say(f"   batched kernel {agg / 1e6:6.1f} M samples/s aggregate (kernel wall {bat[2]:.3f} s, CPU {bat[5]:.3f} s; "
+    say(f"   batched kernel {agg / 1e6:6.1f} M samples/s aggregate (kernel wall {bat[2]:.3f} s, CPU {bat[5]:.3f} s: "
+        f"{bat[5] / max(bat[2], 1e-9):.2f} cores busy; "
         f"target 100: {'met' if agg >= 100e6 else 'NOT met'}); {bat[3] / bat[1] * 100:.0f} % of the samples batched, "
         f"lanes busy {bat[3] / max(1, bat[4]) * 100:.1f} %")
     say(f"   CPU {per:.1f} ns per sample ({bat[5] / max(1, bat[4]) * 1e9:.1f} per lane-sample): one core does "
