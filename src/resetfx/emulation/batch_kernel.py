@@ -26,8 +26,11 @@ loop over its samples prefetches each lane's next chunk a few lines per sample
 hardware prefetchers, and the transposition waited on DRAM); it steps whole vectors of lanes
 (:func:`resetfx.emulation.vector_width.vector_lanes`: 8 with AVX-512), the controller is spelled in
 select form (saturation, rounding, gating, reset tests), registers of at most 32 bits are loaded
-sign-extended (32 x 32-bit products) and the plant is unrolled for its order (known at render
-time).  Per lane it performs the scalar kernel's operations in the same
+sign-extended and node outputs whose fit limits lie in int32 sign-extended after their fit, and the
+coefficient and shift of an aligned term are run-time values (:func:`_run_time_coefficients`), so
+that every product of an int32 IR is one 32 x 32 -> 64-bit instruction (vpmuldq; LLVM folded a
+literal's shift into it, a 64-bit vpmullq of 3 uops and 15 cycles), and the plant is unrolled for
+its order (known at render time).  Per lane it performs the scalar kernel's operations in the same
 order (numba without fastmath: no reassociation, no FMA contraction), so every sample and summary
 statistic is bit-identical to the scalar kernels whatever the lane count, queue order or
 thread count (``tests/emulation/test_batch_kernel.py``).
