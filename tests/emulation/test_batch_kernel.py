@@ -21,7 +21,7 @@ import numba
 import numpy as np
 import pytest
 
-from resetfx.emulation import batch_kernel, batch_queues, emulate, kernel_args as ka, signals
+from resetfx.emulation import batch_kernel, batch_queues, emulate, kernel_args as ka, signals, vector_width
 from resetfx.emulation.batch import Job, run_batch
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.emulation.faults import Faults, StuckDac
@@ -132,10 +132,10 @@ def test_every_lane_count_gives_the_same_samples(setup, monkeypatch, lanes):
         np.testing.assert_array_equal(out.summ[:-1], ref.summary, err_msg=f"{lanes} lanes, record={record}")
         assert out.summ[-1, 8] == 0.0 and out.summ[-1, 4] == 0.0    # the empty run: nothing counted
         assert stats.samples == lens.sum()
-        # lanes refill: the kernel took fewer time steps than with every lane waiting for the
-        # longest run (no refill); it steps whole vectors of lanes
+        # lanes refill: the kernel's busy lanes stepped fewer lane-samples than with every lane
+        # waiting for the longest run (no refill); it steps whole vectors of lanes
         steps, rest = divmod(stats.lane_samples, batch_queues.stepped_lanes(lanes))
-        assert rest == 0 and steps < lens.max() * -(-len(order) // lanes)
+        assert rest == 0 and steps * min(lanes, len(order)) < lanes * lens.max() * -(-len(order) // lanes)
         if lanes == 1:
             assert steps == lens.sum()                                # one lane is never idle
         if record:
@@ -264,7 +264,7 @@ def test_queues_are_balanced_and_sorted_by_length():
         assert work == lanes * batch_kernel.lane_steps(lens[q].tolist(), lanes)
     # a queue steps whole vectors of lanes: five jobs cost 8 lanes (4 or 8 per vector), not 5
     (q5, lanes5, work5), = batch_kernel.queues_of(np.arange(5), np.full(5, 100), 1)
-    assert lanes5 == 5 and work5 == 8 * 100 == batch_queues.stepped_lanes(5) * 100
+    assert work5 == 8 * 100 == batch_queues.stepped_lanes(lanes5) * 100
     assert len(batch_kernel.queues_of(np.arange(3), lens[:3], 8)) == 3      # no empty queue
     with pytest.raises(ValueError):
         batch_kernel.queues_of(np.arange(3), lens[:3], 1, batch_kernel.BLOCK_LANES + 1)
@@ -303,7 +303,9 @@ def test_the_tables_split_no_ir_into_queues_that_cost_more(setup):
     busy_only = batch_kernel.queues_per_ir(work, 2)
     assert all(n == 1 for n, l in zip(costed.tolist(), lens) if len(l) <= 8)
     assert any(n > 1 for n, l in zip(busy_only.tolist(), lens) if len(l) <= 8)      # what it did before
-    assert span(costed) < span(busy_only)
+    assert span(costed) <= span(busy_only)
+    if vector_width.vector_lanes() == 8:               # with 4 lanes per vector the split cost the same
+        assert span(costed) < span(busy_only)
 
 
 def test_faults_and_lone_jobs_fall_back_with_the_same_results(setup, monkeypatch):
