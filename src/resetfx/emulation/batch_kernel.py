@@ -65,7 +65,7 @@ from resetfx.fixedpoint.ir import ControllerIR
 #: Template of the generated batched kernel module.
 BATCH_TEMPLATE = "python/batch_kernel.py.j2"
 #: Bumped when the generated module's interface changes.
-BATCH_ABI = 4
+BATCH_ABI = 5
 #: Samples per chunk of the lane-minor signal buffers: 3 x 8 bytes x CHUNK x BLOCK_LANES = 24 KiB
 #: stay in L1 while a lane's column is written (with 256 samples, 96 KiB, every store of the
 #: transposition missed L1: it took more time than the whole controller).

@@ -21,9 +21,10 @@ numba's on-disk cache keys a compiled function by its own file only: after editi
 njit code these kernels call (loop_blocks, kernel_args, float_controller, emulate), clear the
 ``__pycache__`` entries of this module (``kernel.*.nbi``/``.nbc``) or numba may load the old code.
 The specialised kernels do not have this problem (their source names a hash of those modules,
-:func:`resetfx.emulation.kernel_source.dependency_fingerprint`).  (Last such edit: the encoder
-latch's clamp before its floor, ``loop_blocks._encoder_count``; this note changed with it so that
-the stamp numba checks changed too.)
+:func:`resetfx.emulation.kernel_source.dependency_fingerprint`).  (Last such edits: the encoder
+latch's clamp before its floor, ``loop_blocks._encoder_count``, and the jobs' shared signals,
+``kernel_args.JobTables.sig_at``; this note changed with them so that the stamp numba checks
+changed too.)
 """
 from __future__ import annotations
 

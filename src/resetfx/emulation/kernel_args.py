@@ -85,11 +85,15 @@ class LoopConstants(NamedTuple):
 
 class JobTables(NamedTuple):
     """Every job of a batch: its controller and its signals and fault tables, concatenated (job ``s``
-    owns samples ``[sig_off[s], sig_off[s + 1])``)."""
+    owns samples ``[sig_off[s], sig_off[s + 1])`` of the traces; its signals are the same number of
+    samples from ``sig_at[s]`` of the ``*_all`` arrays, where the jobs that share a Signals object
+    share them: the sequences of a sweep run the same scenarios, and copying each once per job
+    was a serial copy of 24 bytes per sample before every batch)."""
 
     cidx: np.ndarray          # controller of each job (row of ControllerTables)
     feedback: np.ndarray      # 1: closed loop, 0: the error input is the reference itself
     sig_off: np.ndarray
+    sig_at: np.ndarray        # where each job's signals start in ref_all, noise_all, dist_all
     ref_all: np.ndarray       # reference, encoder counts (int64)
     noise_all: np.ndarray     # measurement noise, metres
     dist_all: np.ndarray      # disturbance, plant-input units
@@ -310,6 +314,14 @@ def job_tables(jobs, signals, cidx) -> JobTables:
     JobTables
     """
     lens = np.array([s.ref_counts.shape[0] for s in signals], dtype=np.int64)
+    # each distinct Signals object once (a job holds a reference to it, not a copy)
+    first: dict[int, int] = {}
+    distinct = []
+    for s in signals:
+        if id(s) not in first:
+            first[id(s)] = len(distinct)
+            distinct.append(s)
+    d_at = np.concatenate([[0], np.cumsum([s.ref_counts.shape[0] for s in distinct])]).astype(np.int64)
     gl_l, win_l = [], []
     for j, s in zip(jobs, signals):
         f = j.scenario.faults if isinstance(j.scenario, Scenario) else None
@@ -320,10 +332,11 @@ def job_tables(jobs, signals, cidx) -> JobTables:
         cidx=np.array(cidx, dtype=np.int64),
         feedback=np.array([1 if j.feedback else 0 for j in jobs], dtype=np.int64),
         sig_off=np.concatenate([[0], np.cumsum(lens)]).astype(np.int64),
+        sig_at=np.array([d_at[first[id(s)]] for s in signals], dtype=np.int64),
         # one copy, not two: the signals are int64 / float64 already (astype copies by default)
-        ref_all=np.concatenate([s.ref_counts for s in signals]).astype(np.int64, copy=False),
-        noise_all=np.concatenate([s.noise_m for s in signals]).astype(np.float64, copy=False),
-        dist_all=np.concatenate([s.dist_in for s in signals]).astype(np.float64, copy=False),
+        ref_all=np.concatenate([s.ref_counts for s in distinct]).astype(np.int64, copy=False),
+        noise_all=np.concatenate([s.noise_m for s in distinct]).astype(np.float64, copy=False),
+        dist_all=np.concatenate([s.dist_in for s in distinct]).astype(np.float64, copy=False),
         k_ss=np.array([s.k_ss for s in signals], dtype=np.int64),
         gl_off=np.concatenate([[0], np.cumsum([g.shape[0] for g in gl_l])]).astype(np.int64),
         gl_all=np.ascontiguousarray(np.concatenate(gl_l).astype(np.int64).reshape(-1, 2)),
@@ -370,7 +383,8 @@ def _plant_view(c, ctrl):
 
 
 def _job_view(s, jobs):
-    a, b = jobs.sig_off[s], jobs.sig_off[s + 1]
+    a = jobs.sig_at[s]
+    b = a + (jobs.sig_off[s + 1] - jobs.sig_off[s])
     return JobView(jobs.feedback[s], jobs.ref_all[a:b], jobs.noise_all[a:b], jobs.dist_all[a:b], jobs.k_ss[s],
                    jobs.gl_all[jobs.gl_off[s]:jobs.gl_off[s + 1]], jobs.win_all[jobs.win_off[s]:jobs.win_off[s + 1]])
 
