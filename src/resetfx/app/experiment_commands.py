@@ -82,7 +82,7 @@ def _reproduce_arguments(p):
 def cmd_reproduce(args) -> int:
     """``resetfx reproduce``: the paper's tables and claims (and the units study); returns the exit status."""
     from resetfx.experiments.paper import setup_from_spec
-    from resetfx.experiments.reproduce import ideal_kernels, reproduce, units_study
+    from resetfx.experiments.reproduce import batched_kernels, ideal_kernels, reproduce, units_study
     from resetfx.reports.document import to_markdown
     from resetfx.reports.experiment_files import write_units_study
     from resetfx.reports.outputs import OutputDir
@@ -98,7 +98,8 @@ def cmd_reproduce(args) -> int:
         setup = setup_from_spec(spec)
         ready = worker.call(ideal_kernels, setup.kp_native) if not args.no_sweeps else None
         res = reproduce(setup=setup, fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps,
-                        on_result=prefetch_figures, before_ideal=ready)
+                        on_result=prefetch_figures, before_ideal=ready,
+                        compile_ahead=lambda irs, cfg: worker.call(batched_kernels, irs, cfg))
         report = write_reproduction(out, res)
         if not args.quiet:
             print(to_markdown(reproduction_document(res)))

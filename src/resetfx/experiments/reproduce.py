@@ -36,7 +36,7 @@ from resetfx.experiments.paper_tables import (PAPER_EXPERIMENT_NOISE_M, PAPER_KP
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.model.plant import PlantSpec
 
-__all__ = ["Reproduction", "UnitsStudy", "reproduce", "ideal_kernels", "units_study", "kp_candidates", "UNIT_READINGS",
+__all__ = ["Reproduction", "UnitsStudy", "reproduce", "ideal_kernels", "batched_kernels", "units_study", "kp_candidates", "UNIT_READINGS",
            "Claim", "ReproSettings", "Tables", "match_metrics", "run_tables", "PAPER_EXPERIMENT_NOISE_M",
            "PAPER_KP", "PAPER_NOISE_LEVEL_PCT", "PAPER_REFERENCE_AMPLITUDE_01UM", "PAPER_TABLE1_ERROR_01UM",
            "PAPER_TABLE2_DAC", "PAPER_TABLE3_ERROR_01UM", "TABLE3_SEQUENCES", "TABLE_FREQS_HZ"]
@@ -61,7 +61,7 @@ class Reproduction:
 
 def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = None, fast: bool = False,
               quiet: bool = False, sweeps: bool = True, steps: bool = True, ideal_sweep: bool = True,
-              on_result=None, before_ideal=None) -> Reproduction:
+              on_result=None, before_ideal=None, compile_ahead=None) -> Reproduction:
     """Run Tables IV, V and VI and the sweeps and step responses behind
     the simulation claims on the fixed-point emulator, and check the paper's claims on them.
 
@@ -88,6 +88,10 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     before_ideal : callable, optional
         Called (and waited for) before the sweeps of the idealised loop: e.g. the wait for
         :func:`ideal_kernels` running in another process.
+    compile_ahead : callable, optional
+        ``compile_ahead(irs, cfg)`` starts :func:`batched_kernels` of the shaping filter's IRs in
+        another process and returns a function that waits for it (or None); called once the
+        designs are made.  Without it they are compiled (or loaded) here.
 
     Returns
     -------
@@ -102,6 +106,16 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     # the firmware of every sequence (a word-length search each, with the spec's firmware), up front
     setup.prepare([(s, False) for s in PAPER_SEQUENCES] + [(s, True) for s in TABLE3_SEQUENCES], quiet)
     timings["designs_s"] = time.perf_counter() - t0
+    # the shaping filter's IRs (the hardware shaped sweep, Table VI) run too few samples each (0.4-0.6 M)
+    # for run_batch to compile their batched kernels by itself, so every run paid 3-4 s of the generic
+    # kernel for them: compiled once (later runs load them from the kernel cache); the same bits either way
+    shaped = [setup.ir(s, True) for s in sorted(set(closed_loop.SHAPING_SEQUENCES) | set(TABLE3_SEQUENCES))]
+    wait_shaped = compile_ahead(shaped, setup.cfg) if compile_ahead is not None else None
+
+    def shaped_ready():
+        if wait_shaped is not None:
+            wait_shaped()
+        batch.prepare_fast_kernels(shaped, setup.cfg, scalar=False)      # loads what the other process compiled
     # the tables run last: they draw no figure, so the figure worker draws the sweeps' and the step
     # responses' figures while they run (run first, they left the worker idle, then the figures
     # were the run's last seconds); every part is a pure function of its inputs, so the order
@@ -116,9 +130,10 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
         sw = closed_loop.sensitivity_sweep(setup, freqs, **sweep_kw)
         if on_result is not None:
             on_result("sensitivity_hardware", sw)
-        shaped = closed_loop.shaping_sweep(setup, freqs, **sweep_kw)
-        claims += sweep_claims(sw, "hardware", shaped)
-        hardware = (sw, shaped)
+        shaped_ready()
+        sh = closed_loop.shaping_sweep(setup, freqs, **sweep_kw)
+        claims += sweep_claims(sw, "hardware", sh)
+        hardware = (sw, sh)
         timings["sweep_hardware_s"] = time.perf_counter() - t0
         if on_result is not None:
             on_result("sweep_hardware", hardware)
@@ -149,6 +164,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
         if on_result is not None:
             on_result("steps", st)
     t0 = time.perf_counter()
+    if not sweeps:
+        shaped_ready()
     tables = run_tables(setup, settings, quiet)
     timings["tables_s"] = time.perf_counter() - t0
     claims = table_claims(tables) + claims
@@ -158,6 +175,24 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     if tables.table3:
         metrics["table3"] = match_metrics(tables.table3, PAPER_TABLE3_ERROR_01UM)
     return Reproduction(setup.describe(), settings, tables, tuple(claims), metrics, timings, hardware, ideal, st)
+
+
+def batched_kernels(irs, cfg: LoopConfig) -> None:
+    """Compile the batched kernels of ``irs`` in the loop ``cfg`` that are not compiled yet (into the
+    on-disk kernel cache, where :func:`reproduce` loads them): another process can do this while
+    the designs and the first sweeps run; the results do not depend on it.
+
+    Parameters
+    ----------
+    irs : sequence of ControllerIR
+        The IRs.
+    cfg : LoopConfig
+        Their loop.
+    """
+    missing = [ir for ir in irs if not batch_kernel.batch_kernel_available(
+        ir, int(controller_tables([ir], cfg).phi1_all[0].shape[0]))]
+    if missing:
+        batch.prepare_fast_kernels(missing, cfg, scalar=False)
 
 
 def ideal_kernels(kp_native: float | None = None) -> None:
@@ -171,12 +206,9 @@ def ideal_kernels(kp_native: float | None = None) -> None:
         The setup's ``kp_native`` (:meth:`PaperSetup.ideal`).
     """
     idl = PaperSetup.ideal(kp_native)
-    irs = [idl.ir(s) for s in PAPER_SEQUENCES] + [idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES]
     # only those not compiled yet: loading a cached one here would be work the sweep does again
-    missing = [ir for ir in irs if not batch_kernel.batch_kernel_available(
-        ir, int(controller_tables([ir], idl.cfg).phi1_all[0].shape[0]))]
-    if missing:
-        batch.prepare_fast_kernels(missing, idl.cfg, scalar=False)
+    batched_kernels([idl.ir(s) for s in PAPER_SEQUENCES] + [idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES],
+                    idl.cfg)
 
 
 # ---------------------------------------------------------------------------------------------
