@@ -21,7 +21,7 @@ import numba
 import numpy as np
 import pytest
 
-from resetfx.emulation import batch_kernel, emulate, kernel_args as ka, signals
+from resetfx.emulation import batch_kernel, batch_queues, emulate, kernel_args as ka, signals, vector_width
 from resetfx.emulation.batch import Job, run_batch
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.emulation.faults import Faults, StuckDac
@@ -132,11 +132,12 @@ def test_every_lane_count_gives_the_same_samples(setup, monkeypatch, lanes):
         np.testing.assert_array_equal(out.summ[:-1], ref.summary, err_msg=f"{lanes} lanes, record={record}")
         assert out.summ[-1, 8] == 0.0 and out.summ[-1, 4] == 0.0    # the empty run: nothing counted
         assert stats.samples == lens.sum()
-        # lanes refill: the kernel stepped no more lane-samples than the queue dealt on its lanes
-        # in order, and far fewer than with every lane waiting for the longest run (no refill)
-        assert stats.lane_samples < lanes * lens.max() * -(-len(order) // lanes)
+        # lanes refill: the kernel's busy lanes stepped fewer lane-samples than with every lane
+        # waiting for the longest run (no refill); it steps whole vectors of lanes
+        steps, rest = divmod(stats.lane_samples, batch_queues.stepped_lanes(lanes))
+        assert rest == 0 and steps * min(lanes, len(order)) < lanes * lens.max() * -(-len(order) // lanes)
         if lanes == 1:
-            assert stats.lane_samples == lens.sum()                   # one lane is never idle
+            assert steps == lens.sum()                                # one lane is never idle
         if record:
             for i, t in enumerate(ref.traces):
                 v = ka._trace_view(i, jt, out)
@@ -220,6 +221,37 @@ def test_plant_with_input_delay(monkeypatch):
     assert not np.array_equal(plain.summary, got.summary)        # the delay matters
 
 
+def test_a_huge_finite_output_latches_the_rail_the_exact_loop_latches(setup, monkeypatch):
+    """A disturbance of 1e30 drives y far beyond the int64 range of the counts while it stays finite:
+    every kernel latches the int32 rail of the exact arithmetic (reference_loop: Python integers).
+    (numba's floor converts to int64, undefined there: the vectorised kernel latched the negative
+    rail for a huge positive output, the scalar ones the positive rail.)"""
+    from resetfx.emulation.reference_loop import reference_closed_loop
+    ir, cfg = setup.ir(1), setup.cfg
+    n = 600
+    scs, sigs = [], []
+    for i in range(4):
+        d = np.zeros(n)
+        d[100 + 10 * i:] = (1e30, -1e30, 3e28, -5e27)[i]
+        sigs.append(signals.Signals(np.zeros(n, dtype=np.int64), np.zeros(n), d, 10))
+        scs.append(Scenario(duration_s=n / cfg.rate_hz, t_ss_s=0.0))
+    fbs = [True] * 4
+    ref = reference(ir, cfg, scs, sigs, fbs, monkeypatch)
+    got = run_batch([Job(ir, sc) for sc in scs], cfg, record=True, signals=sigs, fast=True)
+    one = run_batch([Job(ir, scs[0])], cfg, signals=sigs[:1], fast=True)        # the scalar sim_fixed
+    np.testing.assert_array_equal(one.summary[0], ref.summary[0])
+    rails = set()
+    for i in range(4):
+        counts, dac = reference_closed_loop(ir, cfg, sigs[i])
+        assert counts.shape[0] == n                                             # y stayed finite
+        np.testing.assert_array_equal(ref.traces[i].counts, counts, err_msg=f"generic, job {i}")
+        np.testing.assert_array_equal(ref.traces[i].dac, dac, err_msg=f"generic, job {i}")
+        assert_same_job(got, i, ref, i, f"batched, job {i}")
+        rails |= set(np.unique(counts[np.abs(counts) > 2**30]).tolist())
+        assert np.abs(ref.traces[i].position_m).max() / cfg.encoder_resolution_m > 2.0**66   # beyond int64
+    assert rails == {2147483647, -2147483648}                                  # both rails latched
+
+
 def test_queues_are_balanced_and_sorted_by_length():
     lens = np.array([5, 50, 7, 40, 9] + [10] * 12)
     qs = batch_kernel.queues_of(np.arange(17), lens, 2)
@@ -230,6 +262,9 @@ def test_queues_are_balanced_and_sorted_by_length():
     for q, lanes, work in qs:                                            # the work is the kernel's steps
         assert lanes in batch_kernel.LANE_CHOICES
         assert work == lanes * batch_kernel.lane_steps(lens[q].tolist(), lanes)
+    # a queue steps whole vectors of lanes: five jobs cost 8 lanes (4 or 8 per vector), not 5
+    (q5, lanes5, work5), = batch_kernel.queues_of(np.arange(5), np.full(5, 100), 1)
+    assert work5 == 8 * 100 == batch_queues.stepped_lanes(lanes5) * 100
     assert len(batch_kernel.queues_of(np.arange(3), lens[:3], 8)) == 3      # no empty queue
     with pytest.raises(ValueError):
         batch_kernel.queues_of(np.arange(3), lens[:3], 1, batch_kernel.BLOCK_LANES + 1)
@@ -245,6 +280,32 @@ def test_lane_schedule_and_choice():
     assert batch_kernel.best_lanes([7, 5, 3]) == 3
     assert list(batch_kernel.queues_per_ir(np.array([10, 10, 10, 10]), 2)) == [1, 1, 1, 1]
     assert list(batch_kernel.queues_per_ir(np.array([90, 10]), 2)) == [2, 1]
+
+
+def test_the_tables_split_no_ir_into_queues_that_cost_more(setup):
+    """The jobs of the paper's tables (seven IRs, three of them with five jobs): costed in whole
+    vectors of lanes, no five-job IR is split in two (two vectors of mostly idle lanes), and the
+    threads' makespan is shorter than with the split the busy-lane count chose (1.89 -> 1.96 cores)."""
+    from resetfx.experiments import paper_tables
+    by: dict = {}
+    for j in paper_tables.table_jobs(setup, paper_tables.ReproSettings()):
+        by.setdefault(j.controller, []).append(j.scenario.n_samples(setup.cfg.rate_hz))
+    lens = [np.array(v) for v in by.values()]
+    work = np.array([l.sum() for l in lens])
+
+    def tasks_of(i, n):
+        return [w for _, _, w in batch_kernel.queues_of(np.arange(len(lens[i])), lens[i], n)]
+
+    def span(qs):
+        return batch_queues.makespan([c for i, n in enumerate(qs.tolist()) for c in tasks_of(i, n)], 2)
+
+    costed = batch_kernel.queues_per_ir(work, 2, tasks_of)
+    busy_only = batch_kernel.queues_per_ir(work, 2)
+    assert all(n == 1 for n, l in zip(costed.tolist(), lens) if len(l) <= 8)
+    assert any(n > 1 for n, l in zip(busy_only.tolist(), lens) if len(l) <= 8)      # what it did before
+    assert span(costed) <= span(busy_only)
+    if vector_width.vector_lanes() == 8:               # with 4 lanes per vector the split cost the same
+        assert span(costed) < span(busy_only)
 
 
 def test_faults_and_lone_jobs_fall_back_with_the_same_results(setup, monkeypatch):

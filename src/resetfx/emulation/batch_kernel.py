@@ -26,8 +26,11 @@ loop over its samples prefetches each lane's next chunk a few lines per sample
 hardware prefetchers, and the transposition waited on DRAM); it steps whole vectors of lanes
 (:func:`resetfx.emulation.vector_width.vector_lanes`: 8 with AVX-512), the controller is spelled in
 select form (saturation, rounding, gating, reset tests), registers of at most 32 bits are loaded
-sign-extended (32 x 32-bit products) and the plant is unrolled for its order (known at render
-time).  Per lane it performs the scalar kernel's operations in the same
+sign-extended and node outputs whose fit limits lie in int32 sign-extended after their fit, and the
+coefficient and shift of an aligned term are run-time values (:func:`_run_time_coefficients`), so
+that every product of an int32 IR is one 32 x 32 -> 64-bit instruction (vpmuldq; LLVM folded a
+literal's shift into it, a 64-bit vpmullq of 3 uops and 15 cycles), and the plant is unrolled for
+its order (known at render time).  Per lane it performs the scalar kernel's operations in the same
 order (numba without fastmath: no reassociation, no FMA contraction), so every sample and summary
 statistic is bit-identical to the scalar kernels whatever the lane count, queue order or
 thread count (``tests/emulation/test_batch_kernel.py``).
@@ -51,7 +54,7 @@ import numpy as np
 
 from resetfx.core.templates import render
 from resetfx.emulation.batch_queues import (BLOCK_LANES, LANE_CHOICES, best_lanes, lane_steps,  # noqa: F401
-                                            queues_of, queues_per_ir)
+                                            queues_of, queues_per_ir, stepped_lanes)
 from resetfx.emulation.emulate import import_generated, kernel_cache_dir
 from resetfx.emulation.kernel_source import dependency_fingerprint, kernel_context
 from resetfx.emulation.loop_blocks import N_ACC
@@ -62,7 +65,7 @@ from resetfx.fixedpoint.ir import ControllerIR
 #: Template of the generated batched kernel module.
 BATCH_TEMPLATE = "python/batch_kernel.py.j2"
 #: Bumped when the generated module's interface changes.
-BATCH_ABI = 3
+BATCH_ABI = 5
 #: Samples per chunk of the lane-minor signal buffers: 3 x 8 bytes x CHUNK x BLOCK_LANES = 24 KiB
 #: stay in L1 while a lane's column is written (with 256 samples, 96 KiB, every store of the
 #: transposition missed L1: it took more time than the whole controller).
@@ -133,15 +136,20 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
     cl = CHUNK * L
     cbuf = {"noise": 0, "dist": cl, "trace": [(2 + i) * cl for i in range(7)], "size": 9 * cl}
     carried = [dict(r, row=r["slot"] * L, i32=_fits_int32(ir.registers[r["index"]])) for r in carried]
-    # a run-time coefficient is a register local, one per lane (the template suffixes it per half)
+    # a run-time coefficient is a register local, one per lane (the template suffixes it per half);
+    # a node whose fit limits lie in int32 is sign-extended from 32 bits after its fit (the same
+    # value: LLVM then knows the products that read it are 32 x 32 -> 64-bit)
     steps = [dict(st, ops=[dict(op, terms=[dict(t, coef_var=bool(o.terms[i].coef_reg))
-                                           for i, t in enumerate(op["terms"])]) if op["kind"] == "node" else op
+                                           for i, t in enumerate(op["terms"])],
+                                i32=_limits_int32(ir.reg(o.dst).fit_min, ir.reg(o.dst).fit_max))
+                           if op["kind"] == "node" else op
                            for op, o in zip(st["ops"], step.ops)]) for st, step in zip(ctx["steps"], ir.steps)]
+    rt_coefs = _run_time_coefficients(steps, ir)
     ctx.update({
-        "abi": BATCH_ABI, "steps": steps, "order": n, "half": HALF,
+        "abi": BATCH_ABI, "batch_steps": steps, "order": n, "half": HALF,
         "halves": [{"s": "" if c == 0 else f"_{c}", "off": c * HALF} for c in range(CHAINS)], "plant_range": list(range(n)), "plant": plant, "carried": carried,
         "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK, "cbuf": cbuf,
-        "vector_lanes": vector_lanes(),
+        "vector_lanes": vector_lanes(), "rt_coefs": rt_coefs,
         "raw_var": regs[ctx["raw_input"]]["var"], "out_var": regs[ctx["output"]]["var"],
         "flags": [r["var"] for r in ctx["flags"]],
         "deps": dependency_fingerprint(),
@@ -149,13 +157,37 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
     return ctx
 
 
+def _run_time_coefficients(steps: list, ir: ControllerIR) -> list[int]:
+    """Turn the literal int32 coefficients and the alignments of aligned terms (``(c * x) << align``)
+    of ``steps`` into the kernel's run-time constants ``kc<j>``, ``ka<j>`` (rewriting their terms in
+    place) and return their values, coefficient and alignment in turn (the generated module's
+    ``COEFS``, which the driver passes as the ``kc`` argument).  LLVM reads a shift by a constant as
+    a product and folds it into the coefficient (``x * (c << align)``: a factor beyond int32, so a
+    64-bit product, vpmullq: 3 uops, 15 cycles of latency on the loop's longest chain); values it
+    cannot see stay an int32 factor (vpmuldq, 5 cycles) and a shift.  Same product, same bits."""
+    values: list[int] = []
+    for st, step in zip(steps, ir.steps):
+        for op, o in zip(st["ops"], step.ops):
+            if op["kind"] != "node":
+                continue
+            for t, term in zip(op["terms"], o.terms):
+                if t["align"] and not term.coef_reg and _limits_int32(term.coef, term.coef):
+                    j = len(values) // 2
+                    t.update(coef=f"kc{j}", coef_var=False, align=f"ka{j}")
+                    values += [int(term.coef), int(term.align)]
+    return values
+
+
 def _fits_int32(reg) -> bool:
     """True when every value register ``reg`` can hold (its format, its fit limits and its initial
     value) lies in int32: the kernel then loads it sign-extended from 32 bits, which lets LLVM
     multiply it with one 32 x 32 -> 64-bit instruction (vpmuldq) instead of a 64-bit product."""
-    lo = min(reg.fmt.min_int, reg.fit_min, reg.init)
-    hi = max(reg.fmt.max_int, reg.fit_max, reg.init)
-    return -(1 << 31) <= lo and hi < (1 << 31)
+    return _limits_int32(min(reg.fmt.min_int, reg.fit_min, reg.init), max(reg.fmt.max_int, reg.fit_max, reg.init))
+
+
+def _limits_int32(lo: int, hi: int) -> bool:
+    """True when ``[lo, hi]`` lies in int32."""
+    return -(1 << 31) <= int(lo) and int(hi) < (1 << 31)
 
 
 def plant_vector(phi1, gam1, phi2, gam2, cvec, dfeed) -> np.ndarray:
@@ -309,11 +341,14 @@ def batch_enabled() -> bool:
     return os.environ.get(BATCH_ENV, "").strip().lower() not in ("0", "false", "no", "off")
 
 
-def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int) -> list[tuple]:
+def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int,
+         entry: str = "block") -> list[tuple]:
     """Which jobs of a batch run in batched kernels: ``(controller row, BatchKernel, job indices)``
     per IR with at least :data:`BATCH_MIN_JOBS` fault-free jobs, when ``mode`` is ``"on"``, or
-    ``"auto"`` and the kernel is already compiled (in this process or on disk) or the IR's jobs
-    simulate at least ``min_samples`` samples (they pay for the compile).
+    ``"auto"`` and the kernel's ``entry`` (``"block"``, or ``"block_record"`` for a batch that
+    keeps traces) is already compiled (in this process or on disk) or the IR's jobs simulate at
+    least ``min_samples`` samples (they pay for the compile: ``block_record`` took 14 s of CPU
+    per IR, and a few short recorded runs did not repay it when ``block`` alone was compiled).
 
     Parameters
     ----------
@@ -329,6 +364,8 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
         ``"on"``, ``"auto"`` or ``"off"`` (:func:`resetfx.emulation.batch._fast_mode`).
     min_samples : int
         The ``"auto"`` threshold.
+    entry : str
+        The kernel function the batch calls.
 
     Returns
     -------
@@ -347,7 +384,7 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
         order = int(ctrl_tables.phi1_all[c].shape[0])
         if order > MAX_PLANT_ORDER:
             continue
-        if mode == "on" or lens[idx].sum() >= min_samples or batch_kernel_available(ctl, order):
+        if mode == "on" or lens[idx].sum() >= min_samples or batch_kernel_available(ctl, order, entry):
             bk = batch_kernel(ctl, order)
             if bk is not None:
                 out.append((c, bk, idx))
@@ -357,7 +394,7 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int
 @dataclass(frozen=True)
 class BlockStats:
     """What the batched kernel did in one batch: samples of the runs, and lane-samples it stepped
-    (lanes x time steps; the difference is lanes idle)."""
+    (whole vectors of lanes x time steps; the difference is lanes idle)."""
 
     samples: int = 0
     lane_samples: int = 0
@@ -403,8 +440,9 @@ def run_blocks(tasks: list[tuple], args, parallel: bool) -> BlockStats:
         q = np.ascontiguousarray(q, dtype=np.int64)
         c0 = time.thread_time()
         steps = (bk.module.block_record if record else bk.module.block)(q, int(lanes), regs0, pm, int(qdelay),
-                                                                         args.hw, args.jobs, args.out)
-        return int(lens[q].sum()), int(steps) * min(int(lanes), q.shape[0]), time.thread_time() - c0
+                                                                         args.hw, args.jobs, args.out, bk.module.COEFS)
+        # lane-samples as the kernel steps them: whole vectors of lanes (a queue of 5 steps 8)
+        return int(lens[q].sum()), int(steps) * stepped_lanes(min(int(lanes), q.shape[0])), time.thread_time() - c0
 
     n_threads = numba.get_num_threads() if parallel else 1
     if n_threads > 1 and len(tasks) > 1:
