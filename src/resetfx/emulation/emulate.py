@@ -30,79 +30,14 @@ import numpy as np
 from resetfx.core.cache_dirs import default_dirs, first_writable
 from resetfx.fixedpoint import arithmetic as fixedpoint
 from resetfx.fixedpoint.facts import facts
-from resetfx.fixedpoint.ir import ControllerIR, Node, ResetTest
+from resetfx.fixedpoint.ir import ControllerIR, Node
 
 import numba
 
-# op table columns
-K_KIND, K_DST, K_NT, K_T0, K_SHIFT, K_RND, K_OVF, K_MIN, K_MAX, K_WHEN, K_TRIG, K_PSIGN, K_ZERO, K_ZENO = range(14)
-N_COLS = 14
-KIND_NODE, KIND_RESET = 0, 1
-
-
-@dataclass(frozen=True)
-class FlatIR:
-    """The IR as integer arrays for the compiled kernel (a pure re-encoding; no new arithmetic)."""
-
-    ops: np.ndarray          # (n_ops, N_COLS) int64
-    coef: np.ndarray         # (n_terms,) int64
-    src: np.ndarray          # (n_terms,) int64
-    align: np.ndarray        # (n_terms,) int64
-    step_start: np.ndarray   # (n_steps + 1,) int64
-    n_regs: int
-    raw_input: int
-    output: int
-    state_idx: np.ndarray    # registers recorded as "states" (persisting between samples)
-    flag_idx: np.ndarray     # reset flags, one per reset element
-    coef_reg: np.ndarray | None = None   # (n_terms,) coefficient register of each term, -1: constant
-
-    def coefs_for(self, regs: np.ndarray) -> np.ndarray:
-        """The coefficient table with every run-time coefficient at its value in ``regs`` (a gain
-        changes only between samples, so a run between two writes uses one table)."""
-        if self.coef_reg is None or not (self.coef_reg >= 0).any():
-            return self.coef
-        return np.where(self.coef_reg >= 0, regs[np.maximum(self.coef_reg, 0)], self.coef).astype(np.int64)
-
-
-def flatten(ir: ControllerIR) -> FlatIR:
-    rows, coef, src, align, step_start, coef_reg = [], [], [], [], [0], []
-    for step in ir.steps:
-        for op in step.ops:
-            row = [0] * N_COLS
-            if isinstance(op, Node):
-                d = ir.reg(op.dst)
-                row[K_KIND] = KIND_NODE
-                row[K_DST] = ir.reg_index(op.dst)
-                row[K_NT] = len(op.terms)
-                row[K_T0] = len(coef)
-                row[K_SHIFT] = op.shift
-                row[K_RND] = op.rounding.code
-                row[K_OVF] = op.overflow.code
-                row[K_MIN] = d.fit_min
-                row[K_MAX] = d.fit_max
-                row[K_WHEN] = ir.reg_index(op.when) if op.when else -1
-                for t in op.terms:
-                    coef.append(t.coef)
-                    src.append(ir.reg_index(t.src))
-                    align.append(t.align)
-                    coef_reg.append(ir.reg_index(t.coef_reg) if t.coef_reg else -1)
-            elif isinstance(op, ResetTest):
-                row[K_KIND] = KIND_RESET
-                row[K_DST] = ir.reg_index(op.flag)
-                row[K_TRIG] = ir.reg_index(op.trigger)
-                row[K_PSIGN] = ir.reg_index(op.prev_sign)
-                row[K_ZERO] = int(op.zero_test)
-                row[K_ZENO] = int(op.zeno_guard)
-                row[K_WHEN] = -1
-            rows.append(row)
-        step_start.append(len(rows))
-    state_idx = [ir.reg_index(r.name) for r in ir.state_registers]
-    flag_idx = [ir.reg_index(n) for n in facts(ir).reset_flags]
-    return FlatIR(np.array(rows, dtype=np.int64).reshape(-1, N_COLS), np.array(coef, dtype=np.int64),
-                  np.array(src, dtype=np.int64), np.array(align, dtype=np.int64),
-                  np.array(step_start, dtype=np.int64), len(ir.registers), ir.reg_index(ir.raw_input),
-                  ir.reg_index(ir.output), np.array(state_idx, dtype=np.int64), np.array(flag_idx, dtype=np.int64),
-                  np.array(coef_reg, dtype=np.int64))
+# the IR's tables (re-exported: emulate.FlatIR and emulate.flatten are what callers name)
+from resetfx.emulation.flat_ir import (  # noqa: F401
+    K_KIND, K_DST, K_NT, K_T0, K_SHIFT, K_RND, K_OVF, K_MIN, K_MAX, K_WHEN, K_TRIG, K_PSIGN, K_ZERO, K_ZENO,
+    N_COLS, KIND_NODE, KIND_RESET, FlatIR, flatten)
 
 
 # ---------------------------------------------------------------------------------------------
