@@ -22,6 +22,7 @@ from resetfx.analysis.hosidf import controller_hosidf, open_loop_hosidf
 from resetfx.model.controller import SEQUENCE_NAMES, build_controller
 from resetfx.reports import figure_worker
 from resetfx.reports.drawn import Drawn, read_figure
+from resetfx.reports.log_ticks import minor_ticks_in_view
 from resetfx.reports.outputs import OutputDir
 
 #: Colour of each of the paper's four sequences (Table I), the same in every figure.
@@ -48,59 +49,6 @@ def _save(out: OutputDir, fig, name: str, dpi: int | None = None) -> Drawn:
     out.save_rendered(fig, name)
     pyplot().close(fig)
     return drawn
-
-
-def _minor_ticks_in_view(*axes) -> None:
-    """Log axes' minor grid lines and tick marks drawn cheaply: matplotlib builds every minor tick
-    as a handful of artists in Python (two thirds of a log-log sweep figure's draw went on them).
-
-    On an axis that spans a decade or more, the minor ticks (2..9 times each power of ten in view,
-    as matplotlib's log locator places them, unlabelled as it leaves them) become one collection
-    of grid lines (the callers' axes have a grid) and one of tick marks, styled as matplotlib's own.  A narrower axis keeps
-    matplotlib's minor ticks (it labels them there), limited to those in view: its log locator
-    gives every minor tick of the whole decades around the view, though only those in view are drawn.
-    Call it after the data are plotted (it reads the final view limits).
-    """
-    import matplotlib as mpl
-    from matplotlib.collections import LineCollection
-    from matplotlib.lines import TICKDOWN, TICKLEFT, Line2D
-    from matplotlib.ticker import Locator, NullLocator
-
-    class InView(Locator):
-        def __init__(self, inner):
-            self.inner = inner
-
-        def __call__(self):
-            lo, hi = sorted(self.axis.get_view_interval())
-            return [t for t in self.inner() if lo <= t <= hi]
-
-        def tick_values(self, vmin, vmax):
-            return self.inner.tick_values(vmin, vmax)
-
-    rc = mpl.rcParams
-    for ax in axes:
-        for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y")):
-            if axis.get_scale() != "log":
-                continue
-            lo, hi = sorted(ax.get_xlim() if name == "x" else ax.get_ylim())
-            if not (lo > 0 and hi >= 10 * lo):
-                axis.set_minor_locator(InView(axis.get_minor_locator()))
-                continue
-            axis.set_minor_locator(NullLocator())
-            pos = [m * 10.0 ** k for k in range(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
-                   for m in range(2, 10) if lo <= m * 10.0 ** k <= hi]
-            # data coordinate along the axis, axes fraction (0..1) across it
-            along = ax.get_xaxis_transform() if name == "x" else ax.get_yaxis_transform()
-            segs = [[(p, 0.0), (p, 1.0)] if name == "x" else [(0.0, p), (1.0, p)] for p in pos]
-            ax.add_collection(LineCollection(segs, transform=along, colors=rc["grid.color"], alpha=0.3,
-                                             linewidths=rc["grid.linewidth"], linestyles=rc["grid.linestyle"],
-                                             zorder=1.5), autolim=False)
-            # the tick marks: an artist of the axes, not one of its lines (what a figure's data is read from)
-            zeros = [0.0] * len(pos)
-            ax.add_artist(Line2D(pos if name == "x" else zeros, zeros if name == "x" else pos, transform=along,
-                                 ls="none", marker=TICKDOWN if name == "x" else TICKLEFT,
-                                 ms=rc[f"{name}tick.minor.size"], mew=rc[f"{name}tick.minor.width"],
-                                 color=rc[f"{name}tick.color"], clip_on=False, zorder=2.01))
 
 
 def _title(ax, text: str, **kw) -> None:
@@ -167,7 +115,7 @@ def plot_df_bode(out: OutputDir, f, c1, l1, s, title: str, name: str = "df_bode.
     a1.legend(fontsize=LEGEND_FONTSIZE)
     a2.legend(fontsize=LEGEND_FONTSIZE)
     a1.set_title(f"DF Bode plot: {title}")
-    _minor_ticks_in_view(a1, a2)
+    minor_ticks_in_view(a1, a2)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -183,7 +131,7 @@ def plot_l3_sequences(out: OutputDir, f, l3s: dict, name: str = "l3_sequences.pn
     ax.set_title("third-harmonic open loop of the four sequences (Table I)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=LEGEND_FONTSIZE)
-    _minor_ticks_in_view(ax)
+    minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -233,7 +181,7 @@ def plot_block_responses(dc, ir, out: OutputDir, name: str = "block_responses.pn
     a1.legend(fontsize=LEGEND_FONTSIZE, ncol=min(3, len(dc.blocks)))
     a3.legend(fontsize=LEGEND_FONTSIZE, ncol=min(3, len(dc.blocks)))
     a1.set_title(f"float64 vs quantised blocks ({ir.meta_dict().get('policy', '')})")
-    _minor_ticks_in_view(a1, a2, a3)
+    minor_ticks_in_view(a1, a2, a3)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -273,7 +221,7 @@ def plot_sweep(rows, out: OutputDir, name: str = "wordlength_sweep.png", budget_
     ax.set_title("word length vs deviation of the DAC code from the float64 controller")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=LEGEND_FONTSIZE)
-    _minor_ticks_in_view(ax)
+    minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -309,7 +257,7 @@ def plot_fixed_point_hosidf(out: OutputDir, data, name: str = "fixed_point_hosid
                  f"bound by the {lin.kind}, register {lin.node}, at {lin.freq_hz:g} Hz)", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=LEGEND_FONTSIZE, ncol=3)
-    _minor_ticks_in_view(ax)
+    minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -346,7 +294,7 @@ def plot_orderings(parts, plant, scores, band_hz, out: OutputDir, name: str = "o
     ax.set_title("orderings ranked by the HOSIDF criterion (smallest J first)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=LEGEND_FONTSIZE)
-    _minor_ticks_in_view(ax)
+    minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name)
 
@@ -377,7 +325,7 @@ def plot_pseudo_sensitivity(res, out: OutputDir, name: str) -> Drawn:
         for ax in (ax_s, ax_u):
             ax.grid(True, which="both", alpha=0.3)
             ax.set_xlabel("frequency (Hz)")
-            _minor_ticks_in_view(ax)
+            minor_ticks_in_view(ax)
         ax_s.legend(fontsize=LEGEND_FONTSIZE - 1)
     # fixed margins instead of tight_layout: a grid of log-log axes whose layout pass (every tick
     # label measured) cost as much as rendering it, for the same margins every time (titles,
@@ -404,7 +352,7 @@ def plot_shaping_compare(res, out: OutputDir, name: str = "sweep_shaping_compare
     _title(ax, f"pseudo-sensitivity with {100 * noise_level:g} % noise: shaping filter")
     ax.set_xlabel("frequency (Hz)")
     ax.grid(True, which="both", alpha=0.3)
-    _minor_ticks_in_view(ax)
+    minor_ticks_in_view(ax)
     ax.legend(fontsize=LEGEND_FONTSIZE - 1)
     fig.tight_layout()
     return _save(out, fig, name, dpi=90)
@@ -514,6 +462,6 @@ def plot_study_lines(out: OutputDir, name: str, lines: dict, xlabel: str, ylabel
     ax.grid(True, which="both", alpha=0.3)
     if len(lines) > 1 or next(iter(lines), "") != "":
         ax.legend(fontsize=LEGEND_FONTSIZE)
-    _minor_ticks_in_view(ax)
+    minor_ticks_in_view(ax)
     fig.tight_layout()
     return _save(out, fig, name, dpi=90)
