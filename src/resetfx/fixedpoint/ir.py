@@ -258,7 +258,7 @@ class ControllerIR:
     version: int = 0              # 0: the lowest version that expresses this IR (required_version)
     _index: dict = field(default=None, compare=False, hash=False, repr=False)
     _max_abs: dict = field(default=None, compare=False, hash=False, repr=False)
-    _digest: list = field(default_factory=list, init=False, compare=False, hash=False, repr=False)
+    _digest: str | None = field(default=None, init=False, compare=False, hash=False, repr=False)
 
     def __post_init__(self):
         object.__setattr__(self, "_index", {r.name: i for i, r in enumerate(self.registers)})
@@ -327,9 +327,9 @@ class ControllerIR:
     def digest(self) -> str:
         """The first 16 hex digits of the SHA-256 of :func:`to_json`: kept after the first call (the
         IR is frozen, and a run asks for it tens of times: the kernels' and the designs' cache keys)."""
-        if not self._digest:
-            self._digest.append(hashlib.sha256(to_json(self).encode()).hexdigest()[:16])
-        return self._digest[0]
+        if self._digest is None:
+            object.__setattr__(self, "_digest", hashlib.sha256(to_json(self).encode()).hexdigest()[:16])
+        return self._digest
 
 
 def required_version(registers) -> int:

@@ -30,13 +30,14 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 
 from resetfx.reports.outputs import OutputDir
+from resetfx.verification.concurrency import default_jobs
 
 __all__ = ["FigureWorker", "figure_worker", "prefetch", "take", "ENV"]
 
 #: Environment variable: ``0`` (``off``, ``no``, ``false``) draws every figure in the command's process.
 ENV = "RESETFX_FIGURE_WORKER"
 #: Child processes of a worker: two at most (the figures of a run are a handful), one per core.
-WORKERS = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)))
+WORKERS = min(2, default_jobs())
 
 _ACTIVE: list["FigureWorker"] = []      # the worker of the current block (none in the child)
 
