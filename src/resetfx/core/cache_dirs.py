@@ -1,9 +1,11 @@
 """Where resetfx keeps its on-disk caches (compiled kernels, the firmware's word-length searches).
 
 Owns :func:`default_dirs` (the per-user candidates of one cache: ``$XDG_CACHE_HOME/resetfx/<name>``,
-else ``~/.cache/resetfx/<name>``, then a per-user folder in the temporary directory) and
-:func:`first_writable` (the first candidate that can be made and written).  Each cache puts its own
-environment variable in front of the candidates.
+else ``~/.cache/resetfx/<name>``, then a per-user folder in the temporary directory),
+:func:`first_writable` (the first candidate that can be made and written) and :func:`cache_folder`
+(``$RESETFX_CACHE_DIR/<name>`` when that variable is set, else the first writable default: the
+caches that share the root, the design searches and the compiled templates).  A cache of its own
+(the kernels, the HDL tool builds) puts its own environment variable in front of the candidates.
 """
 from __future__ import annotations
 
@@ -11,7 +13,10 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["default_dirs", "first_writable"]
+__all__ = ["default_dirs", "first_writable", "cache_folder", "ROOT_ENV"]
+
+#: Environment variable naming the folder of resetfx's shared caches (each in a sub-folder).
+ROOT_ENV = "RESETFX_CACHE_DIR"
 
 
 def default_dirs(name: str) -> list[Path]:
@@ -32,3 +37,10 @@ def first_writable(candidates) -> Path | None:
         except OSError:
             continue
     return None
+
+
+def cache_folder(name: str) -> Path | None:
+    """The cache folder ``name``: ``$RESETFX_CACHE_DIR/<name>`` when set (only that one), else the
+    first writable of :func:`default_dirs`; created if needed; None when none is writable."""
+    env = os.environ.get(ROOT_ENV)
+    return first_writable([Path(env) / name] if env else default_dirs(name))

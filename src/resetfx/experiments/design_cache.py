@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from resetfx.core.cache_dirs import default_dirs, first_writable
+from resetfx.core.cache_dirs import ROOT_ENV, cache_folder
 from resetfx.core.version import VERSION
 from resetfx.flow.compare import SweepRow, uniform_policy
 from resetfx.flow.pipeline import Design, design_from_spec, discrete_controller
@@ -46,7 +46,7 @@ from resetfx.flow.spec import Spec
 __all__ = ["cached_design", "cache_dir", "entry_key", "CACHE_ENV", "DISABLE_ENV"]
 
 #: Environment variable naming the folder of resetfx's caches (the designs go into ``designs/``).
-CACHE_ENV = "RESETFX_CACHE_DIR"
+CACHE_ENV = ROOT_ENV
 #: Environment variable that turns the design cache off (``0``, ``off``, ``no``, ``false``).
 DISABLE_ENV = "RESETFX_DESIGN_CACHE"
 #: Version of the entry format: bumped when an entry's meaning changes.
@@ -66,8 +66,7 @@ def cache_dir() -> Path | None:
     no candidate folder is writable."""
     if os.environ.get(DISABLE_ENV, "").strip().lower() in ("0", "off", "no", "false"):
         return None
-    env = os.environ.get(CACHE_ENV)
-    return first_writable([Path(env) / "designs"] if env else default_dirs("designs"))
+    return cache_folder("designs")
 
 
 def _source_digest() -> str:
