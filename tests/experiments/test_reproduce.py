@@ -22,7 +22,8 @@ def result(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
     calls = []
     res = rp.reproduce(fast=True, quiet=True, on_result=lambda part, r: calls.append((part, r)),
-                       before_ideal=lambda: calls.append(("before_ideal", None)))
+                       before_ideal=lambda: calls.append(("before_ideal", None)),
+                       before_steps=lambda: calls.append(("before_steps", None)))
     # the study writes nothing; the report and experiment files are written from its result
     return SimpleNamespace(tables=res.tables, claims=res.claims, report_path=write_reproduction(out, res),
                            calls=calls, res=res)
@@ -31,12 +32,53 @@ def result(tmp_path_factory):
 def test_each_part_is_handed_over_when_done_and_is_the_result_s(result):
     # the figure worker draws what on_result hands over: it must be the very objects written later
     assert [c[0] for c in result.calls] == ["sensitivity_hardware", "sweep_hardware", "before_ideal",
-                                            "sensitivity_ideal", "sweep_ideal", "steps"]
+                                            "sensitivity_ideal", "sweep_ideal", "before_steps", "steps"]
     got = dict(result.calls)
     assert got["sweep_hardware"] is result.res.sweep_hardware and got["sweep_ideal"] is result.res.sweep_ideal
     assert got["sensitivity_hardware"] is result.res.sweep_hardware[0]
     assert got["sensitivity_ideal"] is result.res.sweep_ideal[0]
     assert got["steps"] is result.res.steps
+
+
+#: In a fresh numba cache: compile the generic kernel as reproduce's other process does, or (in a
+#: second process) run the step responses and list the loop kernels numba compiled for them.
+_GENERIC = """
+import sys
+from numba.core import event
+from resetfx.experiments import closed_loop, reproduce
+from resetfx.experiments.paper import setup_from_spec
+from resetfx.flow.spec import default_spec
+seen = []
+class Seen(event.Listener):
+    def on_start(self, e): pass
+    def on_end(self, e): seen.append(e.data["dispatcher"].py_func.__qualname__)
+setup = setup_from_spec(default_spec())
+setup.prepare([(s, False) for s in (1, 2, 3, 4)])
+if sys.argv[1] == "ahead":
+    reproduce.generic_kernel(setup.cfg)
+else:
+    event.register("numba:compile", Seen())
+    closed_loop.step_responses(setup, quiet=True)
+print(" ".join(sorted(set(seen))))
+"""
+
+
+def test_generic_kernel_is_the_one_the_step_responses_load(tmp_path):
+    # the step responses of a first run (no specialised kernels yet) run in the generic kernel; the
+    # kernel generic_kernel compiled in another process must be what they load, not compile again
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), RESETFX_KERNEL_CACHE=str(tmp_path / "kernels"))
+
+    def run(what):
+        return subprocess.run([sys.executable, "-c", _GENERIC, what], env=env, check=True, capture_output=True,
+                              text=True).stdout.split()
+    cold = tmp_path / "numba"
+    run("ahead")
+    assert any(cold.rglob("*_run_job*.nbi")), "generic_kernel compiled nothing into the cache"
+    compiled = run("steps")
+    assert "_run_job" not in compiled and "_sim_one" not in compiled, compiled
 
 
 def test_paper_numbers_are_verbatim():

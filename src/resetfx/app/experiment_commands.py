@@ -82,7 +82,7 @@ def _reproduce_arguments(p):
 def cmd_reproduce(args) -> int:
     """``resetfx reproduce``: the paper's tables and claims (and the units study); returns the exit status."""
     from resetfx.experiments.paper import setup_from_spec
-    from resetfx.experiments.reproduce import batched_kernels, ideal_kernels, reproduce, units_study
+    from resetfx.experiments.reproduce import batched_kernels, generic_kernel, ideal_kernels, reproduce, units_study
     from resetfx.reports.document import to_markdown
     from resetfx.reports.experiment_files import write_units_study
     from resetfx.reports.outputs import OutputDir
@@ -92,13 +92,15 @@ def cmd_reproduce(args) -> int:
     spec = _paper_spec(args, "the paper's tables need the PI+CgLp structure")
     calibration = _calibration(args.calibrated) if args.calibrated is not None else None
     out = OutputDir(args.out, args.force)         # once: the units study goes into a subfolder of the same run
-    # child processes compile the idealised sweeps' kernels while the hardware sweeps run, and draw
+    # child processes compile the idealised sweeps' kernels and the generic kernel of the step
+    # responses while the hardware sweeps run, and draw
     # the figures while the later parts run (the same bytes as drawn here)
     with figure_worker() as worker, scale_runner(args):
         setup = setup_from_spec(spec)
         ready = worker.call(ideal_kernels, setup.kp_native) if not args.no_sweeps else None
+        generic = worker.call(generic_kernel, setup.cfg)
         res = reproduce(setup=setup, fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps,
-                        on_result=prefetch_figures, before_ideal=ready,
+                        on_result=prefetch_figures, before_ideal=ready, before_steps=generic,
                         compile_ahead=lambda irs, cfg: worker.call(batched_kernels, irs, cfg))
         report = write_reproduction(out, res)
         if not args.quiet:

@@ -22,7 +22,7 @@ from resetfx.core.errors import SpecError
 
 from resetfx.emulation import batch, batch_kernel
 from resetfx.emulation.kernel_args import controller_tables
-from resetfx.emulation.config import LoopConfig
+from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
 from resetfx.experiments import closed_loop
 from resetfx.experiments.claims import Claim, step_claims, sweep_claims, table_claims
@@ -36,7 +36,7 @@ from resetfx.experiments.paper_tables import (PAPER_EXPERIMENT_NOISE_M, PAPER_KP
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.model.plant import PlantSpec
 
-__all__ = ["Reproduction", "UnitsStudy", "reproduce", "ideal_kernels", "batched_kernels", "units_study", "kp_candidates", "UNIT_READINGS",
+__all__ = ["Reproduction", "UnitsStudy", "reproduce", "generic_kernel", "ideal_kernels", "batched_kernels", "units_study", "kp_candidates", "UNIT_READINGS",
            "Claim", "ReproSettings", "Tables", "match_metrics", "run_tables", "PAPER_EXPERIMENT_NOISE_M",
            "PAPER_KP", "PAPER_NOISE_LEVEL_PCT", "PAPER_REFERENCE_AMPLITUDE_01UM", "PAPER_TABLE1_ERROR_01UM",
            "PAPER_TABLE2_DAC", "PAPER_TABLE3_ERROR_01UM", "TABLE3_SEQUENCES", "TABLE_FREQS_HZ"]
@@ -61,7 +61,7 @@ class Reproduction:
 
 def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = None, fast: bool = False,
               quiet: bool = False, sweeps: bool = True, steps: bool = True, ideal_sweep: bool = True,
-              on_result=None, before_ideal=None, compile_ahead=None) -> Reproduction:
+              on_result=None, before_ideal=None, compile_ahead=None, before_steps=None) -> Reproduction:
     """Run Tables IV, V and VI and the sweeps and step responses behind
     the simulation claims on the fixed-point emulator, and check the paper's claims on them.
 
@@ -158,6 +158,8 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
                 on_result("sweep_ideal", ideal)
     if steps:
         t0 = time.perf_counter()
+        if before_steps is not None:
+            before_steps()
         st = closed_loop.step_responses(setup, quiet=quiet)
         claims += step_claims(st)
         timings["steps_s"] = time.perf_counter() - t0
@@ -193,6 +195,25 @@ def batched_kernels(irs, cfg: LoopConfig) -> None:
         ir, int(controller_tables([ir], cfg).phi1_all[0].shape[0]))]
     if missing:
         batch.prepare_fast_kernels(missing, cfg, scalar=False)
+
+
+def generic_kernel(cfg: LoopConfig) -> None:
+    """Compile (or load from numba's on-disk cache) the generic closed-loop kernel with traces, the
+    one :func:`reproduce`'s step responses run in (an IR with no specialised kernel yet, traces
+    kept): the first run on a machine compiled it (about 10 s of CPU) inside the step responses,
+    with every other part waiting; another process can do it while the designs and the sweeps run.
+    The kernel does not depend on the IR (it interprets the IR's tables), so a design without a
+    word-length search serves (:class:`PaperSetup` without firmware: no search, a few ms); the
+    results do not depend on it.
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        The loop the step responses run in.
+    """
+    setup = PaperSetup(cfg, policy=replace(PaperSetup().policy, dac_bits=cfg.dac_bits))
+    step = Scenario(reference="step", amplitude_m=1e-6, duration_s=4.0 / cfg.rate_hz, t_ss_s=0.0)
+    batch.simulate(setup.ir(PAPER_SEQUENCES[0]), cfg, step, record=True, fast=False)
 
 
 def ideal_kernels(kp_native: float | None = None) -> None:
