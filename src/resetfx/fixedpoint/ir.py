@@ -55,11 +55,12 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
-from typing import Union
 
 from resetfx.core.errors import FormatError, SpecError
-from resetfx.fixedpoint.arithmetic import (ACC_MAGNITUDE_LIMIT_BITS, Overflow, QFormat, Rounding, bits_for_int_range,
+from resetfx.fixedpoint.arithmetic import (ACC_MAGNITUDE_LIMIT_BITS, Overflow, QFormat, bits_for_int_range,
                                            magnitude_bound)
+# the IR's parts live in their own module; they are the IR's vocabulary, so they are named from here too
+from resetfx.fixedpoint.ir_ops import BlockInfo, Node, Op, Register, ResetTest, Step, Term  # noqa: F401
 
 IR_VERSION = 3          # 2: registers carry their anti-windup clamp; 3: coefficient registers
 #: The oldest IR version written and read: an IR without coefficient registers is written as
@@ -68,154 +69,6 @@ MIN_IR_VERSION = 2
 #: Coefficient registers are written through a 32-bit port (the C setter's ``int32_t``, the
 #: Verilog ``<name>_wr_data``): at most this many bits.
 COEF_PORT_BITS = 32
-
-
-@dataclass(frozen=True)
-class Register:
-    """One storage element.  ``role``: raw_input, input, state, signal, trigger, sign, flag, output,
-    product (an exact product between two steps of one sample: see the module docstring), coef.
-
-    A ``coef`` register holds a run-time coefficient: ``init`` is its nominal code and
-    ``[code_min, code_max]`` the codes a write may set (both 0 for every other role)."""
-
-    name: str
-    fmt: QFormat
-    role: str
-    block: str = ""
-    bound: float = 0.0            # proven |value| bound in real units (0 when not applicable)
-    can_saturate: bool = False    # True when the format can be exceeded and the node saturates
-    init: int = 0
-    clamp: int = 0                # > 0: saturating writes clamp to [-clamp, clamp] LSBs (anti-windup)
-    code_min: int = 0             # coef registers: the lowest code a write may set
-    code_max: int = 0             # coef registers: the highest code a write may set
-
-    def accepts(self, code: int) -> bool:
-        """Whether a run-time write of ``code`` to this coefficient register takes effect: the
-        rule every back-end spells (a refused write leaves the register unchanged)."""
-        return self.role == "coef" and self.code_min <= int(code) <= self.code_max
-
-    @property
-    def coef_max_abs(self) -> int:
-        """Largest ``|code|`` a coefficient register can hold (what every bound is computed with)."""
-        return max(abs(self.code_min), abs(self.code_max))
-
-    @property
-    def fit_min(self) -> int:
-        """Lowest integer a saturating write leaves in the register: ``-clamp``, or the format's minimum."""
-        return -self.clamp if self.clamp else self.fmt.min_int
-
-    @property
-    def fit_max(self) -> int:
-        """Highest integer a saturating write leaves in the register: ``clamp``, or the format's maximum."""
-        return self.clamp if self.clamp else self.fmt.max_int
-
-
-@dataclass(frozen=True)
-class Term:
-    """One product ``c * reg[src] * 2**align`` of a node.  ``c`` is the constant ``coef``, or, when
-    ``coef_reg`` names a coefficient register, that register's current value (``coef`` then holds
-    its nominal code and ``coef_fmt`` its format)."""
-
-    coef: int
-    coef_fmt: QFormat
-    src: str
-    align: int
-    coef_real: float = 0.0        # the real-valued coefficient it approximates (documentation)
-    coef_reg: str = ""            # a coefficient register multiplying src instead of coef ("" = constant)
-
-
-@dataclass(frozen=True)
-class Node:
-    dst: str
-    terms: tuple[Term, ...]
-    acc_frac: int
-    acc_bits: int
-    shift: int
-    rounding: Rounding
-    overflow: Overflow
-    when: str = ""                # flag register gating the node ("" = always)
-    label: str = ""
-    kind: str = "node"
-
-    # What one op touches follows from the op alone, so it is defined here, once; the per-step and
-    # per-IR sets every back-end uses are assembled from these by resetfx.fixedpoint.facts.
-    @property
-    def reads(self) -> tuple[str, ...]:
-        """Registers whose values the node computes from: its term sources, coefficient registers
-        and its gate flag."""
-        return tuple(dict.fromkeys([t.src for t in self.terms] + [t.coef_reg for t in self.terms if t.coef_reg]
-                                   + ([self.when] if self.when else [])))
-
-    @property
-    def writes(self) -> tuple[str, ...]:
-        return (self.dst,)
-
-    @property
-    def holds(self) -> tuple[str, ...]:
-        """The destination of a gated node, which keeps its old value while the gate is 0 (in C and
-        the emulator that old value is read; in Verilog the register is simply not written)."""
-        return (self.dst,) if self.when else ()
-
-    @property
-    def formula(self) -> str:
-        """The node on one line, ``[if f: ]dst = rounding/overflow((c0*a + c1*b<<align) >> shift)``:
-        the schedule line of :func:`to_text` and the comment above each node in generated code."""
-        terms = " + ".join(f"{t.coef_reg or t.coef}*{t.src}" + (f"<<{t.align}" if t.align else "")
-                           for t in self.terms) or "0"
-        gate = f"if {self.when}: " if self.when else ""
-        return f"{gate}{self.dst} = {self.rounding.value}/{self.overflow.value}(({terms}) >> {self.shift})"
-
-
-@dataclass(frozen=True)
-class ResetTest:
-    flag: str
-    trigger: str
-    prev_sign: str
-    zero_test: bool = True
-    zeno_guard: bool = True
-    label: str = ""
-    kind: str = "reset_test"
-
-    @property
-    def reads(self) -> tuple[str, ...]:
-        """The trigger and the previous sign; the flag (the previous sample's reset) only for the
-        Zeno guard, the one use of it."""
-        return (self.trigger, self.prev_sign) + ((self.flag,) if self.zeno_guard else ())
-
-    @property
-    def writes(self) -> tuple[str, ...]:
-        return (self.flag, self.prev_sign)
-
-    @property
-    def holds(self) -> tuple[str, ...]:
-        return ()
-
-
-Op = Union[Node, ResetTest]
-
-
-@dataclass(frozen=True)
-class Step:
-    ops: tuple[Op, ...]
-    label: str = ""
-
-
-@dataclass(frozen=True)
-class BlockInfo:
-    """Documentation of one controller block as realised (for reports and generated headers)."""
-
-    name: str
-    role: str
-    is_reset: bool
-    states: tuple[str, ...]
-    input: str
-    output: str
-    gamma: float = 1.0
-    gamma_int: int = 0
-    gamma_fmt: QFormat | None = None
-    trigger: str = ""
-    shaping_states: tuple[str, ...] = ()
-    flag: str = ""
 
 
 @dataclass(frozen=True)
