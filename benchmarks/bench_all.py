@@ -144,7 +144,10 @@ def main(argv=None) -> int:
         ok &= same_mix
         say(f"   scalar kernels {sca[1] / sca[2] / 1e6:6.1f} M samples/s; identical results: {'yes' if same_mix else 'NO'}")
     if not a.skip_cli:
-        env = dict(os.environ)
+        # the commands run as a user's do: Python keeps the bytecode of the modules it compiles (a
+        # shell with PYTHONDONTWRITEBYTECODE=1 made every run compile resetfx's source, 0.3 s, and
+        # each generated kernel module anew: an editable install has no other bytecode)
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         with tempfile.TemporaryDirectory() as td:
             tdp = Path(td)
             # cold: every cache empty (numba's, the kernel sources, the design searches, the tool builds)
