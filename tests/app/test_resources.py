@@ -187,6 +187,55 @@ def test_sigint_swallowed_by_a_library_still_ends_the_run():
     assert waited < 15        # the repeat (2 s), not the command's 60 s sleep
 
 
+_UNRAISABLE = r"""
+import argparse, sys, time
+from resetfx.app import cli
+
+class RaisesWhenCollected:
+    def __init__(self, exc):
+        self.exc = exc
+    def __del__(self):
+        raise self.exc      # what a callback from C does with an interrupt: Python cannot propagate it
+
+def interrupted_in_a_callback(args):
+    print("running", file=sys.stderr, flush=True)
+    try:
+        time.sleep(60)
+    except KeyboardInterrupt:
+        RaisesWhenCollected(KeyboardInterrupt())         # the interrupt lands in a callback
+        RaisesWhenCollected(ValueError("a real error"))  # any other error is still reported
+    time.sleep(60)
+    return 0
+
+class Parser:
+    def parse_args(self, argv):
+        return argparse.Namespace(command="cb", func=interrupted_in_a_callback, json=False, quiet=True)
+
+cli.build_parser = Parser
+cli.run()
+"""
+
+
+def test_an_interrupt_inside_a_callback_prints_no_traceback():
+    # llvmlite calls back into Python while numba compiles; an interrupt landing there was printed
+    # as "Exception ignored in ...: Traceback ... KeyboardInterrupt" before "resetfx: interrupted"
+    env = dict(os.environ, PYTHONPATH=str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.Popen([sys.executable, "-c", _UNRAISABLE], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        assert p.stderr.readline().strip() == "running"
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, err[-2000:]
+    assert err.strip().splitlines()[-1] == "resetfx: interrupted"
+    assert "KeyboardInterrupt" not in err, err
+    assert "ValueError: a real error" in err, err       # not every unraisable error is dropped
+
+
 # ---------------------------------------------------------------------------------------------
 # The budget functions themselves
 # ---------------------------------------------------------------------------------------------

@@ -72,6 +72,11 @@ class _SigintSeen:
     SIGINT, KeyboardInterrupt is raised again every :attr:`REPEAT_S` seconds (SIGALRM) until
     :meth:`restore`; the interval leaves the ``finally`` blocks that end tool processes and remove
     temporary folders time to finish.
+
+    An interrupt that lands inside a callback from C (llvmlite's object-cache callback while numba
+    compiles) cannot propagate: Python prints it as "Exception ignored in ..." with a traceback.
+    After the first SIGINT such a KeyboardInterrupt is dropped silently (:func:`sys.unraisablehook`);
+    the next repeat raises it where it can propagate.
     """
 
     REPEAT_S = 2.0
@@ -80,12 +85,15 @@ class _SigintSeen:
         self.received = False
         self._old = None
         self._old_alarm = None
+        self._old_hook = None
         if threading.current_thread() is threading.main_thread():
             self._old = signal.signal(signal.SIGINT, self._handler)
 
     def _handler(self, signum, frame):
         if not self.received:
             self.received = True
+            self._old_hook = sys.unraisablehook
+            sys.unraisablehook = self._unraisable
             self._old_alarm = signal.signal(signal.SIGALRM, self._again)
             signal.setitimer(signal.ITIMER_REAL, self.REPEAT_S, self.REPEAT_S)
         raise KeyboardInterrupt
@@ -94,7 +102,14 @@ class _SigintSeen:
     def _again(signum, frame):
         raise KeyboardInterrupt
 
+    def _unraisable(self, unraisable) -> None:
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+            (self._old_hook or sys.__unraisablehook__)(unraisable)
+
     def restore(self) -> None:
+        if self._old_hook is not None:
+            sys.unraisablehook = self._old_hook
+            self._old_hook = None
         if self._old_alarm is not None:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, self._old_alarm)
