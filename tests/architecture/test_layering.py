@@ -19,7 +19,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[2] / "src" / "resetfx"
 
 #: bottom to top; a package may import from any package listed before it.
-LAYERS = ("core", "model", "analysis", "fixedpoint", "emulation", "codegen", "toolchain",
+LAYERS = ("core", "model", "analysis", "fixedpoint", "codegen", "toolchain", "emulation",
           "verification", "flow", "experiments", "reports", "app")
 #: modules directly in resetfx/ (not in a package): where they sit in the stack.  ``resetfx`` itself is
 #: the Python API (it re-exports names of the packages) and sits just below the app; ``__main__`` runs the app.
