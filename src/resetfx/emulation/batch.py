@@ -33,7 +33,7 @@ import numpy as np
 
 from resetfx.core import budget
 from resetfx.core.errors import SpecError
-from resetfx.emulation import batch_kernel, batch_queues, emulate
+from resetfx.emulation import batch_backend, batch_kernel, batch_queues, emulate
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.emulation.float_controller import Controllerish, _as_controller
 from resetfx.emulation.kernel import job_entries, run_fast, run_generic
@@ -223,7 +223,7 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     order = np.argsort(-lens, kind="stable").astype(np.int64)     # longest first: good load balance
     # several fault-free jobs of one IR: its batched kernel (SIMD across the jobs); the rest in
     # the scalar kernels (specialised or generic)
-    batched = batch_kernel.plan(ctrls, ctrl, jt, lens, mode, FAST_MIN_SAMPLES, "block_record" if record else "block")
+    batched = batch_backend.plan(ctrls, ctrl, jt, lens, mode, FAST_MIN_SAMPLES, "block_record" if record else "block")
     in_batched = np.zeros(len(jobs), dtype=bool)
     for _, _, idx in batched:
         in_batched[idx] = True

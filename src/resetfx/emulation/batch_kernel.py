@@ -56,20 +56,14 @@ from resetfx.core.templates import render
 from resetfx.emulation.batch_queues import (BLOCK_LANES, LANE_CHOICES, best_lanes, lane_steps,  # noqa: F401
                                             queues_of, queues_per_ir, stepped_lanes)
 from resetfx.emulation.emulate import import_generated, kernel_cache_dir
+from resetfx.emulation.batch_layout import CHUNK, batch_layout, limits_int32, plant_vector  # noqa: F401
 from resetfx.emulation.kernel_source import dependency_fingerprint, kernel_context
-from resetfx.emulation.loop_blocks import N_ACC
-from resetfx.emulation.vector_width import vector_lanes
-from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR
 
 #: Template of the generated batched kernel module.
 BATCH_TEMPLATE = "python/batch_kernel.py.j2"
 #: Bumped when the generated module's interface changes.
 BATCH_ABI = 5
-#: Samples per chunk of the lane-minor signal buffers: 3 x 8 bytes x CHUNK x BLOCK_LANES = 24 KiB
-#: stay in L1 while a lane's column is written (with 256 samples, 96 KiB, every store of the
-#: transposition missed L1: it took more time than the whole controller).
-CHUNK = 64
 #: Vectors of lanes one iteration of the lane loop steps, statement group by statement group (the
 #: template's ``halves``).  One: two (lane l beside lane l + 8, two independent chains in the
 #: out-of-order window) ran the paper's PI+CgLp IRs 8 % faster per lane-sample but took 10 s more
@@ -93,6 +87,7 @@ class BatchKernel:
     key: str             # content hash of the generated source
     path: object
     module: object
+    backend: str = "numba"   # or "c": resetfx.emulation.batch_backend
 
 
 def batch_context(ir: ControllerIR, order: int) -> dict:
@@ -109,47 +104,26 @@ def batch_context(ir: ControllerIR, order: int) -> dict:
     -------
     dict
         The specialised kernel's context (:func:`resetfx.emulation.kernel_source.kernel_context`:
-        steps, registers) plus the lane layout: the carried registers and their rows, the rows of
-        the counters, the plant's offsets in :func:`plant_vector`.
+        steps, registers) plus the lane layout (:func:`batch_layout`).
     """
     ctx = kernel_context(ir)
-    fx = facts(ir)
     regs = ctx["registers"]
-    carried = [r for r in regs if ir.registers[r["index"]].name in fx.carried]
-    if ir.output not in fx.written and all(r["index"] != ctx["output"] for r in carried):
-        carried.append(regs[ctx["output"]])      # an output no op writes keeps its initial value
-    carried = [dict(r, slot=i) for i, r in enumerate(carried)]
-    n = int(order)
-    plant = {"a": [[i * n + j for j in range(n)] for i in range(n)],
-             "b": [[n * n + i * n + j for j in range(n)] for i in range(n)],
-             "g": [2 * n * n + i for i in range(n)], "h": [2 * n * n + n + i for i in range(n)],
-             "c": [2 * n * n + 2 * n + i for i in range(n)], "d": 2 * n * n + 3 * n}
-    L = BLOCK_LANES
-    nc = len(carried)
-    i_rows = nc + 7                      # carried registers, ovf, div, nlen, fb, kss, busy, base
-    f_rows = n + N_ACC + 2               # plant state, statistics, u[k-q-1], u[k-q]
-    row = {"ovf": nc * L, "div": (nc + 1) * L, "nlen": (nc + 2) * L, "fb": (nc + 3) * L, "kss": (nc + 4) * L,
-           "act": (nc + 5) * L, "base": (nc + 6) * L, "x": [i * L for i in range(n)],
-           "st": [(n + i) * L for i in range(N_ACC)], "u_old": (n + N_ACC) * L, "u_later": (n + N_ACC + 1) * L}
-    # the chunk buffer of float64 rows (one array, so that the lane loop needs few run-time overlap
-    # checks): noise and disturbance of CHUNK samples, then the 7 trace rows of block_record
-    cl = CHUNK * L
-    cbuf = {"noise": 0, "dist": cl, "trace": [(2 + i) * cl for i in range(7)], "size": 9 * cl}
-    carried = [dict(r, row=r["slot"] * L, i32=_fits_int32(ir.registers[r["index"]])) for r in carried]
+    lay = batch_layout(ir, order)
+    carried = [dict(regs[c["index"]], **c) for c in lay["carried"]]
     # a run-time coefficient is a register local, one per lane (the template suffixes it per half);
     # a node whose fit limits lie in int32 is sign-extended from 32 bits after its fit (the same
     # value: LLVM then knows the products that read it are 32 x 32 -> 64-bit)
     steps = [dict(st, ops=[dict(op, terms=[dict(t, coef_var=bool(o.terms[i].coef_reg))
                                            for i, t in enumerate(op["terms"])],
-                                i32=_limits_int32(ir.reg(o.dst).fit_min, ir.reg(o.dst).fit_max))
+                                i32=limits_int32(ir.reg(o.dst).fit_min, ir.reg(o.dst).fit_max))
                            if op["kind"] == "node" else op
                            for op, o in zip(st["ops"], step.ops)]) for st, step in zip(ctx["steps"], ir.steps)]
     rt_coefs = _run_time_coefficients(steps, ir)
+    ctx.update(lay)
     ctx.update({
-        "abi": BATCH_ABI, "batch_steps": steps, "order": n, "half": HALF,
-        "halves": [{"s": "" if c == 0 else f"_{c}", "off": c * HALF} for c in range(CHAINS)], "plant_range": list(range(n)), "plant": plant, "carried": carried,
-        "lanes": L, "i_rows": i_rows, "f_rows": f_rows, "row": row, "chunk": CHUNK, "cbuf": cbuf,
-        "vector_lanes": vector_lanes(), "rt_coefs": rt_coefs,
+        "abi": BATCH_ABI, "batch_steps": steps, "half": HALF,
+        "halves": [{"s": "" if c == 0 else f"_{c}", "off": c * HALF} for c in range(CHAINS)],
+        "plant_range": list(range(lay["order"])), "carried": carried, "rt_coefs": rt_coefs,
         "raw_var": regs[ctx["raw_input"]]["var"], "out_var": regs[ctx["output"]]["var"],
         "flags": [r["var"] for r in ctx["flags"]],
         "deps": dependency_fingerprint(),
@@ -171,42 +145,11 @@ def _run_time_coefficients(steps: list, ir: ControllerIR) -> list[int]:
             if op["kind"] != "node":
                 continue
             for t, term in zip(op["terms"], o.terms):
-                if t["align"] and not term.coef_reg and _limits_int32(term.coef, term.coef):
+                if t["align"] and not term.coef_reg and limits_int32(term.coef, term.coef):
                     j = len(values) // 2
                     t.update(coef=f"kc{j}", coef_var=False, align=f"ka{j}")
                     values += [int(term.coef), int(term.align)]
     return values
-
-
-def _fits_int32(reg) -> bool:
-    """True when every value register ``reg`` can hold (its format, its fit limits and its initial
-    value) lies in int32: the kernel then loads it sign-extended from 32 bits, which lets LLVM
-    multiply it with one 32 x 32 -> 64-bit instruction (vpmuldq) instead of a 64-bit product."""
-    return _limits_int32(min(reg.fmt.min_int, reg.fit_min, reg.init), max(reg.fmt.max_int, reg.fit_max, reg.init))
-
-
-def _limits_int32(lo: int, hi: int) -> bool:
-    """True when ``[lo, hi]`` lies in int32."""
-    return -(1 << 31) <= int(lo) and int(hi) < (1 << 31)
-
-
-def plant_vector(phi1, gam1, phi2, gam2, cvec, dfeed) -> np.ndarray:
-    """The split-ZOH plant as the batched kernel reads it: phi1, phi2 (row-major), gam1, gam2, C, D.
-
-    Parameters
-    ----------
-    phi1, gam1, phi2, gam2, cvec : numpy.ndarray
-        The matrices of :class:`resetfx.model.plant.SplitZoh` (``n x n`` and ``n``).
-    dfeed : float
-        The feedthrough.
-
-    Returns
-    -------
-    numpy.ndarray
-        float64, ``2 n^2 + 3 n + 1`` values.
-    """
-    return np.ascontiguousarray(np.concatenate([np.ravel(phi1), np.ravel(phi2), np.ravel(gam1), np.ravel(gam2),
-                                                np.ravel(cvec), [float(dfeed)]]), dtype=np.float64)
 
 
 def render_batch_kernel(ir: ControllerIR, order: int) -> str:
@@ -341,56 +284,6 @@ def batch_enabled() -> bool:
     return os.environ.get(BATCH_ENV, "").strip().lower() not in ("0", "false", "no", "off")
 
 
-def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, min_samples: int,
-         entry: str = "block") -> list[tuple]:
-    """Which jobs of a batch run in batched kernels: ``(controller row, BatchKernel, job indices)``
-    per IR with at least :data:`BATCH_MIN_JOBS` fault-free jobs, when ``mode`` is ``"on"``, or
-    ``"auto"`` and the kernel's ``entry`` (``"block"``, or ``"block_record"`` for a batch that
-    keeps traces) is already compiled (in this process or on disk) or the IR's jobs simulate at
-    least ``min_samples`` samples (they pay for the compile: ``block_record`` took 14 s of CPU
-    per IR, and a few short recorded runs did not repay it when ``block`` alone was compiled).
-
-    Parameters
-    ----------
-    ctrls : sequence
-        The batch's distinct controllers (rows of ``ctrl_tables``).
-    ctrl_tables : resetfx.emulation.kernel_args.ControllerTables
-        Their tables (plant order per controller).
-    jobs : resetfx.emulation.kernel_args.JobTables
-        The jobs (controller per job, fault tables).
-    lens : numpy.ndarray
-        Samples per job.
-    mode : str
-        ``"on"``, ``"auto"`` or ``"off"`` (:func:`resetfx.emulation.batch._fast_mode`).
-    min_samples : int
-        The ``"auto"`` threshold.
-    entry : str
-        The kernel function the batch calls.
-
-    Returns
-    -------
-    list of tuple
-    """
-    out = []
-    if mode == "off" or not batch_enabled():
-        return out
-    no_faults = (np.diff(jobs.gl_off) == 0) & (np.diff(jobs.win_off) == 0)
-    for c, ctl in enumerate(ctrls):
-        if not isinstance(ctl, ControllerIR):
-            continue
-        idx = np.flatnonzero((jobs.cidx == c) & no_faults).astype(np.int64)
-        if idx.shape[0] < BATCH_MIN_JOBS:
-            continue
-        order = int(ctrl_tables.phi1_all[c].shape[0])
-        if order > MAX_PLANT_ORDER:
-            continue
-        if mode == "on" or lens[idx].sum() >= min_samples or batch_kernel_available(ctl, order, entry):
-            bk = batch_kernel(ctl, order)
-            if bk is not None:
-                out.append((c, bk, idx))
-    return out
-
-
 @dataclass(frozen=True)
 class BlockStats:
     """What the batched kernel did in one batch: samples of the runs, and lane-samples it stepped
@@ -452,5 +345,6 @@ def run_blocks(tasks: list[tuple], args, parallel: bool) -> BlockStats:
     else:
         done = [one(t) for t in tasks]
     for bk in {id(t[0]): t[0] for t in tasks}.values():
-        mark_compiled(bk, "block_record" if record else "block")
+        if bk.backend == "numba":             # a C object is in the cache once it is built
+            mark_compiled(bk, "block_record" if record else "block")
     return BlockStats(sum(d[0] for d in done), sum(d[1] for d in done), sum(d[2] for d in done))

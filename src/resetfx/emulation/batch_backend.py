@@ -1,0 +1,195 @@
+"""Which spelling of the batched closed-loop kernel runs, and which jobs of a batch it runs.
+
+Owns the choice between the two back-ends of the batched kernel, which compute the same bits:
+
+* ``"c"``: :mod:`resetfx.emulation.batch_c`, compiled by the machine's C compiler in about a
+  second of CPU per (IR, plant order) and kept in the kernel cache;
+* ``"numba"``: :mod:`resetfx.emulation.batch_kernel`'s generated module, 3-10 s of numba compile
+  per (IR, plant order), also cached.
+
+C runs when a C compiler is found (:func:`resetfx.toolchain.tools.cc_command`), numba otherwise;
+the environment variable :data:`BACKEND_ENV` forces either (``c`` / ``numba``).  A compiler that
+fails (missing, refusing the flags, printing diagnostics) gives one :class:`RuntimeWarning` and
+the numba kernel for the rest of the process; an IR the C target cannot spell (a
+:class:`~resetfx.core.errors.FormatError` of :mod:`resetfx.codegen.c_lang`) runs in numba alone.
+
+Also owns :func:`plan`, which jobs of a batch run in a batched kernel: a compile is paid for only
+by enough samples (:func:`min_samples`), a threshold that follows the back-end's compile cost.
+"""
+from __future__ import annotations
+
+import os
+import threading
+import warnings
+
+import numpy as np
+
+from resetfx.core.errors import FormatError, SpecError, ToolError, ToolMissingError
+from resetfx.emulation import batch_c
+from resetfx.emulation.batch_kernel import (BATCH_MIN_JOBS, MAX_PLANT_ORDER, BatchKernel, batch_enabled, batch_kernel,
+                                            batch_kernel_available)
+from resetfx.fixedpoint.ir import ControllerIR
+
+#: Environment variable forcing the back-end: ``c`` or ``numba`` (unset or ``auto``: C when a
+#: compiler is found).
+BACKEND_ENV = "RESETFX_BATCH_BACKEND"
+_CHOICES = ("auto", "c", "numba")
+#: With the C back-end an IR's jobs are batched when they simulate at least this many samples, or
+#: its object is already built: its compile (about 1 s of CPU) costs what the generic kernel takes
+#: for about this many samples, and the object is kept for every later run.
+C_MIN_SAMPLES = 100_000
+
+_STATE = {"c_failed": ""}
+_LOCK = threading.Lock()
+
+
+def requested() -> str:
+    """The back-end :data:`BACKEND_ENV` asks for: ``"auto"``, ``"c"`` or ``"numba"``.
+
+    Raises
+    ------
+    SpecError
+        Any other value (one line naming the variable and the allowed values).
+    """
+    v = os.environ.get(BACKEND_ENV, "").strip().lower() or "auto"
+    if v not in _CHOICES:
+        raise SpecError(BACKEND_ENV, f"unknown batched-kernel back-end {v!r}", ", ".join(_CHOICES))
+    return v
+
+
+def backend() -> str:
+    """The back-end batched kernels use in this process now: ``"c"`` or ``"numba"``."""
+    want = requested()
+    if want == "numba" or _STATE["c_failed"]:
+        return "numba"
+    if want == "auto" and not batch_c.compiler_works():
+        return "numba"
+    return "c"
+
+
+def describe() -> str:
+    """One line saying which back-end runs and how (for ``--version`` and the benchmarks)."""
+    b = backend()
+    if b == "c":
+        return f"C ({batch_c.compiler_name()}, {' '.join(batch_c.FLAGS[:3])})"
+    why = f": {_STATE['c_failed']}" if _STATE["c_failed"] else (" (forced)" if requested() == "numba" else
+                                                                 " (no C compiler)")
+    return "numba" + why
+
+
+def _c_kernel(ir: ControllerIR, order: int) -> BatchKernel | None:
+    """The C kernel, or None (numba then) with one warning per process when the compiler fails."""
+    try:
+        blocks, key, path = batch_c.c_blocks(ir, order)
+    except (FormatError, SpecError):
+        return None                                  # an IR C cannot spell: numba runs it
+    except (ToolMissingError, ToolError, OSError, RuntimeError) as exc:
+        with _LOCK:
+            first = not _STATE["c_failed"]
+            _STATE["c_failed"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+        if first:
+            warnings.warn(f"the batched C kernel cannot be built ({_STATE['c_failed']}); using numba's",
+                          RuntimeWarning, stacklevel=3)
+        return None
+    return BatchKernel(ir.digest(), int(order), key, path, blocks, "c")
+
+
+def block_kernel(ir: ControllerIR, order: int) -> BatchKernel | None:
+    """The batched kernel of (``ir``, ``order``) in the current back-end (the numba one when C
+    fails); None when neither can be had (numba's own warning).
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller.
+    order : int
+        The plant order.
+
+    Returns
+    -------
+    BatchKernel or None
+    """
+    if backend() == "c" and 0 <= int(order) <= MAX_PLANT_ORDER:
+        bk = _c_kernel(ir, int(order))
+        if bk is not None:
+            return bk
+    return batch_kernel(ir, order)
+
+
+def block_available(ir: ControllerIR, order: int, entry: str = "block") -> bool:
+    """True when ``entry`` (``"block"`` or ``"block_record"``) of the batched kernel of (``ir``,
+    ``order``) in the current back-end is ready: loaded, or in the on-disk cache.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller.
+    order : int
+        The plant order.
+    entry : str
+        The kernel function.
+
+    Returns
+    -------
+    bool
+    """
+    if backend() == "c":
+        return batch_c.is_ready(ir, int(order))
+    return batch_kernel_available(ir, order, entry)
+
+
+def min_samples(numba_min: int) -> int:
+    """Samples of one IR that pay for compiling its batched kernel: :data:`C_MIN_SAMPLES` with
+    the C back-end, ``numba_min`` (the caller's threshold for a numba compile) otherwise."""
+    return C_MIN_SAMPLES if backend() == "c" else int(numba_min)
+
+
+def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
+         entry: str = "block") -> list[tuple]:
+    """Which jobs of a batch run in batched kernels: ``(controller row, BatchKernel, job indices)``
+    per IR with at least :data:`~resetfx.emulation.batch_kernel.BATCH_MIN_JOBS` fault-free jobs,
+    when ``mode`` is ``"on"``, or ``"auto"`` and the kernel's ``entry`` (``"block"``, or
+    ``"block_record"`` for a batch that keeps traces) is ready (:func:`block_available`) or the
+    IR's jobs simulate at least :func:`min_samples` samples (they pay for the compile).
+
+    Parameters
+    ----------
+    ctrls : sequence
+        The batch's distinct controllers (rows of ``ctrl_tables``).
+    ctrl_tables : resetfx.emulation.kernel_args.ControllerTables
+        Their tables (plant order per controller).
+    jobs : resetfx.emulation.kernel_args.JobTables
+        The jobs (controller per job, fault tables).
+    lens : numpy.ndarray
+        Samples per job.
+    mode : str
+        ``"on"``, ``"auto"`` or ``"off"`` (:func:`resetfx.emulation.batch._fast_mode`).
+    numba_min : int
+        The ``"auto"`` threshold of a numba compile (``block_record`` took 14 s of CPU per IR,
+        and a few short recorded runs did not repay it).
+    entry : str
+        The kernel function the batch calls.
+
+    Returns
+    -------
+    list of tuple
+    """
+    out = []
+    if mode == "off" or not batch_enabled():
+        return out
+    threshold = min_samples(numba_min)
+    no_faults = (np.diff(jobs.gl_off) == 0) & (np.diff(jobs.win_off) == 0)
+    for c, ctl in enumerate(ctrls):
+        if not isinstance(ctl, ControllerIR):
+            continue
+        idx = np.flatnonzero((jobs.cidx == c) & no_faults).astype(np.int64)
+        if idx.shape[0] < BATCH_MIN_JOBS:
+            continue
+        order = int(ctrl_tables.phi1_all[c].shape[0])
+        if order > MAX_PLANT_ORDER:
+            continue
+        if mode == "on" or lens[idx].sum() >= threshold or block_available(ctl, order, entry):
+            bk = block_kernel(ctl, order)
+            if bk is not None:
+                out.append((c, bk, idx))
+    return out
