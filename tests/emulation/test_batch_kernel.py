@@ -21,7 +21,7 @@ import numba
 import numpy as np
 import pytest
 
-from resetfx.emulation import batch_kernel, batch_queues, emulate, kernel_args as ka, signals, vector_width
+from resetfx.emulation import batch_backend, batch_kernel, batch_queues, emulate, kernel_args as ka, signals, vector_width
 from resetfx.emulation.batch import Job, run_batch
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.emulation.faults import Faults, StuckDac
@@ -112,8 +112,7 @@ def test_run_batch_bit_identical_whatever_order_and_threads(setup, monkeypatch):
             np.testing.assert_array_equal(summ, ref.summary[perm])
     finally:
         numba.set_num_threads(old)
-    assert batch_kernel.batch_kernel_available(ir, 2, "block") and batch_kernel.batch_kernel_available(ir, 2,
-                                                                                                       "block_record")
+    assert batch_backend.block_available(ir, 2, "block") and batch_backend.block_available(ir, 2, "block_record")
 
 
 @pytest.mark.parametrize("lanes", [1, 3, 8, 16])
@@ -315,14 +314,14 @@ def test_faults_and_lone_jobs_fall_back_with_the_same_results(setup, monkeypatch
     jobs = [Job(ir, sc, fb) for sc, fb in zip(scs, fbs)]
     ctrl = ka.controller_tables([ir], cfg)
     jt = ka.job_tables(jobs, sigs, [0] * 4)
-    plan = batch_kernel.plan([ir], ctrl, jt, np.diff(jt.sig_off), "on", 0)
+    plan = batch_backend.plan([ir], ctrl, jt, np.diff(jt.sig_off), "on", 0)
     assert [list(p[2]) for p in plan] == [[0, 2, 3]]             # the faulty job is not batched
-    assert batch_kernel.plan([ir], ctrl, jt, np.diff(jt.sig_off), "off", 0) == []
-    assert batch_kernel.plan([ir], ka.controller_tables([ir], cfg), ka.job_tables(jobs[:1], sigs[:1], [0]),
+    assert batch_backend.plan([ir], ctrl, jt, np.diff(jt.sig_off), "off", 0) == []
+    assert batch_backend.plan([ir], ka.controller_tables([ir], cfg), ka.job_tables(jobs[:1], sigs[:1], [0]),
                              np.diff(jt.sig_off)[:1], "on", 0) == []   # a lone job: the scalar kernel
     got = run_batch(jobs, cfg, record=True, signals=sigs, fast=True)
     monkeypatch.setenv(batch_kernel.BATCH_ENV, "0")
-    assert batch_kernel.plan([ir], ctrl, jt, np.diff(jt.sig_off), "on", 0) == []
+    assert batch_backend.plan([ir], ctrl, jt, np.diff(jt.sig_off), "on", 0) == []
     ref = run_batch(jobs, cfg, record=True, signals=sigs, fast=False)
     for i in range(4):
         assert_same_job(got, i, ref, i, f"job {i}")
