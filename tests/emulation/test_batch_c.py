@@ -102,7 +102,7 @@ def test_paper_irs_bit_identical_on_one_and_two_threads(setup, use_c, monkeypatc
                 assert_same_job(got, k, ref, i, f"{threads} threads, job {i}")
     finally:
         numba.set_num_threads(old)
-    assert batch_c.is_ready(ir, 2)
+    assert batch_c.is_ready(ir, 2, "block_record")
 
 
 def _adversarial(cfg, n=1500):
@@ -194,12 +194,12 @@ def test_one_float_operation_out_of_order_is_caught(setup, use_c, monkeypatch):
     ir, cfg = setup.ir(1), setup.cfg
     scs, sigs, fbs = mix(cfg, 6)
     ref = reference(ir, cfg, scs, sigs, fbs, monkeypatch)
-    src = batch_c.render(ir, 2)
+    src = batch_c.render(ir, 2, "block_record")
     good = "m0 = 0.0 + a0_0 * x0 + a0_1 * x1 + g0 * u1;"
-    assert src.count(good) == 2                                   # block and block_record
+    assert src.count(good) == 1
     broken = src.replace(good, "m0 = 0.0 + g0 * u1 + a0_0 * x0 + a0_1 * x1;")
-    blocks, key, path = batch_c.c_blocks(ir, 2, src=broken)
-    bk = batch_kernel.BatchKernel(ir.digest(), 2, key, path, blocks, "c")
+    lib, key, path = batch_c.entry_lib(ir, 2, "block_record", src=broken)
+    bk = batch_kernel.BatchKernel(ir.digest(), 2, key, path, batch_c.CBlocks(ir, 2, (("block_record", lib),)), "c")
     out, jt, _ = direct(ir, cfg, sigs, fbs, [(np.arange(6), 4)], True, kernel=bk)
     assert not np.array_equal(out.summ, ref.summary)
     assert not np.array_equal(out.tr_y, np.concatenate([t.position_m for t in ref.traces]))

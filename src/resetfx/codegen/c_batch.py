@@ -26,7 +26,8 @@ _LAYOUT_KEYS = {"carried": list, "plant": dict, "row": dict, "cbuf": dict, "lane
                 "i_rows": int, "f_rows": int, "order": int, "vector_lanes": int, "n_summary": int}
 
 
-def batch_c_context(ir: ControllerIR, layout: dict, pc_limit: float, abi: int, deps: str) -> dict:
+def batch_c_context(ir: ControllerIR, layout: dict, pc_limit: float, abi: int, deps: str,
+                    record: bool = False) -> dict:
     """Render context of the C batched kernel of ``ir`` with the lane layout ``layout``.
 
     Parameters
@@ -41,6 +42,8 @@ def batch_c_context(ir: ControllerIR, layout: dict, pc_limit: float, abi: int, d
         The kernel's interface version (the loader checks it).
     deps : str
         The fingerprint of the Python loop blocks the C loop spells again (the cache key covers it).
+    record : bool
+        The function that also writes the traces (``rfx_block_record``) instead of ``rfx_block``.
 
     Returns
     -------
@@ -90,15 +93,16 @@ def batch_c_context(ir: ControllerIR, layout: dict, pc_limit: float, abi: int, d
         "provenance": provenance("batch kernel", f'batched closed loop of controller "{comment_text(ir.name)}"'),
         "deps": comment_text(deps),
         "output_index": ir.reg_index(ir.output),
+        "record": bool(record),
     })
     return ctx
 
 
-def render_batch_c(ir: ControllerIR, layout: dict, pc_limit: float, abi: int, deps: str) -> str:
+def render_batch_c(ir: ControllerIR, layout: dict, pc_limit: float, abi: int, deps: str, record: bool = False) -> str:
     """Source of the C batched kernel of ``ir`` (deterministic text); arguments as :func:`batch_c_context`.
 
     Returns
     -------
     str
     """
-    return render(BATCH_C_TEMPLATE, batch_c_context(ir, layout, pc_limit, abi, deps))
+    return render(BATCH_C_TEMPLATE, batch_c_context(ir, layout, pc_limit, abi, deps, record))

@@ -77,10 +77,11 @@ def describe() -> str:
     return "numba" + why
 
 
-def _c_kernel(ir: ControllerIR, order: int) -> BatchKernel | None:
-    """The C kernel, or None (numba then) with one warning per process when the compiler fails."""
+def _c_kernel(ir: ControllerIR, order: int, entry: str) -> BatchKernel | None:
+    """The C kernel with ``entry`` built, or None (numba then) with one warning per process when
+    the compiler fails."""
     try:
-        blocks, key, path = batch_c.c_blocks(ir, order)
+        blocks, key, path = batch_c.c_blocks(ir, order, entry)
     except (FormatError, SpecError):
         return None                                  # an IR C cannot spell: numba runs it
     except (ToolMissingError, ToolError, OSError, RuntimeError) as exc:
@@ -94,9 +95,9 @@ def _c_kernel(ir: ControllerIR, order: int) -> BatchKernel | None:
     return BatchKernel(ir.digest(), int(order), key, path, blocks, "c")
 
 
-def block_kernel(ir: ControllerIR, order: int) -> BatchKernel | None:
+def block_kernel(ir: ControllerIR, order: int, entry: str = "block") -> BatchKernel | None:
     """The batched kernel of (``ir``, ``order``) in the current back-end (the numba one when C
-    fails); None when neither can be had (numba's own warning).
+    fails) with ``entry`` ready; None when neither can be had (numba's own warning).
 
     Parameters
     ----------
@@ -104,13 +105,15 @@ def block_kernel(ir: ControllerIR, order: int) -> BatchKernel | None:
         The controller.
     order : int
         The plant order.
+    entry : str
+        ``"block"`` or ``"block_record"`` (the C back-end builds each function's object when needed).
 
     Returns
     -------
     BatchKernel or None
     """
     if backend() == "c" and 0 <= int(order) <= MAX_PLANT_ORDER:
-        bk = _c_kernel(ir, int(order))
+        bk = _c_kernel(ir, int(order), entry)
         if bk is not None:
             return bk
     return batch_kernel(ir, order)
@@ -134,7 +137,7 @@ def block_available(ir: ControllerIR, order: int, entry: str = "block") -> bool:
     bool
     """
     if backend() == "c":
-        return batch_c.is_ready(ir, int(order))
+        return batch_c.is_ready(ir, int(order), entry)
     return batch_kernel_available(ir, order, entry)
 
 
@@ -189,7 +192,7 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
         if order > MAX_PLANT_ORDER:
             continue
         if mode == "on" or lens[idx].sum() >= threshold or block_available(ctl, order, entry):
-            bk = block_kernel(ctl, order)
+            bk = block_kernel(ctl, order, entry)
             if bk is not None:
                 out.append((c, bk, idx))
     return out

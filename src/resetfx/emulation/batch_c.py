@@ -54,8 +54,8 @@ from resetfx.toolchain.tools import cc_command
 C_ABI = 1
 #: How the kernel is compiled (see ``benchmarks/bench_all.py`` section 2 for the measurements
 #: behind the choice, and the module docstring for the two that decide the bits).
-FLAGS = ("-std=c99", "-O2", "-march=native", "-ffp-contract=off", "-fno-trapping-math", "-fopenmp-simd",
-         "-fno-builtin-lfloor", "-fPIC", "-shared", "-fvisibility=hidden")
+FLAGS = ("-std=c99", "-O2", "-march=native", "--param=vect-epilogues-nomask=0", "-ffp-contract=off",
+         "-fno-trapping-math", "-fopenmp-simd", "-fno-builtin-lfloor", "-fPIC", "-shared", "-fvisibility=hidden")
 #: Folder of the C kernels inside the kernel cache.
 CACHE_SUBDIR = "cbatch"
 #: Name of the object inside an entry.
@@ -67,8 +67,8 @@ _ARGTYPES = [_I64P, ctypes.c_int64, ctypes.c_int64, _I64P, _F64P, ctypes.c_int64
              _I64P, _I64P, _I64P, _I64P, _F64P, _F64P, _I64P, _F64P, _F64P, _I64P, _I64P, _F64P, _F64P, _I64P]
 
 
-def render(ir: ControllerIR, order: int) -> str:
-    """The C source of the batched kernel of ``ir`` for a plant of ``order`` states.
+def render(ir: ControllerIR, order: int, entry: str = "block") -> str:
+    """The C source of function ``entry`` of the batched kernel of ``ir`` for a plant of ``order`` states.
 
     Parameters
     ----------
@@ -76,13 +76,15 @@ def render(ir: ControllerIR, order: int) -> str:
         The controller.
     order : int
         The plant order.
+    entry : str
+        ``"block"`` (summaries) or ``"block_record"`` (summaries and traces).
 
     Returns
     -------
     str
     """
     lay = batch_layout(ir, int(order))
-    return render_batch_c(ir, lay, _PC_LIMIT, C_ABI, dependency_fingerprint())
+    return render_batch_c(ir, lay, _PC_LIMIT, C_ABI, dependency_fingerprint(), entry == "block_record")
 
 
 @lru_cache(maxsize=8)
@@ -98,7 +100,7 @@ def target_cpu(cc: tuple[str, ...]) -> str:
     return platform.machine() + " " + " ".join(words)
 
 
-def entry_key(src: str, cc: tuple[str, ...], flags=FLAGS) -> str:
+def entry_key(src: str, cc: tuple[str, ...], flags=None) -> str:
     """The cache key of the object built from ``src`` by ``cc`` with ``flags`` (hex digest).
 
     Parameters
@@ -107,13 +109,14 @@ def entry_key(src: str, cc: tuple[str, ...], flags=FLAGS) -> str:
         The rendered kernel.
     cc : tuple of str
         The compiler command (:func:`resetfx.toolchain.tools.cc_command`).
-    flags : sequence of str
-        The compile flags.
+    flags : sequence of str, optional
+        The compile flags (default :data:`FLAGS`).
 
     Returns
     -------
     str
     """
+    flags = FLAGS if flags is None else tuple(flags)
     return build_cache.key(["resetfx batched C kernel", str(C_ABI), shlex.join(cc), compiler_version(shlex.join(cc)),
                             " ".join(flags), target_cpu(tuple(cc)), src])
 
@@ -140,7 +143,7 @@ def is_built(key: str) -> bool:
         return False
 
 
-def build(src: str, key: str, cc: tuple[str, ...], flags=FLAGS) -> Path:
+def build(src: str, key: str, cc: tuple[str, ...], flags=None) -> Path:
     """The object of ``src`` in the cache: built unless a sealed one is there.  Returns its path.
 
     Parameters
@@ -151,8 +154,8 @@ def build(src: str, key: str, cc: tuple[str, ...], flags=FLAGS) -> Path:
         :func:`entry_key` of it.
     cc : tuple of str
         The compiler command.
-    flags : sequence of str
-        The compile flags.
+    flags : sequence of str, optional
+        The compile flags (default :data:`FLAGS`).
 
     Raises
     ------
@@ -161,6 +164,7 @@ def build(src: str, key: str, cc: tuple[str, ...], flags=FLAGS) -> Path:
     OSError
         No writable cache folder.
     """
+    flags = FLAGS if flags is None else tuple(flags)
     final = entry_folder(key)
     if build_cache.is_sealed(final, key):
         return final / OBJECT
@@ -190,57 +194,75 @@ def _ptr(a: np.ndarray, dtype, name: str):
     return a.ctypes.data_as(_I64P if dtype == np.int64 else _F64P)
 
 
+#: The kernel's functions, one object each (a batch without traces never pays for the other's
+#: compile), and the C symbol of each.
+ENTRIES = {"block": "rfx_block", "block_record": "rfx_block_record"}
+
+
+def _call(fn, queue, n_lanes, regs0, pm, qdelay, hw, jobs, out) -> int:
+    """One call of a kernel function on the arrays of a batch (checked: types, layout, job indices)."""
+    hwv = np.array([hw.in_per_code, hw.out_to_counts, hw.out_to_m, hw.inv_res, hw.dac_min, hw.dac_max,
+                    hw.res_m], dtype=np.float64)
+    summ = out.summ
+    if summ.ndim != 2 or summ.shape[1] != N_SUMMARY:
+        raise TypeError(f"batched C kernel: summary rows of {N_SUMMARY} expected, got shape {summ.shape}")
+    n_jobs = jobs.sig_off.shape[0] - 1
+    if summ.shape[0] != n_jobs or jobs.sig_at.shape[0] != n_jobs:
+        raise ValueError(f"batched C kernel: {n_jobs} jobs but {summ.shape[0]} summary rows")
+    if queue.shape[0] and (int(queue.min()) < 0 or int(queue.max()) >= n_jobs):
+        raise ValueError(f"batched C kernel: a queued job outside 0..{n_jobs - 1}")
+    steps = fn(_ptr(queue, np.int64, "queue"), queue.shape[0], int(n_lanes), _ptr(regs0, np.int64, "regs0"),
+               _ptr(pm, np.float64, "plant"), int(qdelay), _ptr(hwv, np.float64, "hw"), int(hw.enc_round),
+               _ptr(jobs.feedback, np.int64, "feedback"), _ptr(jobs.sig_off, np.int64, "sig_off"),
+               _ptr(jobs.sig_at, np.int64, "sig_at"), _ptr(jobs.ref_all, np.int64, "ref_all"),
+               _ptr(jobs.noise_all, np.float64, "noise_all"), _ptr(jobs.dist_all, np.float64, "dist_all"),
+               _ptr(jobs.k_ss, np.int64, "k_ss"), _ptr(summ, np.float64, "summ"),
+               _ptr(out.tr_y, np.float64, "tr_y"), _ptr(out.tr_cnt, np.int64, "tr_cnt"),
+               _ptr(out.tr_e, np.int64, "tr_e"), _ptr(out.tr_dac, np.float64, "tr_dac"),
+               _ptr(out.tr_cmd, np.float64, "tr_cmd"), _ptr(out.tr_res, np.int64, "tr_res"))
+    if steps < 0:
+        raise MemoryError("batched C kernel: its work arrays could not be allocated")
+    return steps
+
+
 @dataclass(frozen=True)
 class CBlocks:
-    """A loaded C kernel with the numba module's interface: ``block``, ``block_record``, ``COEFS``."""
+    """The C kernel of one (IR, plant order) with the numba module's interface (``block``,
+    ``block_record``, ``COEFS``): each function's object is built or loaded when first called
+    (:func:`entry_lib`), or taken from ``preloaded`` (entry -> loaded library)."""
 
-    lib: object
-    digest: str
+    ir: ControllerIR
     order: int
+    preloaded: tuple = ()
 
     #: What run_blocks passes as the numba kernel's run-time coefficients (the C kernel spells its
     #: literals: gcc sees no reason to fold a shift into a coefficient).
     COEFS = None
 
-    def _call(self, fn, queue, n_lanes, regs0, pm, qdelay, hw, jobs, out) -> int:
-        hwv = np.array([hw.in_per_code, hw.out_to_counts, hw.out_to_m, hw.inv_res, hw.dac_min, hw.dac_max,
-                        hw.res_m], dtype=np.float64)
-        summ = out.summ
-        if summ.ndim != 2 or summ.shape[1] != N_SUMMARY:
-            raise TypeError(f"batched C kernel: summary rows of {N_SUMMARY} expected, got shape {summ.shape}")
-        n_jobs = jobs.sig_off.shape[0] - 1
-        if queue.shape[0] and (int(queue.min()) < 0 or int(queue.max()) >= n_jobs):
-            raise ValueError(f"batched C kernel: a queued job outside 0..{n_jobs - 1}")
-        steps = fn(_ptr(queue, np.int64, "queue"), queue.shape[0], int(n_lanes), _ptr(regs0, np.int64, "regs0"),
-                   _ptr(pm, np.float64, "plant"), int(qdelay), _ptr(hwv, np.float64, "hw"), int(hw.enc_round),
-                   _ptr(jobs.feedback, np.int64, "feedback"), _ptr(jobs.sig_off, np.int64, "sig_off"),
-                   _ptr(jobs.sig_at, np.int64, "sig_at"), _ptr(jobs.ref_all, np.int64, "ref_all"),
-                   _ptr(jobs.noise_all, np.float64, "noise_all"), _ptr(jobs.dist_all, np.float64, "dist_all"),
-                   _ptr(jobs.k_ss, np.int64, "k_ss"), _ptr(summ, np.float64, "summ"),
-                   _ptr(out.tr_y, np.float64, "tr_y"), _ptr(out.tr_cnt, np.int64, "tr_cnt"),
-                   _ptr(out.tr_e, np.int64, "tr_e"), _ptr(out.tr_dac, np.float64, "tr_dac"),
-                   _ptr(out.tr_cmd, np.float64, "tr_cmd"), _ptr(out.tr_res, np.int64, "tr_res"))
-        if steps < 0:
-            raise MemoryError("batched C kernel: its work arrays could not be allocated")
-        return steps
+    def _fn(self, entry: str):
+        lib = dict(self.preloaded).get(entry)
+        if lib is None:
+            lib = entry_lib(self.ir, self.order, entry)[0]
+        return getattr(lib, ENTRIES[entry])
 
     def block(self, queue, n_lanes, regs0, pm, qdelay, hw, jobs, out, kc=None) -> int:
         """Summaries of the simulations ``queue`` (the numba ``block``'s arguments and result)."""
-        return self._call(self.lib.rfx_block, queue, n_lanes, regs0, pm, qdelay, hw, jobs, out)
+        return _call(self._fn("block"), queue, n_lanes, regs0, pm, qdelay, hw, jobs, out)
 
     def block_record(self, queue, n_lanes, regs0, pm, qdelay, hw, jobs, out, kc=None) -> int:
         """Summaries and traces of the simulations ``queue`` (the numba ``block_record``'s)."""
         if out.record != 1:
             raise ValueError("batched C kernel: block_record needs trace arrays (record=1)")
-        return self._call(self.lib.rfx_block_record, queue, n_lanes, regs0, pm, qdelay, hw, jobs, out)
+        return _call(self._fn("block_record"), queue, n_lanes, regs0, pm, qdelay, hw, jobs, out)
 
 
-_LOADED: dict[str, CBlocks] = {}
+_LOADED: dict[str, object] = {}
 _LOCK = threading.Lock()
 
 
-def load(path: Path, ir: ControllerIR, order: int) -> CBlocks:
-    """Load the object at ``path`` and check it is the kernel of ``ir`` (interface and IR digest).
+def load(path: Path, ir: ControllerIR, entry: str):
+    """Load the object at ``path`` and check it is ``entry`` of the kernel of ``ir`` (interface and
+    IR digest); returns the ctypes library.
 
     Raises
     ------
@@ -254,34 +276,35 @@ def load(path: Path, ir: ControllerIR, order: int) -> CBlocks:
     lib.rfx_batch_digest.restype = ctypes.c_char_p
     if lib.rfx_batch_abi() != C_ABI or lib.rfx_batch_digest().decode() != ir.digest():
         raise RuntimeError(f"{path} is not the batched C kernel of IR {ir.digest()} (interface {C_ABI})")
-    for name in ("rfx_block", "rfx_block_record"):
-        fn = getattr(lib, name)
-        fn.restype = ctypes.c_int64
-        fn.argtypes = _ARGTYPES
-    return CBlocks(lib, ir.digest(), int(order))
+    fn = getattr(lib, ENTRIES[entry])
+    fn.restype = ctypes.c_int64
+    fn.argtypes = _ARGTYPES
+    return lib
 
 
 _KEYS: dict = {}
 
 
-def source_and_key(ir: ControllerIR, order: int) -> tuple[str, str]:
-    """The rendered kernel of (``ir``, ``order``) and its :func:`entry_key` with this process's
-    compiler and :data:`FLAGS` (rendered once per IR and order)."""
+def source_and_key(ir: ControllerIR, order: int, entry: str = "block") -> tuple[str, str]:
+    """The rendered ``entry`` of the kernel of (``ir``, ``order``) and its :func:`entry_key` with
+    this process's compiler and :data:`FLAGS` (rendered once per IR, order and entry)."""
     cc = tuple(cc_command())
-    hit = _KEYS.get((ir, int(order), cc))
+    k = (ir, int(order), entry, cc, FLAGS)
+    hit = _KEYS.get(k)
     if hit is None:
-        src = render(ir, order)
+        src = render(ir, order, entry)
         hit = (src, entry_key(src, cc))
         if len(_KEYS) > 256:
             _KEYS.clear()
-        _KEYS[(ir, int(order), cc)] = hit
+        _KEYS[k] = hit
     return hit
 
 
-def is_ready(ir: ControllerIR, order: int) -> bool:
-    """True when the C kernel of (``ir``, ``order``) is loaded or built in the cache (no compile needed)."""
+def is_ready(ir: ControllerIR, order: int, entry: str = "block") -> bool:
+    """True when ``entry`` of the C kernel of (``ir``, ``order``) is loaded or built in the cache
+    (using it needs no compile)."""
     try:
-        _, key = source_and_key(ir, order)
+        _, key = source_and_key(ir, order, entry)
     except Exception:  # noqa: BLE001 - no compiler, or an IR C cannot spell: not ready
         return False
     return key in _LOADED or is_built(key)
@@ -292,34 +315,63 @@ def compiler_name() -> str:
     return compiler_version(shlex.join(cc_command())).splitlines()[0]
 
 
-def c_blocks(ir: ControllerIR, order: int, src: str | None = None, flags=FLAGS) -> tuple[CBlocks, str, Path]:
-    """The C kernel of (``ir``, ``order``): loaded in this process, else from the cache, else built.
+def entry_lib(ir: ControllerIR, order: int, entry: str = "block", src: str | None = None,
+              flags=None) -> tuple[object, str, Path]:
+    """``entry`` of the C kernel of (``ir``, ``order``): loaded in this process, else from the
+    cache, else built.
+
+    Parameters
+    ----------
+    ir : ControllerIR
+        The controller.
+    order : int
+        The plant order.
+    entry : str
+        ``"block"`` or ``"block_record"``.
+    src : str, optional
+        Another source than the rendered one (the tests' broken kernels).
+    flags : sequence of str, optional
+        Other flags than :data:`FLAGS`.
 
     Returns
     -------
     tuple
-        (:class:`CBlocks`, key, object path).
+        (ctypes library, key, object path).
 
     Raises
     ------
     resetfx.core.errors.ToolMissingError, resetfx.core.errors.ToolError, OSError, RuntimeError
         No compiler, a failed compile, no cache folder, an object that does not match.
     """
+    if entry not in ENTRIES:
+        raise ValueError(f"unknown batched kernel function {entry!r}; expected one of {', '.join(ENTRIES)}")
     cc = tuple(cc_command())
-    if src is None and tuple(flags) == FLAGS:
-        src, key = source_and_key(ir, order)
+    flags = FLAGS if flags is None else tuple(flags)
+    if src is None and flags == FLAGS:
+        src, key = source_and_key(ir, order, entry)
     else:
-        src = render(ir, order) if src is None else src
+        src = render(ir, order, entry) if src is None else src
         key = entry_key(src, cc, flags)
     hit = _LOADED.get(key)
-    if hit is not None:
-        return hit, key, entry_folder(key) / OBJECT
-    with _LOCK:
-        hit = _LOADED.get(key)
-        if hit is None:
-            path = build(src, key, cc, tuple(flags))
-            hit = _LOADED[key] = load(path, ir, order)
+    if hit is None:
+        with _LOCK:
+            hit = _LOADED.get(key)
+            if hit is None:
+                hit = _LOADED[key] = load(build(src, key, cc, flags), ir, entry)
     return hit, key, entry_folder(key) / OBJECT
+
+
+def c_blocks(ir: ControllerIR, order: int, entry: str = "block") -> tuple[CBlocks, str, Path]:
+    """The C kernel of (``ir``, ``order``) with ``entry`` ready (built or loaded now: a failing
+    compiler fails here, not inside a batch's threads); the other function follows when called.
+
+    Returns
+    -------
+    tuple
+        (:class:`CBlocks`, key of ``entry``'s object, its path).
+    """
+    lib, key, path = entry_lib(ir, order, entry)
+    return CBlocks(ir, int(order), ((entry, lib),)), key, path
 
 
 def compiler_works() -> bool:
