@@ -12,7 +12,9 @@ Prints, in this order (flushed after each line, so a slow section never hides a 
    interleaved runs, CPU nanoseconds per sample (thread time: what a shared machine distorts
    least) and the ratio; checked bit for bit against the C;
 2. the batched kernel on the paper's sweep mix (the jobs of the sensitivity sweep and of the
-   tables, kernels compiled ahead): aggregate M samples/s over all threads (kernel wall time), CPU
+   tables, kernels compiled ahead): which back-end ran (C or numba, :mod:`resetfx.emulation.batch_backend`;
+   ``RESETFX_BATCH_BACKEND`` picks one) and, for C, the compiler's CPU seconds for one IR's kernel
+   built cold; aggregate M samples/s over all threads (kernel wall time), CPU
    ns per sample and per lane-sample (lanes as the kernel steps them: whole vectors), cores busy
    (kernel CPU / kernel wall), lanes busy, the ratio to the scalar limit of the machine (two
    gcc -O2 single-simulation runs at once, measured here) and the per-core equivalent; checked equal
@@ -45,7 +47,7 @@ import numba  # noqa: E402
 
 import bench_common as bb  # noqa: E402
 import bench_loop as bl  # noqa: E402
-from resetfx.emulation import batch_kernel, kernel_args as ka, signals, vector_width  # noqa: E402
+from resetfx.emulation import batch_backend, batch_c, batch_kernel, kernel_args as ka, signals, vector_width  # noqa: E402
 from resetfx.emulation.batch import Job, prepare_fast_kernels  # noqa: E402
 from resetfx.emulation.config import Scenario  # noqa: E402
 from resetfx.experiments import paper  # noqa: E402
@@ -97,6 +99,27 @@ def single_run(setup, n: int, repeats: int, workdir: Path) -> dict:
     return {"ns": ns, "same": same, "entry": entry, "limit": limit}
 
 
+def c_compile_cpu(ir, order: int) -> float:
+    """CPU seconds the C compiler takes for the batched kernel (``block``) of ``ir``, built into a
+    throw-away cache (the children's CPU time: the compiler runs as a child process)."""
+    from resetfx.toolchain.tools import cc_command
+    src = batch_c.render(ir, order)
+    cc = tuple(cc_command())
+    old = os.environ.get("RESETFX_KERNEL_CACHE")
+    with tempfile.TemporaryDirectory() as td:
+        os.environ["RESETFX_KERNEL_CACHE"] = td
+        try:
+            t0 = os.times()
+            batch_c.build(src, batch_c.entry_key(src, cc), cc)
+            t1 = os.times()
+        finally:
+            if old is None:
+                os.environ.pop("RESETFX_KERNEL_CACHE", None)
+            else:
+                os.environ["RESETFX_KERNEL_CACHE"] = old
+    return (t1.children_user + t1.children_system) - (t0.children_user + t0.children_system)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer samples and repeats, no scalar-kernel comparison")
@@ -130,6 +153,12 @@ def main(argv=None) -> int:
     per = bat[5] / max(1, bat[3]) * 1e9
     say(f"2. paper sweep mix: {sum(len(j) for j in studies)} jobs of {len(irs)} IRs, {bat[1] / 1e6:.1f} M samples, "
         f"{numba.get_num_threads()} threads (kernels ready in {t_prep:.1f} s; load {bb.load()}):")
+    backend = batch_backend.backend()
+    if backend == "c":
+        cost = f"compile {c_compile_cpu(irs[0], int(ka.controller_tables([irs[0]], cfg).phi1_all[0].shape[0])):.2f} CPU-s per IR"
+    else:
+        cost = "compile: seconds per IR (numba; see benchmarks/bench_batch_c.py for the C figures)"
+    say(f"   back-end {batch_backend.describe()}; {cost} (cold, one IR's block)")
     say(f"   batched kernel {agg / 1e6:6.1f} M samples/s aggregate (kernel wall {bat[2]:.3f} s, CPU {bat[5]:.3f} s: "
         f"{bat[5] / max(bat[2], 1e-9):.2f} cores busy; "
         f"target 100: {'met' if agg >= 100e6 else 'NOT met'}); {bat[3] / bat[1] * 100:.0f} % of the samples batched, "

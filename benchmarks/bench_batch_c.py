@@ -32,6 +32,8 @@ from resetfx.experiments import paper  # noqa: E402
 BITS = ("-ffp-contract=off", "-fno-trapping-math", "-fopenmp-simd", "-fno-builtin-lfloor", "-fPIC", "-shared",
         "-fvisibility=hidden")
 SETS = {
+    "chosen (batch_c.FLAGS)": batch_c.FLAGS,
+    "-O3 -march=native, no epilogue": ("-std=c99", "-O3", "-march=native", "--param=vect-epilogues-nomask=0", *BITS),
     "-O1 -ftree-vectorize -march=native": ("-std=c99", "-O1", "-ftree-vectorize", "-march=native", *BITS),
     "-O2 -march=native 512, no epilogue": ("-std=c99", "-O2", "-march=native", "-mprefer-vector-width=512",
                                            "--param=vect-epilogues-nomask=0", *BITS),

@@ -63,8 +63,14 @@ def version_text() -> str:
     Returns
     -------
     str
-        ``resetfx X``, then one ``name: version`` line per library and tool.
+        ``resetfx X``, then one ``name: version`` line per library and tool, and the back-end of
+        the batched closed-loop kernel (:func:`resetfx.emulation.batch_backend.describe`).
     """
     rows = [(k, v) for k, v in versions().items() if k != "resetfx"]
+    # which spelling of the batched closed-loop kernel runs here (not in versions(): a build's
+    # manifest records the tools that verified the firmware, and this is no such tool); imported
+    # here, as the text is asked for: the emulation package loads numba
+    from resetfx.emulation.batch_backend import describe
+    rows.append(("batched kernel", describe()))
     w = max(len(k) for k, _ in rows)
     return "\n".join([f"resetfx {__version__}"] + [f"  {k:<{w}}  {v}" for k, v in rows])

@@ -22,7 +22,7 @@ from resetfx.analysis.tuning import kp_for_crossover
 from resetfx.core import budget
 from resetfx.model import discretise
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
-from resetfx.emulation import batch, float_controller, loop_blocks, signals
+from resetfx.emulation import batch, batch_backend, float_controller, loop_blocks, signals
 from resetfx.experiments import tasks
 from resetfx.experiments.firmware import Firmware
 from resetfx.flow import loop_setup
@@ -215,11 +215,12 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
     if n_chunks > 1 and not record:
         # each chunk alone may be too short to pay for compiling the batched kernel of an IR
         # ("auto"), the whole study is not: compile (or load) it once, here, for IRs with enough work
+        # (enough for the back-end's compile: batch_backend.min_samples)
         per_ir: dict = {}
         for j in jobs:
             if isinstance(j.controller, ControllerIR) and not (isinstance(j.scenario, Scenario) and j.scenario.faults):
                 per_ir[j.controller] = per_ir.get(j.controller, 0) + j.scenario.n_samples(cfg.rate_hz)
-        big = [c for c, n in per_ir.items() if n >= batch.FAST_MIN_SAMPLES]
+        big = [c for c, n in per_ir.items() if n >= batch_backend.min_samples(batch.FAST_MIN_SAMPLES)]
         if big:
             batch.prepare_fast_kernels(big, cfg, scalar=False)
     summary = np.zeros((len(jobs), loop_blocks.N_SUMMARY))

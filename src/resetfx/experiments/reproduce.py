@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 from resetfx.analysis.margins import crossover_hz, phase_margin_deg
 from resetfx.core.errors import SpecError
 
-from resetfx.emulation import batch, batch_kernel
+from resetfx.emulation import batch, batch_backend
 from resetfx.emulation.kernel_args import controller_tables
 from resetfx.emulation.config import LoopConfig, Scenario
 from resetfx.model.hardware import DAC_LSB_20V, DAC_LSB_NI9263
@@ -107,15 +107,19 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     setup.prepare([(s, False) for s in PAPER_SEQUENCES] + [(s, True) for s in TABLE3_SEQUENCES], quiet)
     timings["designs_s"] = time.perf_counter() - t0
     # the shaping filter's IRs (the hardware shaped sweep, Table VI) run too few samples each (0.4-0.6 M)
-    # for run_batch to compile their batched kernels by itself, so every run paid 3-4 s of the generic
-    # kernel for them: compiled once (later runs load them from the kernel cache); the same bits either way
-    shaped = [setup.ir(s, True) for s in sorted(set(closed_loop.SHAPING_SEQUENCES) | set(TABLE3_SEQUENCES))]
-    wait_shaped = compile_ahead(shaped, setup.cfg) if compile_ahead is not None else None
+    # for run_batch to compile their numba batched kernels by itself, so every run paid 3-4 s of the
+    # generic kernel for them: compiled once (later runs load them from the kernel cache); the same bits
+    # either way.  The C back-end compiles them by itself (half a second each, under its threshold).
+    on_numba = batch_backend.backend() == "numba"
+    shaped = ([setup.ir(s, True) for s in sorted(set(closed_loop.SHAPING_SEQUENCES) | set(TABLE3_SEQUENCES))]
+              if on_numba else [])
+    wait_shaped = compile_ahead(shaped, setup.cfg) if compile_ahead is not None and shaped else None
 
     def shaped_ready():
         if wait_shaped is not None:
             wait_shaped()
-        batch.prepare_fast_kernels(shaped, setup.cfg, scalar=False)      # loads what the other process compiled
+        if shaped:
+            batch.prepare_fast_kernels(shaped, setup.cfg, scalar=False)  # loads what the other process compiled
     # the tables run last: they draw no figure, so the figure worker draws the sweeps' and the step
     # responses' figures while they run (run first, they left the worker idle, then the figures
     # were the run's last seconds); every part is a pure function of its inputs, so the order
@@ -143,10 +147,12 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
                 before_ideal()
             idl = PaperSetup.ideal(setup.kp_native)
             # the idealised loop's shaped sweep is too short per IR (about 0.6 M samples) for run_batch
-            # to compile its batched kernel by itself, so every run paid 1-2 s of generic kernel for it:
-            # compiled once here (later runs load it from the kernel cache); the same bits either way
-            batch.prepare_fast_kernels([idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES], idl.cfg,
-                                       scalar=False)
+            # to compile its numba batched kernel by itself, so every run paid 1-2 s of generic kernel
+            # for it: compiled once here (later runs load it from the kernel cache); the same bits
+            # either way (the C back-end compiles it by itself)
+            if on_numba:
+                batch.prepare_fast_kernels([idl.ir(s, True) for s in closed_loop.SHAPING_SEQUENCES], idl.cfg,
+                                           scalar=False)
             swi = closed_loop.sensitivity_sweep(idl, freqs, **sweep_kw)
             if on_result is not None:
                 on_result("sensitivity_ideal", swi)
@@ -191,7 +197,7 @@ def batched_kernels(irs, cfg: LoopConfig) -> None:
     cfg : LoopConfig
         Their loop.
     """
-    missing = [ir for ir in irs if not batch_kernel.batch_kernel_available(
+    missing = [ir for ir in irs if not batch_backend.block_available(
         ir, int(controller_tables([ir], cfg).phi1_all[0].shape[0]))]
     if missing:
         batch.prepare_fast_kernels(missing, cfg, scalar=False)
