@@ -23,7 +23,6 @@ import threading
 import warnings
 from dataclasses import replace
 
-import numba
 import numpy as np
 import pytest
 
@@ -36,7 +35,7 @@ from resetfx.model import discretise
 from resetfx.model.paper import PiCgLpDesign
 from resetfx.toolchain.tools import has_tool
 from resetfx.verification.fuzz_design import random_design
-from tests.emulation.test_batch_kernel import assert_same_job, direct, mix, reference
+from tests.emulation.test_batch_kernel import assert_same_job, check_order_and_threads, direct, mix, reference
 
 pytestmark = [pytest.mark.tools, pytest.mark.skipif(not has_tool("cc"), reason="no C compiler")]
 
@@ -90,19 +89,8 @@ def test_paper_irs_bit_identical_on_one_and_two_threads(setup, use_c, monkeypatc
     scs, sigs, fbs = mix(cfg, 13)
     ref = reference(ir, cfg, scs, sigs, fbs, monkeypatch)
     assert ref.summary[:, 5].sum() > 0 and ref.summary[:, 4].sum() > 0     # overflow events and resets counted
-    perm = np.random.default_rng(seq).permutation(len(scs))
-    old = numba.get_num_threads()
-    try:
-        for threads in (1, 2):
-            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-            got = run_batch([Job(ir, scs[i], fbs[i]) for i in perm], cfg, record=True,
-                            signals=[sigs[i] for i in perm], fast=True)
-            assert got.batched_samples == got.samples
-            for k, i in enumerate(perm):
-                assert_same_job(got, k, ref, i, f"{threads} threads, job {i}")
-    finally:
-        numba.set_num_threads(old)
-    assert batch_c.is_ready(ir, 2, "block_record")
+    check_order_and_threads(ir, cfg, scs, sigs, fbs, ref, seq)
+    assert batch_c.is_ready(ir, 2, "block_record") and batch_c.is_ready(ir, 2, "block")
 
 
 def _adversarial(cfg, n=1500):

@@ -89,6 +89,26 @@ def direct(ir, cfg, sigs, fbs, queues, record, pm_fix=None, kernel=None):
     return out, jt, stats
 
 
+def check_order_and_threads(ir, cfg, scs, sigs, fbs, ref, seed):
+    """run_batch on the jobs shuffled, on 1 and 2 threads, with and without traces: every job (all
+    of them in the batched kernel) equals its reference run."""
+    perm = np.random.default_rng(seed).permutation(len(scs))
+    old = numba.get_num_threads()
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            got = run_batch([Job(ir, scs[i], fbs[i]) for i in perm], cfg, record=True,
+                            signals=[sigs[i] for i in perm], fast=True)
+            assert got.batched_samples == got.samples
+            for k, i in enumerate(perm):
+                assert_same_job(got, k, ref, i, f"{threads} threads, job {i}")
+            summ = run_batch([Job(ir, scs[i], fbs[i]) for i in perm], cfg, signals=[sigs[i] for i in perm],
+                             fast=True).summary
+            np.testing.assert_array_equal(summ, ref.summary[perm])
+    finally:
+        numba.set_num_threads(old)
+
+
 def test_run_batch_bit_identical_whatever_order_and_threads(setup, monkeypatch):
     ir, cfg = setup.ir(1), setup.cfg
     scs, sigs, fbs = mix(cfg)
@@ -98,20 +118,7 @@ def test_run_batch_bit_identical_whatever_order_and_threads(setup, monkeypatch):
     assert ref.summary[2, 8] == 1.0 and ref.summary[:, 8].sum() == 1.0   # exactly one lane diverged
     assert ref.traces[2].dac[700:].max() == 0 and ref.traces[2].dac[:700].any()
     assert not np.array_equal(ref.traces[3].dac, ref.traces[4].dac[:ref.traces[3].dac.shape[0]])
-    perm = np.random.default_rng(5).permutation(len(scs))
-    old = numba.get_num_threads()
-    try:
-        for threads in (1, 2):
-            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-            got = run_batch([Job(ir, scs[i], fbs[i]) for i in perm], cfg, record=True,
-                            signals=[sigs[i] for i in perm], fast=True)
-            for k, i in enumerate(perm):
-                assert_same_job(got, k, ref, i, f"{threads} threads, job {i}")
-            summ = run_batch([Job(ir, scs[i], fbs[i]) for i in perm], cfg, signals=[sigs[i] for i in perm],
-                             fast=True).summary
-            np.testing.assert_array_equal(summ, ref.summary[perm])
-    finally:
-        numba.set_num_threads(old)
+    check_order_and_threads(ir, cfg, scs, sigs, fbs, ref, 5)
     assert batch_backend.block_available(ir, 2, "block") and batch_backend.block_available(ir, 2, "block_record")
 
 

@@ -1,11 +1,14 @@
 """The batched closed-loop kernel: many simulations of one IR advanced together, vectorised across them.
 
-Owns the kernel specialised per (IR, plant order) that :func:`resetfx.emulation.batch.run_batch`
-uses when a batch holds several fault-free jobs of one IR: its render context
-(:func:`batch_context`, for ``templates/python/batch_kernel.py.j2``), its compilation and cache
-(:func:`batch_kernel`, beside the specialised kernels of :func:`resetfx.emulation.emulate.fast_kernel`),
-the plant as one vector (:func:`plant_vector`), which jobs it runs (:func:`plan`) and the driver
-over queues (:func:`run_blocks`).  The queues of jobs and their lane counts are
+Owns the numba spelling of the kernel specialised per (IR, plant order) that
+:func:`resetfx.emulation.batch.run_batch` uses when a batch holds several fault-free jobs of one
+IR: its render context (:func:`batch_context`, for ``templates/python/batch_kernel.py.j2``), its
+compilation and cache (:func:`batch_kernel`, beside the specialised kernels of
+:func:`resetfx.emulation.emulate.fast_kernel`) and the driver over queues (:func:`run_blocks`, for
+either spelling).  The data layout both spellings share, and the plant as one vector, are
+:mod:`resetfx.emulation.batch_layout`; the C spelling is :mod:`resetfx.emulation.batch_c`; which one
+runs, and which jobs (:func:`resetfx.emulation.batch_backend.plan`), is
+:mod:`resetfx.emulation.batch_backend`.  The queues of jobs and their lane counts are
 :mod:`resetfx.emulation.batch_queues` (re-exported here).
 
 The generated module also holds ``sim_fixed``, one simulation of a fault-free job without traces
