@@ -283,8 +283,10 @@ def test_threshold_follows_the_backend(monkeypatch):
     monkeypatch.setitem(batch_backend._STATE, "c_failed", "")
     monkeypatch.setenv(batch_backend.BACKEND_ENV, "c")
     assert batch_backend.min_samples(1_000_000) == batch_backend.C_MIN_SAMPLES < 1_000_000
+    assert batch_backend.min_jobs() == 1
     monkeypatch.setenv(batch_backend.BACKEND_ENV, "numba")
     assert batch_backend.min_samples(1_000_000) == 1_000_000
+    assert batch_backend.min_jobs() == batch_kernel.BATCH_MIN_JOBS
 
 
 def test_wrong_arrays_are_refused(setup, use_c):

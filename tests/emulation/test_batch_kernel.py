@@ -10,7 +10,7 @@ statistic:
   diverge (a non-finite disturbance: the lane stops, the others go on), run open loop, differ in
   length, and on a plant with an input delay;
 * a plant perturbed by one ulp changes the results (the comparison can fail);
-* jobs with faults and lone jobs go to the scalar kernels, and ``RESETFX_BATCH_KERNEL=0`` turns
+* jobs with faults, and with numba lone jobs, go to the scalar kernels, and ``RESETFX_BATCH_KERNEL=0`` turns
   batching off, with the same results.
 """
 from __future__ import annotations
@@ -244,8 +244,12 @@ def test_a_huge_finite_output_latches_the_rail_the_exact_loop_latches(setup, mon
     fbs = [True] * 4
     ref = reference(ir, cfg, scs, sigs, fbs, monkeypatch)
     got = run_batch([Job(ir, sc) for sc in scs], cfg, record=True, signals=sigs, fast=True)
-    one = run_batch([Job(ir, scs[0])], cfg, signals=sigs[:1], fast=True)        # the scalar sim_fixed
-    np.testing.assert_array_equal(one.summary[0], ref.summary[0])
+    for backend in ("numba", "c"):       # a lone job: numba's scalar sim_fixed, the C kernel on one lane
+        monkeypatch.setenv(batch_backend.BACKEND_ENV, backend)
+        one = run_batch([Job(ir, scs[0])], cfg, signals=sigs[:1], fast=True)
+        assert one.batched_samples == (one.samples if batch_backend.backend() == "c" else 0)
+        np.testing.assert_array_equal(one.summary[0], ref.summary[0])
+    monkeypatch.delenv(batch_backend.BACKEND_ENV)
     rails = set()
     for i in range(4):
         counts, dac = reference_closed_loop(ir, cfg, sigs[i])
@@ -324,8 +328,10 @@ def test_faults_and_lone_jobs_fall_back_with_the_same_results(setup, monkeypatch
     plan = batch_backend.plan([ir], ctrl, jt, np.diff(jt.sig_off), "on", 0)
     assert [list(p[2]) for p in plan] == [[0, 2, 3]]             # the faulty job is not batched
     assert batch_backend.plan([ir], ctrl, jt, np.diff(jt.sig_off), "off", 0) == []
+    monkeypatch.setenv(batch_backend.BACKEND_ENV, "numba")
     assert batch_backend.plan([ir], ka.controller_tables([ir], cfg), ka.job_tables(jobs[:1], sigs[:1], [0]),
-                             np.diff(jt.sig_off)[:1], "on", 0) == []   # a lone job: the scalar kernel
+                              np.diff(jt.sig_off)[:1], "on", 0) == []   # a lone job: numba's scalar kernel
+    monkeypatch.delenv(batch_backend.BACKEND_ENV)
     got = run_batch(jobs, cfg, record=True, signals=sigs, fast=True)
     monkeypatch.setenv(batch_kernel.BATCH_ENV, "0")
     assert batch_backend.plan([ir], ctrl, jt, np.diff(jt.sig_off), "on", 0) == []

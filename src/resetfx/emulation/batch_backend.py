@@ -34,10 +34,13 @@ from resetfx.fixedpoint.ir import ControllerIR
 #: compiler is found).
 BACKEND_ENV = "RESETFX_BATCH_BACKEND"
 _CHOICES = ("auto", "c", "numba")
-#: With the C back-end an IR's jobs are batched when they simulate at least this many samples, or
-#: its object is already built: its compile (about 1 s of CPU) costs what the generic kernel takes
-#: for about this many samples, and the object is kept for every later run.
-C_MIN_SAMPLES = 100_000
+#: With the C back-end an IR's jobs are batched when they simulate at least this many samples (about
+#: a second of loop time), or its object is already built.  Its compile (about half a second of CPU,
+#: once per machine: the object is kept) replaces the numba kernels a batch would otherwise compile
+#: for them: 2-3 s per IR for the specialised scalar kernels, 24 s once for the generic kernel (what
+#: the step responses of a cold ``resetfx reproduce`` paid: four IRs of 40 000 samples, one job each).
+#: Shorter batches run in the generic kernel, which a few thousand samples need not wait 0.5 s for.
+C_MIN_SAMPLES = 25_000
 
 _STATE = {"c_failed": ""}
 _LOCK = threading.Lock()
@@ -141,6 +144,14 @@ def block_available(ir: ControllerIR, order: int, entry: str = "block") -> bool:
     return batch_kernel_available(ir, order, entry)
 
 
+def min_jobs() -> int:
+    """Fault-free jobs of one IR a batch needs for its batched kernel: one with the C back-end (a
+    lone job on one lane costs about twice the scalar kernel's time per sample, but no numba
+    compile), :data:`~resetfx.emulation.batch_kernel.BATCH_MIN_JOBS` with numba (a single
+    simulation runs faster in the scalar kernel ``sim_fixed``)."""
+    return 1 if backend() == "c" else BATCH_MIN_JOBS
+
+
 def min_samples(numba_min: int) -> int:
     """Samples of one IR that pay for compiling its batched kernel: :data:`C_MIN_SAMPLES` with
     the C back-end, ``numba_min`` (the caller's threshold for a numba compile) otherwise."""
@@ -150,7 +161,7 @@ def min_samples(numba_min: int) -> int:
 def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
          entry: str = "block") -> list[tuple]:
     """Which jobs of a batch run in batched kernels: ``(controller row, BatchKernel, job indices)``
-    per IR with at least :data:`~resetfx.emulation.batch_kernel.BATCH_MIN_JOBS` fault-free jobs,
+    per IR with at least :func:`min_jobs` fault-free jobs,
     when ``mode`` is ``"on"``, or ``"auto"`` and the kernel's ``entry`` (``"block"``, or
     ``"block_record"`` for a batch that keeps traces) is ready (:func:`block_available`) or the
     IR's jobs simulate at least :func:`min_samples` samples (they pay for the compile).
@@ -180,13 +191,13 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
     out = []
     if mode == "off" or not batch_enabled():
         return out
-    threshold = min_samples(numba_min)
+    threshold, jobs_needed = min_samples(numba_min), min_jobs()
     no_faults = (np.diff(jobs.gl_off) == 0) & (np.diff(jobs.win_off) == 0)
     for c, ctl in enumerate(ctrls):
         if not isinstance(ctl, ControllerIR):
             continue
         idx = np.flatnonzero((jobs.cidx == c) & no_faults).astype(np.int64)
-        if idx.shape[0] < BATCH_MIN_JOBS:
+        if idx.shape[0] < jobs_needed:
             continue
         order = int(ctrl_tables.phi1_all[c].shape[0])
         if order > MAX_PLANT_ORDER:

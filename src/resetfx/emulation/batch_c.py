@@ -93,7 +93,9 @@ def target_cpu(cc: tuple[str, ...]) -> str:
     ``cc1`` line of ``-### -E -march=native``: the architecture, every ISA extension on or off and
     the cache sizes), plus the machine type.  Part of every key: another CPU is another object."""
     proc = toolrun.run([*cc, "-###", "-E", "-march=native", "-x", "c", os.devnull], timeout=60)
-    lines = [ln.strip() for ln in (proc.stderr or "").splitlines() if "cc1" in ln and "-march=" in ln]
+    # gcc's cc1 line names -march=<cpu> and every -m<isa> flag; clang's -cc1 line -target-cpu and -target-feature
+    lines = [ln.strip() for ln in (proc.stderr or "").splitlines()
+             if "cc1" in ln and ("-march=" in ln or "-target-cpu" in ln)]
     if proc.returncode != 0 or not lines:
         raise RuntimeError(f"{cc[0]} does not say what -march=native means here (exit {proc.returncode})")
     words = [w for w in lines[0].split()[1:] if w.strip('"') != os.devnull]
