@@ -11,10 +11,12 @@ bit-identical (:mod:`resetfx.emulation.kernel`, :mod:`resetfx.emulation.batch_ke
 * the kernel specialised per IR (:func:`resetfx.emulation.emulate.fast_kernel`): the same loop with
   the IR's schedule inlined, 3-4 times faster than the generic one and about as fast as a gcc -O2
   build of the same loop around the generated C (``benchmarks/bench_loop.py``);
-* the batched kernel per (IR, plant order) (:func:`resetfx.emulation.batch_kernel.batch_kernel`):
-  blocks of simulations of one IR advanced together, vectorised across them (SIMD), for batches
-  with at least :data:`resetfx.emulation.batch_kernel.BATCH_MIN_JOBS` fault-free jobs of one IR
-  (jobs with faults, float controllers and lone jobs run in the other two).
+* the batched kernel per (IR, plant order), compiled by gcc or by numba
+  (:mod:`resetfx.emulation.batch_backend`): blocks of simulations of one IR advanced together,
+  vectorised across them (SIMD), for the fault-free jobs of an IR that
+  :func:`resetfx.emulation.batch_backend.plan` gives it (with numba at least
+  :data:`resetfx.emulation.batch_kernel.BATCH_MIN_JOBS` of them; jobs with faults, float
+  controllers and the rest run in the other two).
 
 :func:`run_batch` picks per controller (``fast``) and returns summary statistics
 (:data:`resetfx.emulation.loop_blocks.SUMMARY_FIELDS`), optionally the full traces.  The loop's
