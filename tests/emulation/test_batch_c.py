@@ -297,3 +297,24 @@ def test_wrong_arrays_are_refused(setup, use_c):
         direct(ir, cfg, sigs, fbs, [(np.array([0, 1, 7]), 2)], False, kernel=ck)     # no job 7
     with pytest.raises(TypeError):
         direct(ir, cfg, sigs, fbs, [(np.arange(3), 2)], False, pm_fix=lambda pm: pm.astype(np.float32), kernel=ck)
+
+
+def test_a_lone_job_runs_on_one_lane_until_the_scalar_kernel_is_compiled(setup, use_c, tmp_path, monkeypatch):
+    """With C, a lone fault-free job runs in the batched kernel on one lane (no numba compile) while
+    numba's scalar kernel for it is not compiled, and in that kernel once it is; the same bits."""
+    monkeypatch.setenv("RESETFX_KERNEL_CACHE", str(tmp_path))       # nothing compiled yet
+    ir, cfg = setup.ir(3), setup.cfg
+    scs, sigs, fbs = mix(cfg, 1)
+    ref = reference(ir, cfg, scs, sigs, fbs, monkeypatch)
+    for record in (False, True):
+        got = run_batch([Job(ir, scs[0])], cfg, signals=sigs, record=record, fast=True)
+        assert got.batched_samples == got.samples
+        np.testing.assert_array_equal(got.summary, ref.summary)
+        if record:
+            assert_same_job(got, 0, ref, 0, "one lane")
+    from resetfx.emulation.batch import prepare_fast_kernels
+    prepare_fast_kernels([ir], cfg, batched=False)
+    for record in (False, True):
+        got = run_batch([Job(ir, scs[0])], cfg, signals=sigs, record=record, fast=True)
+        assert got.batched_samples == 0
+        np.testing.assert_array_equal(got.summary, ref.summary)

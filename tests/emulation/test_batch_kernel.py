@@ -244,10 +244,9 @@ def test_a_huge_finite_output_latches_the_rail_the_exact_loop_latches(setup, mon
     fbs = [True] * 4
     ref = reference(ir, cfg, scs, sigs, fbs, monkeypatch)
     got = run_batch([Job(ir, sc) for sc in scs], cfg, record=True, signals=sigs, fast=True)
-    for backend in ("numba", "c"):       # a lone job: numba's scalar sim_fixed, the C kernel on one lane
+    for backend in ("numba", "c"):       # a lone job: numba's scalar sim_fixed, or the C kernel on one lane
         monkeypatch.setenv(batch_backend.BACKEND_ENV, backend)
         one = run_batch([Job(ir, scs[0])], cfg, signals=sigs[:1], fast=True)
-        assert one.batched_samples == (one.samples if batch_backend.backend() == "c" else 0)
         np.testing.assert_array_equal(one.summary[0], ref.summary[0])
     monkeypatch.delenv(batch_backend.BACKEND_ENV)
     rails = set()

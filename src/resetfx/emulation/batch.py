@@ -157,7 +157,8 @@ def _fast_kernels(ctrls, cidx: np.ndarray, lens: np.ndarray, mode: str, entries,
 
 
 def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool = False, parallel: bool = True,
-              signals: Sequence[Signals] | None = None, fast: bool | str = "auto") -> BatchResult:
+              signals: Sequence[Signals] | None = None, fast: bool | str = "auto", *,
+              batch_kernels: bool = True) -> BatchResult:
     """Run many closed-loop simulations in compiled code, over all cores when ``parallel``.
 
     Several fault-free jobs of one IR run in its batched kernel (blocks of jobs advanced together,
@@ -186,6 +187,8 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
         The reference/noise/disturbance arrays of each job instead of :func:`make_signals`.
     fast : bool or "auto"
         Use the specialised kernels (overridden by the environment variable :data:`FAST_ENV`).
+    batch_kernels : bool
+        False: no batched kernel, every job in the scalar kernels (what compiles those ahead).
 
     Returns
     -------
@@ -225,7 +228,8 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     order = np.argsort(-lens, kind="stable").astype(np.int64)     # longest first: good load balance
     # several fault-free jobs of one IR: its batched kernel (SIMD across the jobs); the rest in
     # the scalar kernels (specialised or generic)
-    batched = batch_backend.plan(ctrls, ctrl, jt, lens, mode, FAST_MIN_SAMPLES, "block_record" if record else "block")
+    batched = (batch_backend.plan(ctrls, ctrl, jt, lens, mode, FAST_MIN_SAMPLES, "block_record" if record else "block")
+               if batch_kernels else [])
     in_batched = np.zeros(len(jobs), dtype=bool)
     for _, _, idx in batched:
         in_batched[idx] = True
@@ -343,8 +347,8 @@ def prepare_fast_kernels(controllers: Sequence[ControllerIR], cfg: LoopConfig = 
             sc = Scenario(reference="zero", duration_s=2.0 / cfg.rate_hz, t_ss_s=0.0)
             if scalar:
                 # the fixed-order loop (a fault-free job without traces) and the general one (traces, faults)
-                run_batch([Job(c, sc)], cfg, parallel=False, fast=True)
-                run_batch([Job(c, sc)], cfg, parallel=False, fast=True, record=True)
+                run_batch([Job(c, sc)], cfg, parallel=False, fast=True, batch_kernels=False)
+                run_batch([Job(c, sc)], cfg, parallel=False, fast=True, record=True, batch_kernels=False)
                 order = int(controller_tables([c], cfg).phi1_all[0].shape[0])
                 entry = batch_kernel.sim_entry(order, False, False)
                 n += int(_available(c, entry, order) and emulate.fast_kernel_available(c, "sim"))

@@ -25,7 +25,7 @@ import warnings
 import numpy as np
 
 from resetfx.core.errors import FormatError, SpecError, ToolError, ToolMissingError
-from resetfx.emulation import batch_c
+from resetfx.emulation import batch_c, emulate
 from resetfx.emulation.batch_kernel import (BATCH_MIN_JOBS, MAX_PLANT_ORDER, BatchKernel, batch_enabled, batch_kernel,
                                             batch_kernel_available)
 from resetfx.fixedpoint.ir import ControllerIR
@@ -146,10 +146,19 @@ def block_available(ir: ControllerIR, order: int, entry: str = "block") -> bool:
 
 def min_jobs() -> int:
     """Fault-free jobs of one IR a batch needs for its batched kernel: one with the C back-end (a
-    lone job on one lane costs about twice the scalar kernel's time per sample, but no numba
-    compile), :data:`~resetfx.emulation.batch_kernel.BATCH_MIN_JOBS` with numba (a single
-    simulation runs faster in the scalar kernel ``sim_fixed``)."""
+    lone job on one lane takes 2.6 times the scalar kernel's CPU per sample, 104 against 40 ns,
+    but no numba compile: 2-3 s per IR, 24 s for the generic kernel), unless the scalar kernel is
+    compiled already (:func:`_scalar_ready`); :data:`~resetfx.emulation.batch_kernel.BATCH_MIN_JOBS`
+    with numba."""
     return 1 if backend() == "c" else BATCH_MIN_JOBS
+
+
+def _scalar_ready(ir: ControllerIR, order: int, entry: str) -> bool:
+    """True when the numba scalar kernel a lone job of ``ir`` would run in is compiled (``sim_fixed``
+    for a batch without traces, ``sim`` with them): faster per sample than one lane of a batch."""
+    if entry == "block":
+        return batch_kernel_available(ir, order, "sim_fixed")
+    return emulate.fast_kernel_available(ir, "sim")
 
 
 def min_samples(numba_min: int) -> int:
@@ -202,6 +211,8 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
         order = int(ctrl_tables.phi1_all[c].shape[0])
         if order > MAX_PLANT_ORDER:
             continue
+        if idx.shape[0] < BATCH_MIN_JOBS and _scalar_ready(ctl, order, entry):
+            continue                                 # a lone job: the compiled scalar kernel is faster
         if mode == "on" or lens[idx].sum() >= threshold or block_available(ctl, order, entry):
             bk = block_kernel(ctl, order, entry)
             if bk is not None:
