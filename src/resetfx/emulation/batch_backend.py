@@ -87,13 +87,18 @@ def _c_kernel(ir: ControllerIR, order: int, entry: str) -> BatchKernel | None:
         blocks, key, path = batch_c.c_blocks(ir, order, entry)
     except (FormatError, SpecError):
         return None                                  # an IR C cannot spell: numba runs it
-    except (ToolMissingError, ToolError, OSError, RuntimeError) as exc:
+    except (ToolMissingError, ToolError) as exc:
+        # the compiler: it will fail for every IR, so once per process is enough
         with _LOCK:
             first = not _STATE["c_failed"]
             _STATE["c_failed"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
         if first:
             warnings.warn(f"the batched C kernel cannot be built ({_STATE['c_failed']}); using numba's",
                           RuntimeWarning, stacklevel=3)
+        return None
+    except (OSError, RuntimeError) as exc:           # this kernel's cache entry or object
+        warnings.warn(f"the batched C kernel of {ir.name} is unavailable ({type(exc).__name__}: {exc}); "
+                      f"using numba's", RuntimeWarning, stacklevel=3)
         return None
     return BatchKernel(ir.digest(), int(order), key, path, blocks, "c")
 
@@ -215,6 +220,7 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
             continue                                 # a lone job: the compiled scalar kernel is faster
         if mode == "on" or lens[idx].sum() >= threshold or block_available(ctl, order, entry):
             bk = block_kernel(ctl, order, entry)
-            if bk is not None:
+            # a lone job goes to C's kernel only: numba's would compile for seconds to run it slower
+            if bk is not None and (bk.backend == "c" or idx.shape[0] >= BATCH_MIN_JOBS):
                 out.append((c, bk, idx))
     return out

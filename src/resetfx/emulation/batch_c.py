@@ -41,7 +41,7 @@ import numpy as np
 
 from resetfx.codegen.c_batch import render_batch_c
 from resetfx.emulation.batch_layout import batch_layout
-from resetfx.emulation.emulate import kernel_cache_dir
+from resetfx.emulation import emulate
 from resetfx.emulation.kernel_source import dependency_fingerprint
 from resetfx.emulation.loop_blocks import _PC_LIMIT, N_SUMMARY
 from resetfx.fixedpoint.ir import ControllerIR
@@ -124,7 +124,7 @@ def entry_key(src: str, cc: tuple[str, ...], flags=None) -> str:
 
 
 def _cache_root() -> Path:
-    d = kernel_cache_dir()
+    d = emulate.kernel_cache_dir()       # the one folder of generated kernels (through the module: one truth)
     if d is None:
         raise OSError("no writable folder for compiled kernels (set RESETFX_KERNEL_CACHE)")
     root = d / CACHE_SUBDIR
