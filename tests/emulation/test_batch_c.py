@@ -318,3 +318,19 @@ def test_a_lone_job_runs_on_one_lane_until_the_scalar_kernel_is_compiled(setup, 
         got = run_batch([Job(ir, scs[0])], cfg, signals=sigs, record=record, fast=True)
         assert got.batched_samples == 0
         np.testing.assert_array_equal(got.summary, ref.summary)
+
+
+def test_a_cold_run_of_the_step_responses_compiles_no_generic_kernel(tmp_path):
+    """With C, the step responses of a first run (one job per IR, traces kept, fresh caches) run in
+    the C kernel: numba compiles neither the generic kernel (_run_job, _sim_one: 24 s of CPU) nor a
+    specialised one for them (it did before: reproduce.generic_kernel compiled it ahead instead)."""
+    import os
+    import subprocess
+    import sys
+    from tests.experiments.test_reproduce import _GENERIC
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), RESETFX_KERNEL_CACHE=str(tmp_path / "kernels"),
+               RESETFX_BATCH_BACKEND="c")
+    compiled = subprocess.run([sys.executable, "-c", _GENERIC, "steps"], env=env, check=True, capture_output=True,
+                              text=True).stdout.split()
+    assert "_run_job" not in compiled and "_sim_one" not in compiled and "sim" not in compiled, compiled
+    assert any((tmp_path / "kernels" / batch_c.CACHE_SUBDIR).iterdir())           # the C kernels it built

@@ -69,7 +69,9 @@ def test_generic_kernel_is_the_one_the_step_responses_load(tmp_path):
     import os
     import subprocess
     import sys
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), RESETFX_KERNEL_CACHE=str(tmp_path / "kernels"))
+    # (with numba's batched kernel: with the C one the step responses run in it, not in the generic kernel)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), RESETFX_KERNEL_CACHE=str(tmp_path / "kernels"),
+               RESETFX_BATCH_BACKEND="numba")
 
     def run(what):
         return subprocess.run([sys.executable, "-c", _GENERIC, what], env=env, check=True, capture_output=True,

@@ -212,11 +212,16 @@ def generic_kernel(cfg: LoopConfig) -> None:
     word-length search serves (:class:`PaperSetup` without firmware: no search, a few ms); the
     results do not depend on it.
 
+    With the C back-end of the batched kernel (:mod:`resetfx.emulation.batch_backend`) the step
+    responses run in it (one lane per IR, half a second of compile each): nothing to do.
+
     Parameters
     ----------
     cfg : LoopConfig
         The loop the step responses run in.
     """
+    if batch_backend.backend() == "c":
+        return
     setup = PaperSetup(cfg, policy=replace(PaperSetup().policy, dac_bits=cfg.dac_bits))
     step = Scenario(reference="step", amplitude_m=1e-6, duration_s=4.0 / cfg.rate_hz, t_ss_s=0.0)
     batch.simulate(setup.ir(PAPER_SEQUENCES[0]), cfg, step, record=True, fast=False)
