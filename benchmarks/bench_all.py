@@ -146,20 +146,31 @@ def main(argv=None) -> int:
     studies = bb.sweep_mix(setup)
     irs = list({j.controller: None for jobs in studies for j in jobs})
     t0 = time.perf_counter()
-    prepare_fast_kernels(irs, cfg, scalar=not a.quick)
+    # numba's batched kernels, compiled ahead: what a long study runs (batch_backend.block_kernel)
+    prepare_fast_kernels(irs, cfg, batched="numba", scalar=not a.quick)
     t_prep = time.perf_counter() - t0
     bat = bb.run_mix(studies, cfg, True, reps)
     agg = bat[1] / bat[2]
     per = bat[5] / max(1, bat[3]) * 1e9
     say(f"2. paper sweep mix: {sum(len(j) for j in studies)} jobs of {len(irs)} IRs, {bat[1] / 1e6:.1f} M samples, "
-        f"{numba.get_num_threads()} threads (kernels ready in {t_prep:.1f} s; load {bb.load()}):")
-    backend = batch_backend.backend()
-    if backend == "c":
-        cost = f"compile {c_compile_cpu(irs[0], int(ka.controller_tables([irs[0]], cfg).phi1_all[0].shape[0])):.2f} CPU-s per IR"
-    else:
-        cost = "compile: seconds per IR (numba; see benchmarks/bench_batch_c.py for the C figures)"
-    say(f"   back-end {batch_backend.describe()}; {cost} (cold, one IR's block)")
-    say(f"   batched kernel {agg / 1e6:6.1f} M samples/s aggregate (kernel wall {bat[2]:.3f} s, CPU {bat[5]:.3f} s: "
+        f"{numba.get_num_threads()} threads (numba's kernels ready in {t_prep:.1f} s; load {bb.load()}):")
+    if batch_backend.backend() == "c":
+        # the C kernels, forced: what a short or first run uses (half a second of compile per IR)
+        old_env = os.environ.get(batch_backend.BACKEND_ENV)
+        os.environ[batch_backend.BACKEND_ENV] = "c"
+        try:
+            cbat = bb.run_mix(studies, cfg, True, reps)
+        finally:
+            if old_env is None:
+                os.environ.pop(batch_backend.BACKEND_ENV, None)
+            else:
+                os.environ[batch_backend.BACKEND_ENV] = old_env
+        ok &= bool(np.array_equal(bat[0], cbat[0]))
+        cost = c_compile_cpu(irs[0], int(ka.controller_tables([irs[0]], cfg).phi1_all[0].shape[0]))
+        say(f"   C kernel ({batch_backend.describe()}; {cost:.2f} CPU-s to compile one IR's block, cold): "
+            f"{cbat[1] / cbat[2] / 1e6:6.1f} M samples/s aggregate, CPU {cbat[5] / max(1, cbat[3]) * 1e9:.1f} ns per "
+            f"sample; identical results to numba's: {'yes' if np.array_equal(bat[0], cbat[0]) else 'NO'}")
+    say(f"   numba batched kernel {agg / 1e6:6.1f} M samples/s aggregate (kernel wall {bat[2]:.3f} s, CPU {bat[5]:.3f} s: "
         f"{bat[5] / max(bat[2], 1e-9):.2f} cores busy; "
         f"target 100: {'met' if agg >= 100e6 else 'NOT met'}); {bat[3] / bat[1] * 100:.0f} % of the samples batched, "
         f"lanes busy {bat[3] / max(1, bat[4]) * 100:.1f} %")

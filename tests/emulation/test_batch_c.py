@@ -303,7 +303,9 @@ def test_a_lone_job_runs_on_one_lane_until_the_scalar_kernel_is_compiled(setup, 
     """With C, a lone fault-free job runs in the batched kernel on one lane (no numba compile) while
     numba's scalar kernel for it is not compiled, and in that kernel once it is; the same bits."""
     monkeypatch.setenv("RESETFX_KERNEL_CACHE", str(tmp_path))       # nothing compiled yet
-    ir, cfg = setup.ir(3), setup.cfg
+    # an IR of its own: another test in this process may have compiled the paper's IRs' kernels
+    own = PaperSetup(kp_native=setup.kp_native_value * 1.01)
+    ir, cfg = own.ir(3), own.cfg
     scs, sigs, fbs = mix(cfg, 1)
     ref = reference(ir, cfg, scs, sigs, fbs, monkeypatch)
     for record in (False, True):
@@ -334,3 +336,42 @@ def test_a_cold_run_of_the_step_responses_compiles_no_generic_kernel(tmp_path):
                               text=True).stdout.split()
     assert "_run_job" not in compiled and "_sim_one" not in compiled and "sim" not in compiled, compiled
     assert any((tmp_path / "kernels" / batch_c.CACHE_SUBDIR).iterdir())           # the C kernels it built
+
+
+def test_numba_kernel_runs_a_batch_only_where_it_pays(setup, tmp_path, monkeypatch):
+    """The tier between the back-ends (batch_backend.block_kernel): with a C compiler (``auto``),
+    numba's batched kernel runs a batch once it is compiled in this process, or from the on-disk
+    cache for a batch long enough to repay the load; otherwise the C kernel (half a second of
+    compile instead of 3-10 s).  Forced C stays C; a lone job never goes to numba's kernel; the
+    results are the same bits either way."""
+    monkeypatch.setitem(batch_backend._STATE, "c_failed", "")
+    monkeypatch.setenv(batch_backend.BACKEND_ENV, "auto")
+    monkeypatch.setenv("RESETFX_KERNEL_CACHE", str(tmp_path))
+    own = PaperSetup(kp_native=setup.kp_native_value * 1.02)     # an IR no other test compiled in this process
+    ir, cfg = own.ir(4), own.cfg
+    order = 2
+    if batch_backend.backend() != "c":
+        pytest.skip("no working C compiler")
+    n = 2 * batch_kernel.BATCH_MIN_JOBS
+    # nothing compiled: C, even for a long batch (numba's compile pays from 1e9 samples)
+    assert batch_backend.block_kernel(ir, order, samples=50_000_000).backend == "c"
+    assert batch_backend.block_kernel(ir, order, samples=batch_backend.NUMBA_COMPILE_MIN_SAMPLES).backend == "numba"
+    # numba's compiled ahead in this process: it runs every batch of several jobs, not a lone one
+    from resetfx.emulation.batch import prepare_fast_kernels
+    scs, sigs, fbs = mix(cfg, n)
+    ref = run_batch([Job(ir, sc) for sc in scs], cfg, signals=sigs, fast=True)     # C (nothing else compiled)
+    prepare_fast_kernels([ir], cfg, batched="numba", scalar=False)
+    assert batch_kernel.batch_kernel_loaded(ir, order)
+    assert batch_backend.block_kernel(ir, order, samples=1).backend == "numba"
+    assert batch_backend.block_kernel(ir, order, samples=0).backend == "c"          # a lone job
+    got = run_batch([Job(ir, sc) for sc in scs], cfg, signals=sigs, fast=True)
+    np.testing.assert_array_equal(got.summary, ref.summary)
+    monkeypatch.setenv(batch_backend.BACKEND_ENV, "c")                               # forced: C
+    assert batch_backend.block_kernel(ir, order, samples=1).backend == "c"
+    # on disk but not loaded (another process compiled it): a short batch stays in C, a long one loads it
+    monkeypatch.setenv(batch_backend.BACKEND_ENV, "auto")
+    monkeypatch.setattr(batch_kernel, "batch_kernel_loaded", lambda *a, **k: False)
+    monkeypatch.setattr(batch_backend, "batch_kernel_loaded", lambda *a, **k: False)
+    assert batch_kernel.batch_kernel_available(ir, order)
+    assert batch_backend.block_kernel(ir, order, samples=1_000_000).backend == "c"
+    assert batch_backend.block_kernel(ir, order, samples=batch_backend.NUMBA_LOAD_MIN_SAMPLES).backend == "numba"

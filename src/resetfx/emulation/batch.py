@@ -158,7 +158,7 @@ def _fast_kernels(ctrls, cidx: np.ndarray, lens: np.ndarray, mode: str, entries,
 
 def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool = False, parallel: bool = True,
               signals: Sequence[Signals] | None = None, fast: bool | str = "auto", *,
-              batch_kernels: bool = True) -> BatchResult:
+              batch_kernels: bool | str = True) -> BatchResult:
     """Run many closed-loop simulations in compiled code, over all cores when ``parallel``.
 
     Several fault-free jobs of one IR run in its batched kernel (blocks of jobs advanced together,
@@ -187,8 +187,9 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
         The reference/noise/disturbance arrays of each job instead of :func:`make_signals`.
     fast : bool or "auto"
         Use the specialised kernels (overridden by the environment variable :data:`FAST_ENV`).
-    batch_kernels : bool
-        False: no batched kernel, every job in the scalar kernels (what compiles those ahead).
+    batch_kernels : bool or "numba"
+        False: no batched kernel, every job in the scalar kernels (what compiles those ahead);
+        ``"numba"``: numba's batched kernels, whatever the back-end (what compiles them ahead).
 
     Returns
     -------
@@ -228,8 +229,8 @@ def run_batch(jobs: Sequence[Job], cfg: LoopConfig = LoopConfig(), record: bool 
     order = np.argsort(-lens, kind="stable").astype(np.int64)     # longest first: good load balance
     # several fault-free jobs of one IR: its batched kernel (SIMD across the jobs); the rest in
     # the scalar kernels (specialised or generic)
-    batched = (batch_backend.plan(ctrls, ctrl, jt, lens, mode, FAST_MIN_SAMPLES, "block_record" if record else "block")
-               if batch_kernels else [])
+    batched = (batch_backend.plan(ctrls, ctrl, jt, lens, mode, FAST_MIN_SAMPLES, "block_record" if record else "block",
+                                  numba=batch_kernels == "numba") if batch_kernels else [])
     in_batched = np.zeros(len(jobs), dtype=bool)
     for _, _, idx in batched:
         in_batched[idx] = True
@@ -317,7 +318,7 @@ def simulate(controller: Controllerish, cfg: LoopConfig = LoopConfig(), scenario
 
 
 def prepare_fast_kernels(controllers: Sequence[ControllerIR], cfg: LoopConfig = LoopConfig(),
-                         batched: bool = True, scalar: bool = True) -> int:
+                         batched: bool | str = True, scalar: bool = True) -> int:
     """Compile (or load from the on-disk cache) the specialised closed-loop kernels of
     ``controllers`` ahead of time (and their batched kernels, without traces), so that later
     :func:`run_batch` calls use them whatever their size (``fast="auto"``) and no compile lands
@@ -329,8 +330,11 @@ def prepare_fast_kernels(controllers: Sequence[ControllerIR], cfg: LoopConfig = 
         The IRs (other controllers are skipped).
     cfg : LoopConfig
         The loop the kernels will run in.
-    batched : bool
-        The batched kernels (:mod:`resetfx.emulation.batch_kernel`).
+    batched : bool or "numba"
+        The batched kernels without traces: True, those a batch of the IR's jobs would run
+        (:func:`resetfx.emulation.batch_backend.block_kernel`: with a C compiler, the C kernel, half
+        a second to build); ``"numba"``, numba's (3-10 s to compile, about 2/3 of the C kernel's CPU
+        per sample, and what later batches run once it is compiled in the process: for a long study).
     scalar : bool
         The specialised scalar kernels: where a fault-free job without traces runs (``sim_fixed``
         of the batched kernel's module for the loop's plant order,
@@ -353,5 +357,6 @@ def prepare_fast_kernels(controllers: Sequence[ControllerIR], cfg: LoopConfig = 
                 entry = batch_kernel.sim_entry(order, False, False)
                 n += int(_available(c, entry, order) and emulate.fast_kernel_available(c, "sim"))
             if batched and batch_kernel.batch_enabled():
-                run_batch([Job(c, sc)] * batch_kernel.BATCH_MIN_JOBS, cfg, parallel=False, fast=True)
+                run_batch([Job(c, sc)] * batch_kernel.BATCH_MIN_JOBS, cfg, parallel=False, fast=True,
+                          batch_kernels="numba" if batched == "numba" else True)
     return n

@@ -27,7 +27,7 @@ import numpy as np
 from resetfx.core.errors import FormatError, SpecError, ToolError, ToolMissingError
 from resetfx.emulation import batch_c, emulate
 from resetfx.emulation.batch_kernel import (BATCH_MIN_JOBS, MAX_PLANT_ORDER, BatchKernel, batch_enabled, batch_kernel,
-                                            batch_kernel_available)
+                                            batch_kernel_available, batch_kernel_loaded)
 from resetfx.fixedpoint.ir import ControllerIR
 
 #: Environment variable forcing the back-end: ``c`` or ``numba`` (unset or ``auto``: C when a
@@ -41,6 +41,15 @@ _CHOICES = ("auto", "c", "numba")
 #: the step responses of a cold ``resetfx reproduce`` paid: four IRs of 40 000 samples, one job each).
 #: Shorter batches run in the generic kernel, which a few thousand samples need not wait 0.5 s for.
 C_MIN_SAMPLES = 25_000
+#: With the C back-end, numba's batched kernel of an IR still runs a batch when it is compiled in
+#: this process, or when the IR's jobs in the batch simulate at least this many samples and it is
+#: in the on-disk cache: numba's lane loop takes about 2/3 of the C kernel's CPU per sample (gcc
+#: vectorises it with 256-bit vectors and keeps five 64-bit products), but loading it from the
+#: cache costs about 0.1 s, which 6-7 ns saved per sample repay from about 15 M samples.
+NUMBA_LOAD_MIN_SAMPLES = 20_000_000
+#: ... and it is compiled for a batch of at least this many samples of one IR (3-10 s of compile
+#: repaid at 6-7 ns per sample); or ahead, by :func:`resetfx.emulation.batch.prepare_fast_kernels`.
+NUMBA_COMPILE_MIN_SAMPLES = 1_000_000_000
 
 _STATE = {"c_failed": ""}
 _LOCK = threading.Lock()
@@ -103,9 +112,17 @@ def _c_kernel(ir: ControllerIR, order: int, entry: str) -> BatchKernel | None:
     return BatchKernel(ir.digest(), int(order), key, path, blocks, "c")
 
 
-def block_kernel(ir: ControllerIR, order: int, entry: str = "block") -> BatchKernel | None:
-    """The batched kernel of (``ir``, ``order``) in the current back-end (the numba one when C
-    fails) with ``entry`` ready; None when neither can be had (numba's own warning).
+def block_kernel(ir: ControllerIR, order: int, entry: str = "block", samples: int = 0,
+                 numba: bool = False) -> BatchKernel | None:
+    """The batched kernel of (``ir``, ``order``) with ``entry`` ready for a batch of ``samples``
+    samples of it, None when neither back-end can build one (numba's own warning).
+
+    With the C back-end, numba's kernel runs instead when ``numba`` asks for it (a compile ahead
+    of time), or, unless :data:`BACKEND_ENV` forces C, when it is compiled in this process or when
+    the batch is long enough to repay
+    loading it from the on-disk cache (:data:`NUMBA_LOAD_MIN_SAMPLES`) or compiling it
+    (:data:`NUMBA_COMPILE_MIN_SAMPLES`): the two compute the same bits, numba's faster per sample,
+    C's compiled in a tenth of the time.  A C compiler that fails leaves numba's.
 
     Parameters
     ----------
@@ -115,16 +132,32 @@ def block_kernel(ir: ControllerIR, order: int, entry: str = "block") -> BatchKer
         The plant order.
     entry : str
         ``"block"`` or ``"block_record"`` (the C back-end builds each function's object when needed).
+    samples : int
+        Samples of the IR's jobs in the batch (what may repay numba's kernel); 0 for a lone job,
+        which numba's batched kernel never runs.
+    numba : bool
+        Numba's kernel, whatever the back-end.
 
     Returns
     -------
     BatchKernel or None
     """
-    if backend() == "c" and 0 <= int(order) <= MAX_PLANT_ORDER:
+    if not numba and backend() == "c" and 0 <= int(order) <= MAX_PLANT_ORDER and not (
+            requested() == "auto" and _numba_pays(ir, int(order), entry, int(samples))):
         bk = _c_kernel(ir, int(order), entry)
         if bk is not None:
             return bk
     return batch_kernel(ir, order)
+
+
+def _numba_pays(ir: ControllerIR, order: int, entry: str, samples: int) -> bool:
+    """With the C back-end: whether numba's kernel runs a batch of ``samples`` of ``ir`` sooner
+    (:func:`block_kernel`)."""
+    if samples <= 0:
+        return False                                 # a lone job: numba's batched kernel never runs one
+    if batch_kernel_loaded(ir, order, entry) or samples >= NUMBA_COMPILE_MIN_SAMPLES:
+        return True
+    return samples >= NUMBA_LOAD_MIN_SAMPLES and batch_kernel_available(ir, order, entry)
 
 
 def block_available(ir: ControllerIR, order: int, entry: str = "block") -> bool:
@@ -173,7 +206,7 @@ def min_samples(numba_min: int) -> int:
 
 
 def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
-         entry: str = "block") -> list[tuple]:
+         entry: str = "block", numba: bool = False) -> list[tuple]:
     """Which jobs of a batch run in batched kernels: ``(controller row, BatchKernel, job indices)``
     per IR with at least :func:`min_jobs` fault-free jobs,
     when ``mode`` is ``"on"``, or ``"auto"`` and the kernel's ``entry`` (``"block"``, or
@@ -197,6 +230,8 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
         and a few short recorded runs did not repay it).
     entry : str
         The kernel function the batch calls.
+    numba : bool
+        Numba's batched kernels whatever the back-end (:func:`block_kernel`; lone jobs excepted).
 
     Returns
     -------
@@ -218,8 +253,10 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
             continue
         if idx.shape[0] < BATCH_MIN_JOBS and _scalar_ready(ctl, order, entry):
             continue                                 # a lone job: the compiled scalar kernel is faster
-        if mode == "on" or lens[idx].sum() >= threshold or block_available(ctl, order, entry):
-            bk = block_kernel(ctl, order, entry)
+        samples = int(lens[idx].sum())
+        if mode == "on" or samples >= threshold or block_available(ctl, order, entry):
+            several = idx.shape[0] >= BATCH_MIN_JOBS
+            bk = block_kernel(ctl, order, entry, samples if several else 0, numba and several)
             # a lone job goes to C's kernel only: numba's would compile for seconds to run it slower
             if bk is not None and (bk.backend == "c" or idx.shape[0] >= BATCH_MIN_JOBS):
                 out.append((c, bk, idx))

@@ -188,6 +188,14 @@ def _source(ir: ControllerIR, order: int) -> tuple[str, str]:
     return hit
 
 
+def batch_kernel_loaded(ir: ControllerIR, order: int, entry: str = "block") -> bool:
+    """True when ``entry`` of the batched kernel of (``ir``, ``order``) is compiled in this process
+    (using it costs nothing more; nothing is rendered to find out)."""
+    hit = _SOURCES.get((ir, order))
+    bk = _KERNELS.get(hit[1]) if hit is not None else None
+    return bk is not None and bool(getattr(bk.module, entry).signatures)
+
+
 def batch_kernel_available(ir: ControllerIR, order: int, entry: str = "block") -> bool:
     """True when ``entry`` of the batched kernel of (``ir``, ``order``) is compiled in this process
     or cached on disk (using it costs at most a cache load)."""

@@ -221,8 +221,13 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
             if isinstance(j.controller, ControllerIR) and not (isinstance(j.scenario, Scenario) and j.scenario.faults):
                 per_ir[j.controller] = per_ir.get(j.controller, 0) + j.scenario.n_samples(cfg.rate_hz)
         big = [c for c, n in per_ir.items() if n >= batch_backend.min_samples(batch.FAST_MIN_SAMPLES)]
-        if big:
-            batch.prepare_fast_kernels(big, cfg, scalar=False)
+        # numba's batched kernel for an IR whose study is long enough to repay its compile (the
+        # per-study rule; a single batch is judged by batch_backend.block_kernel)
+        huge = [c for c in big if per_ir[c] >= batch_backend.NUMBA_COMPILE_MIN_SAMPLES]
+        if huge:
+            batch.prepare_fast_kernels(huge, cfg, batched="numba", scalar=False)
+        if len(huge) < len(big):
+            batch.prepare_fast_kernels([c for c in big if c not in huge], cfg, scalar=False)
     summary = np.zeros((len(jobs), loop_blocks.N_SUMMARY))
     traces = [None] * len(jobs) if record else None
     wall, samples, batched, lane_samples, cpu = 0.0, 0, 0, 0, 0.0
