@@ -8,7 +8,12 @@ Owns the choice between the two back-ends of the batched kernel, which compute t
   per (IR, plant order), also cached.
 
 C runs when a C compiler is found (:func:`resetfx.toolchain.tools.cc_command`), numba otherwise;
-the environment variable :data:`BACKEND_ENV` forces either (``c`` / ``numba``).  A compiler that
+the environment variable :data:`BACKEND_ENV` forces either (``c`` / ``numba``).  The two are tiers,
+as in a JIT: numba's lane loop takes about 2/3 of the C kernel's CPU per sample, so with a C
+compiler numba's kernel still runs the batches that repay it (:func:`block_kernel`: compiled in the
+process, e.g. ahead by :func:`resetfx.emulation.batch.prepare_fast_kernels` with ``"numba"``, or
+long enough to repay a load from the cache or a compile), and C the rest: a first run no longer
+waits seconds per IR for a kernel that saves milliseconds.  A compiler that
 fails (missing, refusing the flags, printing diagnostics) gives one :class:`RuntimeWarning` and
 the numba kernel for the rest of the process; an IR the C target cannot spell (a
 :class:`~resetfx.core.errors.FormatError` of :mod:`resetfx.codegen.c_lang`) runs in numba alone.
