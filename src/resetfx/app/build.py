@@ -261,8 +261,8 @@ def _build(spec, out, quiet, verify_verilog, n_c, n_verilog, design, icarus, tim
         side["experiments"] = build_side.start(worker, build_side.experiments_stage, spec, design, "experiments")
     side["compare"] = build_side.start(worker, build_side.compare_stage, spec, design)
     beside = worker is not None and worker.active
-    # the tools' version lines of the report (a --version run per tool, seconds of WebAssembly
-    # start-up for the yowasp tools): asked in a thread now, read when the report is written
+    # the tools' version lines of the report (a --version run per native tool; the PyPI wheels'
+    # from their metadata, app/about): asked in a thread now, read when the report is written
     versions = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="resetfx-versions")
     tools_future = versions.submit(_tool_versions)
     versions.shutdown(wait=False)
