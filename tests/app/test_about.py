@@ -56,25 +56,22 @@ def test_a_symlink_to_the_wheels_script_is_the_same_program(fake, tmp_path):
     assert about.wheel_of(str(link)) == "fakewasm 1.2.3"
 
 
-def test_a_program_of_the_same_name_elsewhere_is_run(fake, tmp_path, monkeypatch):
-    """Same name as the wheel's console script, another file: not the wheel's program, so asked."""
-    _, marker = fake
-    other = tmp_path / "elsewhere" / "fake-wasm"
-    other.parent.mkdir()
-    other.write_text(SCRIPT.format(marker=marker))
-    other.chmod(0o755)
-    assert about.wheel_of(str(other)) is None
-    monkeypatch.setenv("RESETFX_YOSYS", str(other))
-    assert about.versions()["Yosys"] == f"Fake Tool 9.9 (it ran) ({other})"
-    assert marker.exists()
-
-
-def test_a_program_of_no_distribution_is_run(tmp_path, monkeypatch):
-    marker = tmp_path / "ran"
-    prog = tmp_path / "plain-tool"
+def _asked(prog, marker, monkeypatch):
+    """``prog`` (a script leaving ``marker``) is no wheel's program: versions() runs it for its line."""
     prog.write_text(SCRIPT.format(marker=marker))
     prog.chmod(0o755)
     assert about.wheel_of(str(prog)) is None
     monkeypatch.setenv("RESETFX_YOSYS", str(prog))
     assert about.versions()["Yosys"] == f"Fake Tool 9.9 (it ran) ({prog})"
     assert marker.exists()
+
+
+def test_a_program_of_the_same_name_elsewhere_is_run(fake, tmp_path, monkeypatch):
+    """Same name as the wheel's console script, another file: not the wheel's program, so asked."""
+    _, marker = fake
+    (tmp_path / "elsewhere").mkdir()
+    _asked(tmp_path / "elsewhere" / "fake-wasm", marker, monkeypatch)
+
+
+def test_a_program_of_no_distribution_is_run(tmp_path, monkeypatch):
+    _asked(tmp_path / "plain-tool", tmp_path / "ran", monkeypatch)
