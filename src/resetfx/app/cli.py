@@ -12,6 +12,7 @@ user names with ``-o``.
 from __future__ import annotations
 
 import argparse
+import atexit
 import os
 import signal
 import sys
@@ -61,6 +62,11 @@ def build_parser() -> argparse.ArgumentParser:
         add_json_option(p)              # every subcommand, from here: a new command cannot miss it
         p.set_defaults(func=cmd.run)    # after the arguments: the table, not a setup function, decides what runs
     return ap
+
+
+#: Environment variable: ``1`` lets the interpreter tear itself down at exit (as any Python
+#: program), instead of :func:`run` leaving once the exit handlers have run.
+TEARDOWN_ENV = "RESETFX_EXIT_TEARDOWN"
 
 
 class _SigintSeen:
@@ -193,6 +199,15 @@ def run() -> None:
         # CPython remembers a KeyboardInterrupt that passed through C-level code run during an
         # import (a C extension's PyRun_*), even once handled, and then re-kills the process with
         # SIGINT at exit (status -2, not 130); leaving here gives the documented status
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    if threading.active_count() == 1 and os.environ.get(TEARDOWN_ENV, "") != "1":
+        # the command is done and its files are closed: the interpreter's teardown of numpy,
+        # scipy, numba and matplotlib (0.5-0.6 s here, a tenth of a warm reproduce) frees memory
+        # the operating system frees anyway.  The exit handlers still run (logging, pools, Dask);
+        # with a thread still running, the normal exit waits for it instead.
+        atexit._run_exitfuncs()
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(rc)
