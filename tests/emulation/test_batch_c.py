@@ -375,3 +375,19 @@ def test_numba_kernel_runs_a_batch_only_where_it_pays(setup, tmp_path, monkeypat
     assert batch_kernel.batch_kernel_available(ir, order)
     assert batch_backend.block_kernel(ir, order, samples=1_000_000).backend == "c"
     assert batch_backend.block_kernel(ir, order, samples=batch_backend.NUMBA_LOAD_MIN_SAMPLES).backend == "numba"
+
+
+def test_a_batch_builds_the_objects_of_its_irs_at_once(setup, use_c, tmp_path, monkeypatch):
+    """Several IRs with no object yet: plan builds them on numba's threads at once (a lock per
+    object); every one is built, once, and the batch's results are the scalar kernels' bits."""
+    monkeypatch.setenv("RESETFX_KERNEL_CACHE", str(tmp_path))
+    own = PaperSetup(kp_native=setup.kp_native_value * 1.03)     # IRs no other test built in this process
+    irs, cfg = [own.ir(s) for s in (1, 2, 3)], own.cfg
+    scs, sigs, fbs = mix(cfg, 2)
+    jobs = [Job(ir, sc) for ir in irs for sc in scs]
+    got = run_batch(jobs, cfg, signals=[s for _ in irs for s in sigs], fast=True)
+    assert got.batched_samples == got.samples
+    assert len(list(tmp_path.rglob("*.so"))) == len(irs)
+    monkeypatch.setenv(batch_kernel.BATCH_ENV, "0")                 # the truth: no batched kernel at all
+    ref = run_batch(jobs, cfg, signals=[s for _ in irs for s in sigs], fast=False)
+    np.testing.assert_array_equal(got.summary, ref.summary)

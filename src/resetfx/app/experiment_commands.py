@@ -101,7 +101,7 @@ def cmd_reproduce(args) -> int:
         generic = worker.call(generic_kernel, setup.cfg)
         res = reproduce(setup=setup, fast=args.fast, quiet=args.quiet, sweeps=not args.no_sweeps,
                         on_result=prefetch_figures, before_ideal=ready, before_steps=generic,
-                        compile_ahead=lambda irs, cfg: worker.call(batched_kernels, irs, cfg))
+                        compile_ahead=lambda irs, cfg, record=False: worker.call(batched_kernels, irs, cfg, record))
         report = write_reproduction(out, res)
         if not args.quiet:
             print(to_markdown(reproduction_document(res)))

@@ -27,6 +27,7 @@ import os
 import threading
 import warnings
 
+import numba
 import numpy as np
 
 from resetfx.core.errors import FormatError, SpecError, ToolError, ToolMissingError
@@ -247,6 +248,7 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
         return out
     threshold, jobs_needed = min_samples(numba_min), min_jobs()
     no_faults = (np.diff(jobs.gl_off) == 0) & (np.diff(jobs.win_off) == 0)
+    wanted = []                                      # (row, jobs, block_kernel's arguments)
     for c, ctl in enumerate(ctrls):
         if not isinstance(ctl, ControllerIR):
             continue
@@ -261,8 +263,23 @@ def plan(ctrls, ctrl_tables, jobs, lens: np.ndarray, mode: str, numba_min: int,
         samples = int(lens[idx].sum())
         if mode == "on" or samples >= threshold or block_available(ctl, order, entry):
             several = idx.shape[0] >= BATCH_MIN_JOBS
-            bk = block_kernel(ctl, order, entry, samples if several else 0, numba and several)
-            # a lone job goes to C's kernel only: numba's would compile for seconds to run it slower
-            if bk is not None and (bk.backend == "c" or idx.shape[0] >= BATCH_MIN_JOBS):
-                out.append((c, bk, idx))
+            wanted.append((c, idx, (ctl, order, entry, samples if several else 0, numba and several)))
+    for (c, idx, _), bk in zip(wanted, _kernels([w[2] for w in wanted])):
+        # a lone job goes to C's kernel only: numba's would compile for seconds to run it slower
+        if bk is not None and (bk.backend == "c" or idx.shape[0] >= BATCH_MIN_JOBS):
+            out.append((c, bk, idx))
     return out
+
+
+def _kernels(wanted: list[tuple]) -> list:
+    """:func:`block_kernel` of each argument tuple of ``wanted``; with the C back-end and several
+    objects to build, built at once on numba's threads (each a compiler process: a first run's
+    batch of four IRs waited for four compiles one after another)."""
+    to_build = sum(1 for ctl, order, entry, *_ in wanted
+                   if backend() == "c" and not batch_c.is_ready(ctl, order, entry))
+    threads = min(to_build, numba.get_num_threads())
+    if threads < 2:
+        return [block_kernel(*w) for w in wanted]
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        return list(pool.map(lambda w: block_kernel(*w), wanted))

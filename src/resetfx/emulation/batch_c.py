@@ -260,6 +260,7 @@ class CBlocks:
 
 _LOADED: dict[str, object] = {}
 _LOCK = threading.Lock()
+_KEY_LOCKS: dict[str, threading.Lock] = {}
 
 
 def load(path: Path, ir: ControllerIR, entry: str):
@@ -356,7 +357,11 @@ def entry_lib(ir: ControllerIR, order: int, entry: str = "block", src: str | Non
         key = entry_key(src, cc, flags)
     hit = _LOADED.get(key)
     if hit is None:
+        # one lock per object: a batch builds the objects of its IRs at once (a compiler process
+        # each, on every core), and two threads wanting one object build it once
         with _LOCK:
+            lock = _KEY_LOCKS.setdefault(key, threading.Lock())
+        with lock:
             hit = _LOADED.get(key)
             if hit is None:
                 hit = _LOADED[key] = load(build(src, key, cc, flags), ir, entry)

@@ -89,9 +89,10 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
         Called (and waited for) before the sweeps of the idealised loop: e.g. the wait for
         :func:`ideal_kernels` running in another process.
     compile_ahead : callable, optional
-        ``compile_ahead(irs, cfg)`` starts :func:`batched_kernels` of the shaping filter's IRs in
-        another process and returns a function that waits for it (or None); called once the
-        designs are made.  Without it they are compiled (or loaded) here.
+        ``compile_ahead(irs, cfg[, record])`` starts :func:`batched_kernels` of ``irs`` in another
+        process and returns a function that waits for it (or None); called once the designs are
+        made, for the shaping filter's IRs and (C back-end) the step responses' IRs with traces.
+        Without it they are compiled (or loaded) where they run.
 
     Returns
     -------
@@ -111,14 +112,17 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     # generic kernel for them: compiled once (later runs load them from the kernel cache); the same bits
     # either way.  The C back-end compiles them by itself (half a second each, under its threshold).
     on_numba = batch_backend.backend() == "numba"
-    shaped = ([setup.ir(s, True) for s in sorted(set(closed_loop.SHAPING_SEQUENCES) | set(TABLE3_SEQUENCES))]
-              if on_numba else [])
-    wait_shaped = compile_ahead(shaped, setup.cfg) if compile_ahead is not None and shaped else None
+    shaped = [setup.ir(s, True) for s in sorted(set(closed_loop.SHAPING_SEQUENCES) | set(TABLE3_SEQUENCES))]
+    wait_shaped = compile_ahead(shaped, setup.cfg) if compile_ahead is not None else None
+    # with C, the other process also builds the step responses' kernels (traces kept, one lane per
+    # IR): a first run built them one after another inside the step responses (about 2 s)
+    wait_steps = (compile_ahead([setup.ir(s) for s in PAPER_SEQUENCES], setup.cfg, True)
+                  if compile_ahead is not None and not on_numba and steps else None)
 
     def shaped_ready():
         if wait_shaped is not None:
             wait_shaped()
-        if shaped:
+        if on_numba:
             batch.prepare_fast_kernels(shaped, setup.cfg, scalar=False)  # loads what the other process compiled
     # the tables run last: they draw no figure, so the figure worker draws the sweeps' and the step
     # responses' figures while they run (run first, they left the worker idle, then the figures
@@ -164,8 +168,9 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
                 on_result("sweep_ideal", ideal)
     if steps:
         t0 = time.perf_counter()
-        if before_steps is not None:
-            before_steps()
+        for wait in (before_steps, wait_steps):
+            if wait is not None:
+                wait()
         st = closed_loop.step_responses(setup, quiet=quiet)
         claims += step_claims(st)
         timings["steps_s"] = time.perf_counter() - t0
@@ -185,7 +190,7 @@ def reproduce(setup: PaperSetup | None = None, settings: ReproSettings | None = 
     return Reproduction(setup.describe(), settings, tables, tuple(claims), metrics, timings, hardware, ideal, st)
 
 
-def batched_kernels(irs, cfg: LoopConfig) -> None:
+def batched_kernels(irs, cfg: LoopConfig, record: bool = False) -> None:
     """Compile the batched kernels of ``irs`` in the loop ``cfg`` that are not compiled yet (into the
     on-disk kernel cache, where :func:`reproduce` loads them): another process can do this while
     the designs and the first sweeps run; the results do not depend on it.
@@ -196,11 +201,19 @@ def batched_kernels(irs, cfg: LoopConfig) -> None:
         The IRs.
     cfg : LoopConfig
         Their loop.
+    record : bool
+        The kernels that keep traces (``block_record``; built only by the C back-end, in half a
+        second each: numba's took 14 s).
     """
-    missing = [ir for ir in irs if not batch_backend.block_available(
-        ir, int(controller_tables([ir], cfg).phi1_all[0].shape[0]))]
-    if missing:
-        batch.prepare_fast_kernels(missing, cfg, scalar=False)
+    entry = "block_record" if record else "block"
+    missing = [(ir, int(controller_tables([ir], cfg).phi1_all[0].shape[0])) for ir in irs]
+    missing = [(ir, order) for ir, order in missing if not batch_backend.block_available(ir, order, entry)]
+    if record:
+        for ir, order in missing:
+            if batch_backend.backend() == "c":
+                batch_backend.block_kernel(ir, order, entry)          # builds the C object into the cache
+    elif missing:
+        batch.prepare_fast_kernels([ir for ir, _ in missing], cfg, scalar=False)
 
 
 def generic_kernel(cfg: LoopConfig) -> None:
@@ -213,7 +226,9 @@ def generic_kernel(cfg: LoopConfig) -> None:
     results do not depend on it.
 
     With the C back-end of the batched kernel (:mod:`resetfx.emulation.batch_backend`) the step
-    responses run in it (one lane per IR, half a second of compile each): nothing to do.
+    responses run in it (one lane per IR, half a second of compile each, built ahead by
+    :func:`batched_kernels`): nothing to do.  (Compiling the word-length searches' IR interpreter
+    here too was tried: the designs reached it first, two processes compiled it at once.)
 
     Parameters
     ----------
