@@ -166,23 +166,30 @@ cli.run()
 """
 
 
-def test_sigint_swallowed_by_a_library_still_ends_the_run():
-    # the interrupt is raised again until main handles it: a swallowed first KeyboardInterrupt
-    # does not let the run go on
+def _interrupted(script: str, timeout: float) -> tuple[int, str, float]:
+    """Run ``script`` (a command under ``cli.run``), send SIGINT once it prints "running"; its
+    status, stderr and the seconds from the signal to its end (killed after ``timeout``)."""
     env = dict(os.environ, PYTHONPATH=str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.Popen([sys.executable, "-c", _SWALLOWS], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    p = subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
     try:
         assert p.stderr.readline().strip() == "running"
         t0 = time.monotonic()
         p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=30)
+        _, err = p.communicate(timeout=timeout)
         waited = time.monotonic() - t0
     finally:
         if p.poll() is None:
             p.kill()
             p.wait()
-    assert p.returncode == 130, err[-2000:]
+    return p.returncode, err, waited
+
+
+def test_sigint_swallowed_by_a_library_still_ends_the_run():
+    # the interrupt is raised again until main handles it: a swallowed first KeyboardInterrupt
+    # does not let the run go on
+    rc, err, waited = _interrupted(_SWALLOWS, 30)
+    assert rc == 130, err[-2000:]
     assert err.strip().splitlines()[-1] == "resetfx: interrupted"
     assert waited < 15        # the repeat (2 s), not the command's 60 s sleep
 
@@ -219,18 +226,8 @@ cli.run()
 def test_an_interrupt_inside_a_callback_prints_no_traceback():
     # llvmlite calls back into Python while numba compiles; an interrupt landing there was printed
     # as "Exception ignored in ...: Traceback ... KeyboardInterrupt" before "resetfx: interrupted"
-    env = dict(os.environ, PYTHONPATH=str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.Popen([sys.executable, "-c", _UNRAISABLE], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
-    try:
-        assert p.stderr.readline().strip() == "running"
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert p.returncode == 130, err[-2000:]
+    rc, err, _ = _interrupted(_UNRAISABLE, 60)
+    assert rc == 130, err[-2000:]
     assert err.strip().splitlines()[-1] == "resetfx: interrupted"
     assert "KeyboardInterrupt" not in err, err
     assert "ValueError: a real error" in err, err       # not every unraisable error is dropped
