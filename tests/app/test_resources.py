@@ -205,8 +205,8 @@ class RaisesWhenCollected:
         raise self.exc      # what a callback from C does with an interrupt: Python cannot propagate it
 
 def interrupted_in_a_callback(args):
-    print("running", file=sys.stderr, flush=True)
     try:
+        print("running", file=sys.stderr, flush=True)   # inside: the signal may come before the sleep
         time.sleep(60)
     except KeyboardInterrupt:
         RaisesWhenCollected(KeyboardInterrupt())         # the interrupt lands in a callback
