@@ -149,8 +149,8 @@ import argparse, sys, time
 from resetfx.app import cli
 
 def swallowing(args):
-    print("running", file=sys.stderr, flush=True)
     try:
+        print("running", file=sys.stderr, flush=True)   # inside: the signal may come before the sleep
         time.sleep(60)
     except KeyboardInterrupt:
         pass                # a library's broad fallback (except ImportError / BaseException) ate it
