@@ -105,18 +105,10 @@ def c_compile_cpu(ir, order: int) -> float:
     from resetfx.toolchain.tools import cc_command
     src = batch_c.render(ir, order)
     cc = tuple(cc_command())
-    old = os.environ.get("RESETFX_KERNEL_CACHE")
-    with tempfile.TemporaryDirectory() as td:
-        os.environ["RESETFX_KERNEL_CACHE"] = td
-        try:
-            t0 = os.times()
-            batch_c.build(src, batch_c.entry_key(src, cc), cc)
-            t1 = os.times()
-        finally:
-            if old is None:
-                os.environ.pop("RESETFX_KERNEL_CACHE", None)
-            else:
-                os.environ["RESETFX_KERNEL_CACHE"] = old
+    with tempfile.TemporaryDirectory() as td, bb.env_set("RESETFX_KERNEL_CACHE", td):
+        t0 = os.times()
+        batch_c.build(src, batch_c.entry_key(src, cc), cc)
+        t1 = os.times()
     return (t1.children_user + t1.children_system) - (t0.children_user + t0.children_system)
 
 
@@ -156,15 +148,8 @@ def main(argv=None) -> int:
         f"{numba.get_num_threads()} threads (numba's kernels ready in {t_prep:.1f} s; load {bb.load()}):")
     if batch_backend.backend() == "c":
         # the C kernels, forced: what a short or first run uses (half a second of compile per IR)
-        old_env = os.environ.get(batch_backend.BACKEND_ENV)
-        os.environ[batch_backend.BACKEND_ENV] = "c"
-        try:
+        with bb.env_set(batch_backend.BACKEND_ENV, "c"):
             cbat = bb.run_mix(studies, cfg, True, reps)
-        finally:
-            if old_env is None:
-                os.environ.pop(batch_backend.BACKEND_ENV, None)
-            else:
-                os.environ[batch_backend.BACKEND_ENV] = old_env
         ok &= bool(np.array_equal(bat[0], cbat[0]))
         cost = c_compile_cpu(irs[0], int(ka.controller_tables([irs[0]], cfg).phi1_all[0].shape[0]))
         say(f"   C kernel ({batch_backend.describe()}; {cost:.2f} CPU-s to compile one IR's block, cold): "

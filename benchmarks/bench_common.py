@@ -4,6 +4,7 @@ sweep mix and its runs, and ``resetfx`` commands timed in a subprocess.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -93,13 +94,26 @@ def sweep_mix(setup):
     return [sweep, list(paper_tables.table_jobs(setup, paper_tables.ReproSettings()))]
 
 
+@contextlib.contextmanager
+def env_set(name: str, value: str | None):
+    """The environment variable ``name`` set to ``value`` (None: left as it is) inside the block,
+    restored after it."""
+    old = os.environ.get(name)
+    if value is not None:
+        os.environ[name] = value
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = old
+
+
 def run_mix(studies, cfg, batched: bool, repeats: int):
     """(summaries, samples, kernel wall seconds) of the studies, each run as the experiments run it
     (:func:`resetfx.experiments.paper.run_jobs`: a few batches), best of ``repeats``."""
-    env = os.environ.get(batch_kernel.BATCH_ENV)
-    if not batched:
-        os.environ[batch_kernel.BATCH_ENV] = "0"
-    try:
+    with env_set(batch_kernel.BATCH_ENV, None if batched else "0"):
         best = None
         for _ in range(repeats):
             brs = [paper.run_jobs(jobs, cfg, quiet=True) for jobs in studies]
@@ -109,11 +123,6 @@ def run_mix(studies, cfg, batched: bool, repeats: int):
                         sum(b.batched_samples for b in brs), sum(b.lane_samples for b in brs),
                         sum(b.batched_cpu_s for b in brs))
         return best
-    finally:
-        if env is None:
-            os.environ.pop(batch_kernel.BATCH_ENV, None)
-        else:
-            os.environ[batch_kernel.BATCH_ENV] = env
 
 
 def cli(args, env, cwd) -> tuple[float, float]:

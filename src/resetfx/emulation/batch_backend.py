@@ -275,8 +275,8 @@ def _kernels(wanted: list[tuple]) -> list:
     """:func:`block_kernel` of each argument tuple of ``wanted``; with the C back-end and several
     objects to build, built at once on numba's threads (each a compiler process: a first run's
     batch of four IRs waited for four compiles one after another)."""
-    to_build = sum(1 for ctl, order, entry, *_ in wanted
-                   if backend() == "c" and not batch_c.is_ready(ctl, order, entry))
+    to_build = (sum(1 for ctl, order, entry, *_ in wanted if not batch_c.is_ready(ctl, order, entry))
+                if len(wanted) > 1 and backend() == "c" else 0)
     threads = min(to_build, numba.get_num_threads())
     if threads < 2:
         return [block_kernel(*w) for w in wanted]
