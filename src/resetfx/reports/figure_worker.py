@@ -161,6 +161,7 @@ class FigureWorker:
         busy = any(not f.done() for f in self._submitted)
         # taken before shutdown, which lets the pool forget them
         procs = list((getattr(pool, "_processes", None) or {}).values())
+        manager = getattr(pool, "_executor_manager_thread", None)
         pool.shutdown(wait=not busy, cancel_futures=True)
         if busy:
             # work nobody waits for any more (a command that stopped early while the child compiled
@@ -168,6 +169,12 @@ class FigureWorker:
             # ProcessPoolExecutor has no public way to end a running worker before Python 3.14
             for proc in procs:
                 proc.terminate()
+            # the pool's manager thread sees the ended children and reaps them itself: waiting
+            # for it first means no two threads wait for one child (the one that loses that race
+            # is told the child is still alive, as CI once saw)
+            if manager is not None:
+                manager.join(5)
+            for proc in procs:
                 proc.join(5)
 
     def close(self) -> None:
