@@ -172,3 +172,21 @@ def test_a_record_path_is_only_ever_a_key_in_the_cache(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     assert rz.record("0" * 64, "C (gcc -O2)", [], None, blocker) is False
+
+
+@pytest.mark.skipif(not (has_tool("cc") and has_tool("verilator")), reason="needs a C compiler and Verilator")
+def test_the_tool_identity_holds_the_environment_its_programs_read(monkeypatch):
+    # CXXFLAGS reaches the C++ compiler through Verilator's make, CPATH the C compiler's includes:
+    # a row reused across a change of either would report a build nobody ran
+    from resetfx.toolchain import identity
+    for name in {n for names in identity.TOOL_ENVIRONMENT.values() for n in names}:
+        monkeypatch.delenv(name, raising=False)
+    base = {kind: identity.IDENTITIES[kind]() for kind in ("c", "verilator")}
+    monkeypatch.setenv("CXXFLAGS", "-O0")
+    assert identity.IDENTITIES["verilator"]() == base["verilator"] + ("CXXFLAGS=-O0",)
+    assert identity.IDENTITIES["c"]() == base["c"]                  # gcc itself does not read it
+    monkeypatch.setenv("CXXFLAGS", "")                               # set but empty: make sees it
+    assert identity.IDENTITIES["verilator"]() == base["verilator"] + ("CXXFLAGS=",)
+    monkeypatch.setenv("CPATH", "/opt/other/include")
+    assert identity.IDENTITIES["c"]() == base["c"] + ("CPATH=/opt/other/include",)
+    assert base["c"][-1] == "env" and base["verilator"][-1] == "env"

@@ -4,8 +4,11 @@ Owns what names "the same tool" for a result that is kept between runs (the reus
 row, :mod:`resetfx.verification.reuse`): the command :mod:`resetfx.toolchain.tools` finds now
 (``RESETFX_<TOOL>``, venv, PATH), each program of it resolved to a real path (a symlink switched to
 another compiler is another tool), the full ``--version`` text the tool prints (GHDL's names its code
-generator) and the flags the toolchain modules pass it.  A target that runs several programs (Verilator
-and the C++ compiler its make runs; ``iverilog`` and ``vvp``) names all of them.
+generator), the flags the toolchain modules pass it, and the environment variables the programs
+themselves read (:data:`TOOL_ENVIRONMENT`: ``CXXFLAGS`` or ``MAKEFLAGS`` change what Verilator's make
+builds, ``CPATH`` what gcc includes, ``LD_PRELOAD`` what every program runs with).  A target that
+runs several programs (Verilator and the C++ compiler its make runs; ``iverilog`` and ``vvp``) names
+all of them.
 
 Every function returns a tuple of strings in a fixed order, for a digest; asking costs one
 ``--version`` run per program and process (the toolchain modules cache those per command).
@@ -18,7 +21,38 @@ from pathlib import Path
 
 from resetfx.toolchain import tools
 
-__all__ = ["resolved", "c_identity", "verilator_identity", "icarus_identity", "ghdl_identity", "IDENTITIES"]
+__all__ = ["TOOL_ENVIRONMENT", "environment", "resolved", "c_identity", "verilator_identity", "icarus_identity", "ghdl_identity", "IDENTITIES"]
+
+
+#: Environment variables each kind of tool (or a program it starts) reads, beyond its command line:
+#: the dynamic loader's (every program), gcc's search paths, and the variables Verilator's make and
+#: ``verilated.mk`` take flags from.  Their values are part of the tool's identity.
+_LOADER = ("LD_LIBRARY_PATH", "LD_PRELOAD")
+_GCC = ("COMPILER_PATH", "CPATH", "C_INCLUDE_PATH", "CPLUS_INCLUDE_PATH", "GCC_EXEC_PREFIX", "LIBRARY_PATH")
+TOOL_ENVIRONMENT = {
+    "c": _LOADER + _GCC,
+    "verilator": _LOADER + _GCC + ("CPPFLAGS", "CXXFLAGS", "LDFLAGS", "LDLIBS", "MAKEFLAGS", "MFLAGS", "OPT",
+                                   "OPT_FAST", "OPT_GLOBAL", "OPT_SLOW", "VERILATOR_ROOT"),
+    "icarus": _LOADER,
+    "ghdl": _LOADER + _GCC + ("GHDL_PREFIX",),
+}
+
+
+def environment(kind: str) -> tuple[str, ...]:
+    """The variables of :data:`TOOL_ENVIRONMENT` ``[kind]`` that are set, as ``NAME=value``.
+
+    Parameters
+    ----------
+    kind : str
+        ``"c"``, ``"verilator"``, ``"icarus"`` or ``"ghdl"``.
+
+    Returns
+    -------
+    tuple of str
+        ``("env", "NAME=value", ...)`` in the table's order (an empty value counts as set: make
+        treats ``CXXFLAGS=`` differently from no ``CXXFLAGS``).
+    """
+    return ("env", *(f"{name}={os.environ[name]}" for name in TOOL_ENVIRONMENT[kind] if name in os.environ))
 
 
 def resolved(cmd: tuple[str, ...]) -> tuple[str, ...]:
@@ -56,7 +90,8 @@ def c_identity(sanitize: bool) -> tuple[str, ...]:
     """
     from resetfx.toolchain.gcc import OPT_FLAGS, SANITIZE_FLAGS, WARNING_FLAGS, compiler_version
     cmd = tools.cc_command()
-    return ("cc", *resolved(cmd), compiler_version(), *WARNING_FLAGS, *(SANITIZE_FLAGS if sanitize else OPT_FLAGS))
+    return ("cc", *resolved(cmd), compiler_version(), *WARNING_FLAGS, *(SANITIZE_FLAGS if sanitize else OPT_FLAGS),
+            *environment("c"))
 
 
 def verilator_identity() -> tuple[str, ...]:
@@ -70,7 +105,7 @@ def verilator_identity() -> tuple[str, ...]:
     from resetfx.toolchain.verilator import pch_make_flags, verilator_version
     cxx = os.environ.get("CXX", "c++")
     return ("verilator", *resolved(tools.verilator_command()), verilator_version(), *pch_make_flags(),
-            "cxx", *resolved((cxx,)), compiler_version(cxx))
+            "cxx", *resolved((cxx,)), compiler_version(cxx), *environment("verilator"))
 
 
 def icarus_identity() -> tuple[str, ...]:
@@ -82,7 +117,7 @@ def icarus_identity() -> tuple[str, ...]:
     """
     from resetfx.toolchain.icarus import IVERILOG_FLAGS, icarus_version
     return ("iverilog", *resolved(tools.iverilog_command()), icarus_version(), *IVERILOG_FLAGS,
-            "vvp", *resolved(tools.vvp_command()))
+            "vvp", *resolved(tools.vvp_command()), *environment("icarus"))
 
 
 def ghdl_identity() -> tuple[str, ...]:
@@ -94,7 +129,7 @@ def ghdl_identity() -> tuple[str, ...]:
     """
     from resetfx.toolchain.ghdl import analyse_flags, ghdl_version_text
     cmd = tools.ghdl_command()
-    return ("ghdl", *resolved(cmd), ghdl_version_text(), *analyse_flags())
+    return ("ghdl", *resolved(cmd), ghdl_version_text(), *analyse_flags(), *environment("ghdl"))
 
 
 #: Target kind -> its identity function (the kinds :mod:`resetfx.verification.plan` runs).
