@@ -19,6 +19,7 @@ import re
 import subprocess
 import sys
 import textwrap
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -227,7 +228,9 @@ def test_generated_source_calls_the_single_arithmetic(setup):
 
 
 def test_kernel_is_cached_on_disk_and_loaded_by_a_new_process(tmp_path):
-    """First process compiles (numba cache misses), a second one loads the machine code (hits)."""
+    """First process compiles (numba cache misses), a second one loads the machine code (hits): the
+    marker of its use does not make numba compile again.  Once every file of the kernel is older than
+    the cache's age, a new process removes it and compiles it again."""
     script = textwrap.dedent("""
         import numpy as np
         from resetfx.model import discretise
@@ -243,15 +246,26 @@ def test_kernel_is_cached_on_disk_and_loaded_by_a_new_process(tmp_path):
         print(fk.path.parent, int(tr.dac.sum()), len(st.cache_hits), len(st.cache_misses))
     """)
     env = dict(os.environ, RESETFX_KERNEL_CACHE=str(tmp_path / "kernels"), PYTHONPATH=str(SRC))
-    outs = [subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600)
-            for _ in range(2)]
-    for o in outs:
+    def run():
+        o = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600)
         assert o.returncode == 0, o.stderr
-    first, second = (o.stdout.split() for o in outs)
+        return o.stdout.split()
+
+    first, second = run(), run()
     assert Path(first[0]) == tmp_path / "kernels" and first[1] == second[1]
     assert first[3] == "1" and first[2] == "0"                    # compiled
     assert second[2] == "1" and second[3] == "0"                  # loaded from the cache
     assert len(list((tmp_path / "kernels").glob("resetfx_kernel_*.py"))) == 1
+    from resetfx.core import cache_evict
+    from resetfx.emulation import kernel_cache
+    (entry,) = [e for e in kernel_cache.entries(tmp_path / "kernels") if e.name.startswith("resetfx_kernel_")]
+    assert any(p.name.endswith(".nbc") for p in entry.paths) and any(p.suffix == ".used" for p in entry.paths)
+    old = time.time() - 40 * 86400
+    for p in entry.paths:
+        os.utime(p, (old, old))
+    (tmp_path / "kernels" / cache_evict.STAMP).unlink()            # as if the last sweep was yesterday
+    third = run()
+    assert third[1] == first[1] and third[3] == "1" and third[2] == "0"    # removed, compiled again
 
 
 def test_falls_back_to_the_generic_interpreter_without_a_cache_folder(monkeypatch, setup):

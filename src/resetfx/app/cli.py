@@ -22,6 +22,7 @@ from resetfx.toolchain import run as toolrun  # light (stdlib only): its Termina
 from resetfx.app import calibrate_cli, commands, experiment_commands, study_cli
 from resetfx.app.common import ArgumentParser, one_line
 from resetfx.app.summary import add_json_option, json_stdout
+from resetfx.core import cache_evict
 from resetfx.core.errors import (EXIT_ENVIRONMENT, EXIT_FAIL, EXIT_INTERRUPTED, EXIT_USAGE, EnvironmentProblem,
                                  ResetfxError, ToolError, VerificationError)
 
@@ -145,6 +146,8 @@ def main(argv=None) -> int:
             from resetfx.reports import outputs
             ap = build_parser()
             args = ap.parse_args(argv)
+            # the caches' sweeps only skip a bad value (keeping entries is safe): reported here
+            cache_evict.max_age_days()
             # SIGTERM raises (toolrun.Terminated) so `finally` blocks end tool process groups and
             # remove temporary folders; the output folders opened by the command stay locked until
             # it returns, and a command that returned has its stale files of earlier runs removed

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from resetfx.core.cache_dirs import default_dirs, first_writable
+from resetfx.emulation import kernel_cache
 from resetfx.fixedpoint import arithmetic as fixedpoint
 from resetfx.fixedpoint.facts import facts
 from resetfx.fixedpoint.ir import ControllerIR, Node
@@ -205,9 +206,13 @@ _FAST_LOCK = threading.Lock()
 def kernel_cache_dir() -> Path | None:
     """Folder for the generated kernel modules: ``$RESETFX_KERNEL_CACHE``, else
     ``$XDG_CACHE_HOME/resetfx/kernels`` (``~/.cache/resetfx/kernels``), else a per-user folder in the
-    temporary directory; None when none is writable."""
+    temporary directory; None when none is writable.  The first call of a process removes the
+    kernels nobody used for a month (:mod:`resetfx.emulation.kernel_cache`)."""
     env = os.environ.get(KERNEL_CACHE_ENV)
-    return first_writable(([Path(env)] if env else []) + default_dirs("kernels"))
+    d = first_writable(([Path(env)] if env else []) + default_dirs("kernels"))
+    if d is not None:
+        kernel_cache.sweep_once(d)
+    return d
 
 
 _SOURCE_CACHE: dict[int, tuple] = {}    # id(ir) -> (weakref to ir, source, key): renders once per IR object
@@ -279,6 +284,7 @@ def import_generated(name: str, src: str):
         except BaseException:
             sys.modules.pop(name, None)
             raise
+        kernel_cache.mark_module_used(path)
     return mod, path
 
 

@@ -20,7 +20,8 @@ error budget).  An entry that fails any check, or cannot be read at all, is igno
 Where: ``$RESETFX_CACHE_DIR/designs``, else ``$XDG_CACHE_HOME/resetfx/designs``
 (``~/.cache/resetfx/designs``), else a per-user folder in the temporary directory; no cache when
 none is writable, or when ``RESETFX_DESIGN_CACHE=0``.  Nothing here raises because of the cache: a
-cache that cannot be used only costs the search.
+cache that cannot be used only costs the search.  A hit refreshes its entry's modification time; the
+first use of a process removes entries nobody used for a month (:mod:`resetfx.core.cache_evict`).
 """
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from resetfx.core import cache_evict
 from resetfx.core.cache_dirs import ROOT_ENV, cache_folder
 from resetfx.core.version import VERSION
 from resetfx.flow.compare import SweepRow, uniform_policy
@@ -59,6 +61,7 @@ SEARCH_WORDS = tuple(range(16, 49, 2))
 _ROW_FIELDS = tuple(f.name for f in dataclasses.fields(SweepRow))
 _SOURCE_DIGEST: list[str] = []
 _LOCK = threading.Lock()
+_SWEPT: set[Path] = set()
 
 
 def cache_dir() -> Path | None:
@@ -66,7 +69,22 @@ def cache_dir() -> Path | None:
     no candidate folder is writable."""
     if os.environ.get(DISABLE_ENV, "").strip().lower() in ("0", "off", "no", "false"):
         return None
-    return cache_folder("designs")
+    folder = cache_folder("designs")
+    if folder is not None:
+        with _LOCK:
+            first = folder not in _SWEPT
+            _SWEPT.add(folder)
+        if first:
+            cache_evict.sweep(folder, _entries)
+    return folder
+
+
+def _entries(folder: Path) -> list[cache_evict.Entry]:
+    """Every ``<key>.json`` of the folder is one entry."""
+    try:
+        return [cache_evict.Entry(p.name, (p,)) for p in sorted(folder.glob("*.json")) if p.is_file()]
+    except OSError:
+        return []
 
 
 def _source_digest() -> str:
@@ -253,6 +271,7 @@ def cached_design(spec: Spec) -> Design:
     path = folder / f"{key}.json"
     hit = _read_entry(path, key, spec.fixed_point.error_budget_counts)
     if hit is not None:
+        cache_evict.mark_used(path)
         return _from_word_length(spec, *hit)
     design = design_from_spec(spec)
     # kept only when the kept word length rebuilds exactly this design's policy

@@ -13,7 +13,8 @@ entry only when the seal is there, names the same key and every artefact still h
 
 The seal is read like any file resetfx did not just write: it must be a JSON object of the
 expected shape, with plain relative paths, or it counts as absent.  Hashing the artefacts costs
-milliseconds (a Verilator model is about 1 MB); rebuilding costs seconds to minutes.
+milliseconds (a Verilator model is about 1 MB); rebuilding costs seconds to minutes.  An entry
+nobody used for a month is removed by its cache's sweep (:mod:`resetfx.core.cache_evict`).
 """
 from __future__ import annotations
 
@@ -24,6 +25,8 @@ import shutil
 import uuid
 from pathlib import Path
 from typing import Iterable, Sequence
+
+from resetfx.core import cache_evict
 
 __all__ = ["SEAL", "key", "seal", "is_sealed", "unsealed_files", "discard"]
 
@@ -126,8 +129,12 @@ def unsealed_files(folder: Path, build_key: str, name: str = SEAL) -> list[str] 
 
 
 def is_sealed(folder: Path, build_key: str, name: str = SEAL) -> bool:
-    """True when ``folder`` holds a complete, intact build of ``build_key`` (see :func:`unsealed_files`)."""
-    return unsealed_files(folder, build_key, name) is None
+    """True when ``folder`` holds a complete, intact build of ``build_key`` (see :func:`unsealed_files`);
+    a good entry is marked used (its seal's modification time, :mod:`resetfx.core.cache_evict`)."""
+    if unsealed_files(folder, build_key, name) is not None:
+        return False
+    cache_evict.mark_used(Path(folder) / name)
+    return True
 
 
 def discard(folder: Path) -> None:

@@ -2,25 +2,35 @@
 
 Owns where it is (the ``workdir`` argument, else ``$RESETFX_HDL_CACHE``, else ``<tmp>/resetfx-hdl``:
 a cache, so builds are reused between runs), that temporary folders of runs killed with SIGKILL
-are cleaned up when a run opens it, and what a single-module source dict is.  Everything in it is
+are cleaned up when a run opens it, which of its files make one cache entry (:func:`entries`:
+each build folder, each verified row's record; the first run of a day removes those unused for a
+month, :mod:`resetfx.core.cache_evict`), and what a single-module source dict is.  Everything in it is
 tool scratch space; nothing a user reads is written there.
 """
 from __future__ import annotations
 
 import os
 import tempfile
+import threading
 from pathlib import Path
+
+from resetfx.core import cache_evict
 
 from resetfx.codegen.verilog_lang import check_identifier
 from resetfx.core.errors import SpecError
 from resetfx.toolchain import run as toolrun
 
-__all__ = ["CACHE_ENV", "TMP_PREFIXES", "default_workdir", "work_folder", "module_of", "write_sources"]
+__all__ = ["CACHE_ENV", "TMP_PREFIXES", "default_workdir", "entries", "work_folder", "module_of", "write_sources"]
 
 #: Variable naming the shared build cache (a folder, not a tool: not a :func:`~resetfx.toolchain.tools.tool_env_var`).
 CACHE_ENV = "RESETFX_HDL_CACHE"
 #: Prefixes of the temporary folders made in a work folder (builds, lint runs, simulation runs).
 TMP_PREFIXES = (".build-", "lint-", "run-")
+#: Folder of the verified rows' records (:mod:`resetfx.verification.reuse`), one entry per file.
+VERIFIED = "verified"
+
+_SWEPT: set[Path] = set()               # the folders this process has swept (once each)
+_SWEPT_LOCK = threading.Lock()
 
 
 def default_workdir() -> Path:
@@ -29,9 +39,44 @@ def default_workdir() -> Path:
     return Path(env) if env else Path(tempfile.gettempdir()) / "resetfx-hdl"
 
 
+def entries(folder: Path) -> list[cache_evict.Entry]:
+    """The cache entries of an HDL work folder: every build folder (last used when the folder or any
+    file directly in it was last modified: its seals, which a reuse refreshes) and every record in
+    ``verified/``; temporary folders (:data:`TMP_PREFIXES`) and hidden files are not entries.
+
+    Parameters
+    ----------
+    folder : Path
+        The work folder.
+
+    Returns
+    -------
+    list of Entry
+    """
+    out = []
+    try:
+        children = sorted(Path(folder).iterdir())
+    except OSError:
+        return out
+    for p in children:
+        if p.name.startswith(".") or p.name.startswith(TMP_PREFIXES) or p.is_symlink():
+            continue
+        if p.name == VERIFIED and p.is_dir():
+            out.extend(cache_evict.Entry(f"{VERIFIED}/{r.name}", (r,)) for r in sorted(p.iterdir())
+                       if r.is_file() and not r.name.startswith("."))
+        elif p.is_dir():
+            try:
+                inside = tuple(sorted(q for q in p.iterdir() if q.is_file()))
+            except OSError:
+                inside = ()
+            out.append(cache_evict.Entry(p.name, (p, *inside)))
+    return out
+
+
 def work_folder(workdir=None) -> Path:
     """``workdir`` (default :func:`default_workdir`), absolute and created, after removing the
-    temporary folders of killed runs in it (they could not clean up themselves).
+    temporary folders of killed runs in it (they could not clean up themselves) and, on the first
+    call of a process, the entries nobody used for a month (:func:`entries`).
 
     Parameters
     ----------
@@ -46,6 +91,11 @@ def work_folder(workdir=None) -> Path:
     d = (Path(workdir) if workdir is not None else default_workdir()).resolve()
     d.mkdir(parents=True, exist_ok=True)
     toolrun.clean_stale(d, TMP_PREFIXES)
+    with _SWEPT_LOCK:
+        first = d not in _SWEPT
+        _SWEPT.add(d)
+    if first:
+        cache_evict.sweep(d, entries)
     return d
 
 

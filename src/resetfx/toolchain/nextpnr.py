@@ -39,6 +39,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from resetfx.codegen.verilog_lang import render_verilog
+from resetfx.core import cache_evict
 from resetfx.core.errors import SpecError, ToolError
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.model.hardware import FPGA_CLOCK_HZ
@@ -259,7 +260,9 @@ def place_and_route(ir: ControllerIR, workdir=None, *, module: str | None = None
     report_file = d / "report.json"
     if report_file.is_file():
         try:
-            return TimingReport(**{**json.loads(report_file.read_text()), "cached": True})
+            rep = TimingReport(**{**json.loads(report_file.read_text()), "cached": True})
+            cache_evict.mark_used(report_file)
+            return rep
         except (ValueError, TypeError):
             pass    # unreadable or from another resetfx version: run again
     # the run happens in a folder of its own and only its results move into the cache folder: two

@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from resetfx.codegen.verilog_lang import render_verilog
+from resetfx.core import cache_evict
 from resetfx.core.errors import SpecError, ToolError
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.toolchain import run as toolrun
@@ -159,7 +160,9 @@ def synthesise_sources(sources: dict[str, str], top: str, label: str, workdir=No
     report_file = d / "report.json"
     if report_file.is_file():
         try:
-            return SynthReport(**{**json.loads(report_file.read_text()), "cached": True})
+            rep = SynthReport(**{**json.loads(report_file.read_text()), "cached": True})
+            cache_evict.mark_used(report_file)
+            return rep
         except (ValueError, TypeError):
             pass    # unreadable or from another resetfx version: synthesise again
     d.mkdir(parents=True, exist_ok=True)

@@ -36,6 +36,7 @@ from typing import Sequence
 
 import numpy as np
 
+from resetfx.core import cache_evict
 from resetfx.emulation import emulate
 from resetfx.fixedpoint.ir import ControllerIR, to_text
 from resetfx.verification.mismatch import dac_saturations
@@ -225,6 +226,7 @@ def lookup(key: str, target: str, runs: Sequence[FamilyRun], latency: int | None
         return None
     if got != want:
         return None
+    cache_evict.mark_used(path)
     return ReusedRow(key, tuple(runs), latency)
 
 
