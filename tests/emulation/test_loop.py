@@ -357,7 +357,6 @@ def test_noise_entry_point_is_configurable():
     """Sensor noise reaches the controller directly (many more resets); actuator noise only through
     the plant; both are seeded and reproducible."""
     from resetfx.model import discretise
-    from resetfx.model.paper import PiCgLpDesign
     from resetfx.fixedpoint import quantise
     from resetfx.emulation.config import LoopConfig, Scenario
     from resetfx.emulation.batch import simulate

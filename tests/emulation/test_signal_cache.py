@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from resetfx.emulation import signals
-from resetfx.emulation.config import LoopConfig, Scenario
+from resetfx.emulation.config import Scenario
 from resetfx.experiments.paper import PaperSetup
 
 

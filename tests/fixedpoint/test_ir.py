@@ -9,7 +9,7 @@ import pytest
 from resetfx.fixedpoint import ir_load
 from resetfx.flow import compare
 from resetfx.emulation import emulate
-from resetfx.fixedpoint import ir as irmod, quantise
+from resetfx.fixedpoint import ir as irmod
 from resetfx.model.blocks import fore
 from resetfx.model.controller import Controller
 from resetfx.model.paper import PiCgLpDesign

@@ -6,7 +6,6 @@ gain block, the float64 controller with that gain changed.
 """
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np

@@ -11,13 +11,11 @@ report as one after another.
 from __future__ import annotations
 
 import _thread
-import os
 import re
 import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from resetfx.toolchain import run as toolrun

@@ -23,7 +23,7 @@ from resetfx.model.plant import PlantSpec
 from resetfx.verification import fuzz_design
 from resetfx.verification.fuzz_check import check_designs
 from resetfx.verification.fuzz_load import design_from_dict
-from resetfx.verification.fuzz_plant import PLANT_KINDS, PlantDraw, closed_loop_check, random_plant
+from resetfx.verification.fuzz_plant import PLANT_KINDS, closed_loop_check, random_plant
 
 
 def _ir():

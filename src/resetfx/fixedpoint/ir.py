@@ -56,7 +56,7 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 
-from resetfx.core.errors import FormatError, SpecError
+from resetfx.core.errors import FormatError
 from resetfx.fixedpoint.arithmetic import (ACC_MAGNITUDE_LIMIT_BITS, Overflow, QFormat, bits_for_int_range,
                                            magnitude_bound)
 # the IR's parts live in their own module; they are the IR's vocabulary, so they are named from here too

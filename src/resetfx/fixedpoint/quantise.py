@@ -29,7 +29,7 @@ length that meets an error budget.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 from resetfx.model import exact
 from resetfx.model.discretise import DiscreteController, DiscreteSS
@@ -386,8 +386,8 @@ def _check_wrapping_overrides(ir: ControllerIR, policy: WordLengthPolicy, proven
             if v > fmt.max_int and op.dst not in policy.wrap_ok:
                 raise SpecError(f"fixed_point.overrides.{op.dst}", f"{fmt.q()} holds |value| <= {fmt.max_int} LSBs but "
                                 f"the proven bound of {op.dst} is {v:.0f} LSBs, and overflow = \"wrap\" "
-                                f"would wrap it", f"a format holding the bound, or wrap = true in this override "
-                                f"to accept wrapping")
+                                f"would wrap it", "a format holding the bound, or wrap = true in this override "
+                                "to accept wrapping")
 
 
 def _build_once(dc: DiscreteController, policy: WordLengthPolicy, extra: dict[str, int],

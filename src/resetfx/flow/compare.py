@@ -20,7 +20,7 @@ It computes and returns; the tables, files and figures of a comparison are
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from resetfx.codegen.verilog_lang import check_identifier
-from resetfx.core.errors import SpecError, ToolError, ToolMissingError, ToolTimeoutError
+from resetfx.core.errors import SpecError, ToolMissingError, ToolTimeoutError
 from resetfx.toolchain import run as toolrun
 from resetfx.toolchain.hdl_work import work_folder, write_sources
 from resetfx.toolchain.tools import iverilog_command, vvp_command

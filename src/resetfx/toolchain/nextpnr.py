@@ -39,14 +39,13 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from resetfx.codegen.verilog_lang import render_verilog
-from resetfx.core import cache_evict
 from resetfx.core.errors import SpecError, ToolError
 from resetfx.fixedpoint.ir import ControllerIR
 from resetfx.model.hardware import FPGA_CLOCK_HZ
+from resetfx.toolchain import report_cache
 from resetfx.toolchain import run as toolrun
 from resetfx.toolchain.hdl_work import module_of, work_folder, write_sources
 from resetfx.toolchain.tools import nextpnr_ecp5_command, yosys_command
-from resetfx.toolchain.yosys import write_cache
 
 __all__ = ["EcpPart", "DEFAULT_PART", "DEFAULT_SEED", "IO_FLOW", "MAC_REMEDY", "TimingReport", "place_and_route",
            "timing_remedy"]
@@ -258,13 +257,9 @@ def place_and_route(ir: ControllerIR, workdir=None, *, module: str | None = None
         h.update(part_text.encode() + b"\0")
     d = wd / f"pnr_{ir.digest()}_{h.hexdigest()[:12]}"
     report_file = d / "report.json"
-    if report_file.is_file():
-        try:
-            rep = TimingReport(**{**json.loads(report_file.read_text()), "cached": True})
-            cache_evict.mark_used(report_file)
-            return rep
-        except (ValueError, TypeError):
-            pass    # unreadable or from another resetfx version: run again
+    hit = report_cache.read(report_file, TimingReport, d)
+    if hit is not None:
+        return hit          # else none, or not exactly a report (damaged, another version): run again
     # the run happens in a folder of its own and only its results move into the cache folder: two
     # runs of the same design at once (minutes each) must not write into each other's files
     with toolrun.temp_dir(wd, ".build-pnr-") as tmp:
@@ -304,5 +299,5 @@ def _read_run(d, top: str, part: EcpPart, clock_mhz: float, seed: int, seconds: 
         cells=dict(sorted((k.lstrip("\\"), int(v)) for k, v in cells.items())), utilisation=util,
         critical_path_ns=total, critical_logic_ns=logic, critical_routing_ns=routing, critical_from=src,
         critical_to=dst, io_flow=IO_FLOW, seconds=round(seconds, 2), workdir=str(d))
-    write_cache(report_file, {k: v for k, v in asdict(rep).items() if k != "cached"})
+    report_cache.write(report_file, {k: v for k, v in asdict(rep).items() if k != "cached"})
     return rep

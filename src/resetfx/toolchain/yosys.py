@@ -2,7 +2,8 @@
 
 Owns :func:`synthesise` (the Yosys script, reading its statistics and its longest-path result)
 and :class:`SynthReport`.  Results are cached in the HDL work folder by a hash of the script and
-the sources (``report.json`` there is a cache entry, tool scratch space; the figures a user reads
+the sources (``report.json`` there is a cache entry, tool scratch space, read back by
+:mod:`resetfx.toolchain.report_cache`; the figures a user reads
 are written by the caller, e.g. ``synth.json`` of a generated-code folder).  Which Yosys runs is
 :func:`resetfx.toolchain.tools.yosys_command`.
 """
@@ -10,21 +11,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 from resetfx.codegen.verilog_lang import render_verilog
-from resetfx.core import cache_evict
 from resetfx.core.errors import SpecError, ToolError
 from resetfx.fixedpoint.ir import ControllerIR
+from resetfx.toolchain import report_cache
 from resetfx.toolchain import run as toolrun
 from resetfx.toolchain.hdl_work import module_of, work_folder, write_sources
 from resetfx.toolchain.tools import yosys_command
 
-__all__ = ["SynthReport", "LTP_METHOD", "synthesise", "synthesise_sources", "write_cache"]
+__all__ = ["SynthReport", "LTP_METHOD", "synthesise", "synthesise_sources"]
 
 #: How ``longest_path_cells`` is measured (copied into every report).
 LTP_METHOD = ("yosys 'ltp -noff' on the mapped netlist, paths cut at FD* flip-flops and DSP48E1 cells: "
@@ -158,13 +157,9 @@ def synthesise_sources(sources: dict[str, str], top: str, label: str, workdir=No
         h.update(part.encode() + b"\0")
     d = wd / f"synth_{label}_{h.hexdigest()[:12]}"
     report_file = d / "report.json"
-    if report_file.is_file():
-        try:
-            rep = SynthReport(**{**json.loads(report_file.read_text()), "cached": True})
-            cache_evict.mark_used(report_file)
-            return rep
-        except (ValueError, TypeError):
-            pass    # unreadable or from another resetfx version: synthesise again
+    hit = report_cache.read(report_file, SynthReport, d)
+    if hit is not None:
+        return hit          # else none, or not exactly a report (damaged, another version): synthesise
     d.mkdir(parents=True, exist_ok=True)
     write_sources(d, {**sources, "synth.ys": script})
     t0 = time.perf_counter()
@@ -190,24 +185,5 @@ def synthesise_sources(sources: dict[str, str], top: str, label: str, workdir=No
         cells_by_type=dict(sorted(cells.items())), longest_path_cells=int(m.group(1)),
         longest_path_method=LTP_METHOD, path_loops=ltp_text.count("Detected loop"), seconds=round(seconds, 2),
         workdir=str(d))
-    write_cache(report_file, {k: v for k, v in asdict(report).items() if k != "cached"})
+    report_cache.write(report_file, {k: v for k, v in asdict(report).items() if k != "cached"})
     return report
-
-
-def write_cache(path: Path, data: dict) -> None:
-    """Write a cache entry (JSON) of a tool run (also :mod:`resetfx.toolchain.nextpnr`'s).
-
-    Parameters
-    ----------
-    path : Path
-        The entry.
-    data : dict
-        Its content.
-
-    Notes
-    -----
-    The cache entry, written whole or not at all: a concurrent run reading it must never see
-    half a file (it would synthesise again, but a torn entry would stay)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
-    os.replace(tmp, path)

@@ -20,7 +20,6 @@ import time
 import numpy as np
 
 from resetfx.codegen.vhdl_bundle import render_vhdl_bundle, tb_bundle_context
-from resetfx.core.errors import SpecError
 from resetfx.core.templates import render
 from resetfx.emulation.bundle import BundleTrace
 from resetfx.fixedpoint.bundle import ControllerBundle

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from resetfx.codegen.tb_layout import MAX_SLOTS, STIMULUS_BITS, column_spec
+from resetfx.codegen.tb_layout import MAX_SLOTS, column_spec
 from resetfx.core import budget
 from resetfx.core.errors import SpecError
 from resetfx.emulation import emulate
