@@ -14,7 +14,9 @@ Prints, in this order (flushed after each line, so a slow section never hides a 
 2. the batched kernel on the paper's sweep mix (the jobs of the sensitivity sweep and of the
    tables, kernels compiled ahead): which back-end ran (C or numba, :mod:`resetfx.emulation.batch_backend`;
    ``RESETFX_BATCH_BACKEND`` picks one) and, for C, the compiler's CPU seconds for one IR's kernel
-   built cold; aggregate M samples/s over all threads (kernel wall time), CPU
+   built cold; aggregate M samples/s over all threads (kernel wall time, best of at least
+   :data:`MIX_REPEATS` repetitions even with ``--quick``: one repetition is a fifth of a second, and
+   the best of two ranged from 89 to 117 M/s on one quiet machine in one day), CPU
    ns per sample and per lane-sample (lanes as the kernel steps them: whole vectors), cores busy
    (kernel CPU / kernel wall), lanes busy, the ratio to the scalar limit of the machine (two
    gcc -O2 single-simulation runs at once, measured here) and the per-core equivalent; checked equal
@@ -25,7 +27,8 @@ Prints, in this order (flushed after each line, so a slow section never hides a 
    once more with ``--reverify`` (every row's tool run, tool builds cached), as subprocesses, wall
    and CPU seconds, against the targets (< 5 s, < 15 s, < 15 s wall; the target is the warm build's).
 
-``--quick``: 200 000 samples, 2 repeats, no scalar-kernel comparison, one warm run per command.
+``--quick``: 200 000 samples, 2 repeats (the sweep mix: :data:`MIX_REPEATS`), no scalar-kernel
+comparison, one warm run per command.
 The machine may be shared: compare ratios measured in the same run, and read the load lines.
 """
 from __future__ import annotations
@@ -54,6 +57,9 @@ from resetfx.experiments import paper  # noqa: E402
 
 TARGETS = {"reproduce warm": 5.0, "reproduce cold": 15.0, "build warm": 15.0}
 
+
+#: Fewest repetitions of the sweep mix (each about 0.2 s of kernel time), best reported.
+MIX_REPEATS = 5
 
 def say(text: str = "") -> None:
     print(text, flush=True)
@@ -141,15 +147,17 @@ def main(argv=None) -> int:
     # numba's batched kernels, compiled ahead: what a long study runs (batch_backend.block_kernel)
     prepare_fast_kernels(irs, cfg, batched="numba", scalar=not a.quick)
     t_prep = time.perf_counter() - t0
-    bat = bb.run_mix(studies, cfg, True, reps)
+    mix_reps = max(reps, MIX_REPEATS)
+    bat = bb.run_mix(studies, cfg, True, mix_reps)
     agg = bat[1] / bat[2]
     per = bat[5] / max(1, bat[3]) * 1e9
     say(f"2. paper sweep mix: {sum(len(j) for j in studies)} jobs of {len(irs)} IRs, {bat[1] / 1e6:.1f} M samples, "
-        f"{numba.get_num_threads()} threads (numba's kernels ready in {t_prep:.1f} s; load {bb.load()}):")
+        f"{numba.get_num_threads()} threads, best of {mix_reps} (numba's kernels ready in {t_prep:.1f} s; "
+        f"load {bb.load()}):")
     if batch_backend.backend() == "c":
         # the C kernels, forced: what a short or first run uses (half a second of compile per IR)
         with bb.env_set(batch_backend.BACKEND_ENV, "c"):
-            cbat = bb.run_mix(studies, cfg, True, reps)
+            cbat = bb.run_mix(studies, cfg, True, mix_reps)
         ok &= bool(np.array_equal(bat[0], cbat[0]))
         cost = c_compile_cpu(irs[0], int(ka.controller_tables([irs[0]], cfg).phi1_all[0].shape[0]))
         say(f"   C kernel ({batch_backend.describe()}; {cost:.2f} CPU-s to compile one IR's block, cold): "
