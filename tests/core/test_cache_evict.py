@@ -77,6 +77,15 @@ def test_a_folder_is_swept_at_most_once_a_day(tmp_path):
     assert res.swept and res.removed == ("a",)
 
 
+def test_a_process_sweeps_a_folder_once(tmp_path):
+    (tmp_path / "a").write_text("a")
+    entries = _entries_of({"a": ("a",)})
+    assert cache_evict.sweep_once(tmp_path, entries).swept
+    (tmp_path / cache_evict.STAMP).unlink()         # even with the day's stamp gone
+    assert not cache_evict.sweep_once(tmp_path, entries).swept
+    assert cache_evict.sweep(tmp_path, entries).swept
+
+
 @pytest.mark.parametrize("value, removed", [("0", ()), ("45", ()), ("35", ("a",)), ("", ("a",))])
 def test_the_age_comes_from_the_environment(tmp_path, monkeypatch, value, removed):
     now = time.time()

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import threading
 import time
 import uuid
 from dataclasses import dataclass
@@ -32,7 +33,7 @@ from typing import Callable, Iterable
 from resetfx.core.errors import SpecError
 
 __all__ = ["MAX_AGE_ENV", "DEFAULT_MAX_AGE_DAYS", "MAX_AGE_LIMIT_DAYS", "SWEEP_INTERVAL_S", "STAMP",
-           "Entry", "SweepResult", "max_age_days", "mark_used", "last_use", "sweep"]
+           "Entry", "SweepResult", "max_age_days", "mark_used", "last_use", "sweep", "sweep_once"]
 
 #: Environment variable: days after its last use an entry is removed (``0``: never).
 MAX_AGE_ENV = "RESETFX_CACHE_MAX_AGE_DAYS"
@@ -44,6 +45,9 @@ MAX_AGE_LIMIT_DAYS = 36500.0
 SWEEP_INTERVAL_S = 86400.0
 #: File in a swept folder whose modification time says when it was last swept.
 STAMP = ".resetfx-last-sweep"
+
+_SWEPT: set[Path] = set()              # the folders this process has swept (sweep_once)
+_SWEPT_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -178,3 +182,24 @@ def sweep(folder: Path, entries: Callable[[Path], Iterable[Entry]], now: float |
         else:
             kept += 1
     return SweepResult(True, tuple(removed), kept)
+
+
+def sweep_once(folder: Path, entries: Callable[[Path], Iterable[Entry]]) -> SweepResult:
+    """:func:`sweep` on this process's first use of ``folder``; later calls do nothing.
+
+    Parameters
+    ----------
+    folder : Path
+        The cache folder (as its owner names it: each owner resolves its own).
+    entries : callable
+        As for :func:`sweep`.
+
+    Returns
+    -------
+    SweepResult
+    """
+    with _SWEPT_LOCK:
+        if folder in _SWEPT:
+            return SweepResult(False)
+        _SWEPT.add(folder)
+    return sweep(folder, entries)

@@ -14,7 +14,6 @@ modification time, and a touched source would be compiled again.
 """
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 
 from resetfx.core import cache_evict
@@ -27,9 +26,6 @@ PREFIX = "resetfx_"
 CBATCH = "cbatch"
 #: Suffix of the marker a module's import refreshes.
 USED_SUFFIX = ".used"
-
-_SWEPT: set[Path] = set()
-_LOCK = threading.Lock()
 
 
 def entries(folder: Path) -> list[cache_evict.Entry]:
@@ -64,12 +60,8 @@ def entries(folder: Path) -> list[cache_evict.Entry]:
 
 
 def sweep_once(folder: Path) -> None:
-    """Sweep ``folder`` (:func:`resetfx.core.cache_evict.sweep`) on this process's first use of it."""
-    with _LOCK:
-        if folder in _SWEPT:
-            return
-        _SWEPT.add(folder)
-    cache_evict.sweep(folder, entries)
+    """Sweep ``folder`` (:func:`resetfx.core.cache_evict.sweep_once`) on this process's first use of it."""
+    cache_evict.sweep_once(folder, entries)
 
 
 def mark_module_used(path: Path) -> None:

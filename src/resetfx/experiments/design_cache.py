@@ -61,7 +61,6 @@ SEARCH_WORDS = tuple(range(16, 49, 2))
 _ROW_FIELDS = tuple(f.name for f in dataclasses.fields(SweepRow))
 _SOURCE_DIGEST: list[str] = []
 _LOCK = threading.Lock()
-_SWEPT: set[Path] = set()
 
 
 def cache_dir() -> Path | None:
@@ -71,11 +70,7 @@ def cache_dir() -> Path | None:
         return None
     folder = cache_folder("designs")
     if folder is not None:
-        with _LOCK:
-            first = folder not in _SWEPT
-            _SWEPT.add(folder)
-        if first:
-            cache_evict.sweep(folder, _entries)
+        cache_evict.sweep_once(folder, _entries)
     return folder
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-import threading
 from pathlib import Path
 
 from resetfx.core import cache_evict
@@ -28,9 +27,6 @@ CACHE_ENV = "RESETFX_HDL_CACHE"
 TMP_PREFIXES = (".build-", "lint-", "run-")
 #: Folder of the verified rows' records (:mod:`resetfx.verification.reuse`), one entry per file.
 VERIFIED = "verified"
-
-_SWEPT: set[Path] = set()               # the folders this process has swept (once each)
-_SWEPT_LOCK = threading.Lock()
 
 
 def default_workdir() -> Path:
@@ -91,11 +87,7 @@ def work_folder(workdir=None) -> Path:
     d = (Path(workdir) if workdir is not None else default_workdir()).resolve()
     d.mkdir(parents=True, exist_ok=True)
     toolrun.clean_stale(d, TMP_PREFIXES)
-    with _SWEPT_LOCK:
-        first = d not in _SWEPT
-        _SWEPT.add(d)
-    if first:
-        cache_evict.sweep(d, entries)
+    cache_evict.sweep_once(d, entries)
     return d
 
 
