@@ -15,7 +15,8 @@ import time
 
 import numpy as np
 
-from resetfx.app.build import BUILD_DIR, SECTION_TITLES, SPEC_COPY, BuildResult, _copy_spec, manifest_files
+from resetfx.app.build import (BUILD_DIR, SECTION_TITLES, SPEC_COPY, BuildResult, _copy_spec, _reuse_blocks,
+                               _reused_summary, manifest_files)
 from resetfx.app.common import say
 from resetfx.app.summary import emit_summary, summary_of_files
 from resetfx.core.errors import EXIT_FAIL, EXIT_OK, SpecError, ToolMissingError
@@ -122,7 +123,7 @@ def cmd_verify_bundle(args, spec, n_c: int, n_v: int) -> int:
 
 def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool | None = None,
                  n_c: int | None = None, n_verilog: int | None = None, synth: bool = False,
-                 icarus: bool = True) -> BuildResult:
+                 icarus: bool = True, reverify: bool = False) -> BuildResult:
     """``resetfx build`` of a bundle spec: members analysed and compared, code, resources, verification, report.
 
     Parameters
@@ -142,33 +143,39 @@ def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool
     synth : bool
         Synthesise the bundle and each member alone with Yosys synth_xilinx (``--timing``) (in the shared HDL cache, so a
         rebuild reuses them) and show the bundle beside the sum of its members.
+    reverify : bool
+        Run every verification row, even one whose sources, vectors, expected outputs and tool
+        passed before (by default such a row is reused and says so:
+        :mod:`resetfx.verification.bundle_reuse`).
 
     Returns
     -------
     BuildResult
     """
-    from resetfx.reports.analysis_report import analyse
-    from resetfx.reports.compare_report import run_compare
+    from resetfx.reports.figure_worker import figure_worker
+    t0 = time.monotonic()
+    bd = design_bundle(spec)
+    # the second process, forked before anything here starts a thread: the members' analyses and
+    # float-vs-fixed comparisons run there while this one generates and verifies (app/build_side)
+    with figure_worker() as worker:
+        return _build_bundle(spec, bd, out, quiet, verify_verilog, n_c, n_verilog, synth, icarus, reverify, worker, t0)
+
+
+def _build_bundle(spec, bd: BundleDesign, out: OutputDir, quiet, verify_verilog, n_c, n_verilog, synth, icarus,
+                  reverify, worker, t0) -> BuildResult:
+    """:func:`build_bundle`'s stages, with ``worker`` the child processes of :mod:`resetfx.app.build_side`."""
+    from resetfx.app import build_side
     from resetfx.reports.verify_report import family_table, range_table, write_verification
     from resetfx.verification.bundle_plan import verify_bundle
-    t0 = time.monotonic()
     ex = spec.experiments
     verilog = ex.verilog if verify_verilog is None else verify_verilog
-    bd = design_bundle(spec)
     b = bd.bundle
     prog = Progress("build", 2 * b.n_members + 3, quiet)      # the phases named below
     sections: list[Section] = []
-
-    blocks: list = [f"Spec: {spec.source}. A bundle of {b.n_members} designs on plant {spec.plant.describe()}, "
-                    f"one selected per sample by a {b.select_bits}-bit select input (docs/bundle.md)."]
-    for m, lab, d in zip(b.member_names, b.labels, bd.designs):
-        prog.phase(f"analysing {m}")
-        an = analyse(d.spec, out.sub(f"analysis/{m}"))
-        blocks += [f"**{m}: {lab}**", *an.lines,
-                   *[Image(f"analysis/{m}/{i.path}", i.caption) for i in an.images]]
-    sections.append(Section(SECTION_TITLES[0], blocks))
-    sections.append(Section(SECTION_TITLES[1], [members_table(bd), "Each member's registers and formats are in its "
-                                                "generated header (code/<member>.h) and IR (code/<member>.ir.txt)."]))
+    # every member's analysis, then every comparison, handed to the children at once (each runs
+    # here, when its turn comes, without them)
+    analyses = [build_side.start(worker, build_side.analysis_stage, d.spec) for d in bd.designs]
+    compares = [build_side.start(worker, build_side.compare_stage, d.spec, d) for d in bd.designs]
 
     prog.phase("generating the code" + (" (and synthesising it)" if synth else ""))
     res, res_note = None, ("Resources: not estimated (`resetfx build --timing` runs Yosys synth_xilinx on the bundle "
@@ -189,15 +196,28 @@ def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool
         *([resource_table(res)] if res is not None else []), *([res_note] if res_note else [])]))
 
     prog.phase("verifying (C" + (", Verilator" if verilog else "") + (", Icarus" if icarus and verilog else "") + ")")
+    from resetfx.toolchain.hdl_work import default_workdir
     vdir = out.sub("verify")
     vrep = verify_bundle(b, n_c or ex.verify_samples_c, n_verilog or ex.verify_samples_verilog, verilog,
                          closed_loop=bundle_closed_loop(bd), workdir=vdir.path / BUILD_DIR, icarus=icarus and verilog,
-                         progress=prog)
+                         progress=prog, reuse=not reverify, hdl_workdir=default_workdir())
     table = write_verification(vdir, None, vrep)
+
+    blocks: list = [f"Spec: {spec.source}. A bundle of {b.n_members} designs on plant {spec.plant.describe()}, "
+                    f"one selected per sample by a {b.select_bits}-bit select input (docs/bundle.md)."]
+    for m, lab, pending in zip(b.member_names, b.labels, analyses):
+        prog.phase(f"analysing {m}")
+        an = build_side.finish(pending, out.sub(f"analysis/{m}"))
+        blocks += [f"**{m}: {lab}**", *an.lines,
+                   *[Image(f"analysis/{m}/{i.path}", i.caption) for i in an.images]]
+    sections[:0] = [Section(SECTION_TITLES[0], blocks),
+                    Section(SECTION_TITLES[1], [members_table(bd), "Each member's registers and formats are in its "
+                                                "generated header (code/<member>.h) and IR (code/<member>.ir.txt)."])]
     sections.append(Section(SECTION_TITLES[3], [
         f"Verification {'PASSED' if vrep.ok else 'FAILED'}: the DAC code and every member's persisting registers "
         "compared bit for bit with the bundle emulator at every sample, under select schedules that stay, switch "
-        "every few samples and switch at every sample.", *(r.detail for r in vrep.results if r.detail), table,
+        "every few samples and switch at every sample.", *(r.detail for r in vrep.results if r.detail),
+        *_reuse_blocks(vrep), table,
         "Each vector family runs from the power-up state in its own simulation, with its own select schedule. "
         "The Icarus row runs each member's portable testbench (the member modules of the bundle, byte for byte); "
         "the wrapper itself is simulated by Verilator.",
@@ -206,9 +226,9 @@ def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool
         "restarts it from its initial values).", range_table(vrep)]))
 
     blocks = []
-    for m, lab, d in zip(b.member_names, b.labels, bd.designs):
+    for m, lab, pending in zip(b.member_names, b.labels, compares):
         prog.phase(f"comparing {m} with float")
-        cmp = run_compare(d.spec, out.sub(f"compare/{m}"), quiet=True, design=d)
+        cmp = build_side.finish(pending, out.sub(f"compare/{m}"))
         blocks += [f"**{m}: {lab}**", cmp.verdict, cmp.deviation,
                    *[Image(f"compare/{m}/{i.path}", i.caption) for i in cmp.images]]
     sections.append(Section(SECTION_TITLES[4], blocks))
@@ -239,7 +259,7 @@ def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool
     rows = [("bundle", f"{b.name} ({b.n_members} members, select {b.select_bits} bits, inactive {b.inactive})"),
             ("members", ", ".join(f"{m} = {lab}" for m, lab in zip(b.member_names, b.labels))),
             ("latency", ", ".join(f"{L}" for L in b.latencies) + " cycles"), ("bundle digest", b.digest()),
-            ("verification", "PASSED (bit-exact)" if vrep.ok else "FAILED"),
+            ("verification", ("PASSED (bit-exact)" if vrep.ok else "FAILED") + _reused_summary(vrep)),
             ("report", str(out.path / "report.html")), ("code", str(out.path / "code"))]
     w = max(len(k) for k, _ in rows)
     return BuildResult(vrep.ok, out.path, "\n".join(f"{k:<{w}}  {v}" for k, v in rows), tuple(sections))

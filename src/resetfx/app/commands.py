@@ -220,7 +220,7 @@ def cmd_build(args) -> int:
         design_bundle(spec)                  # validate fully before creating the output folder
         res = build_bundle(spec, OutputDir(args.out, args.force), quiet=args.quiet,
                            verify_verilog=False if args.no_verilog else None, n_c=n_c, n_verilog=n_v,
-                           synth=args.timing, icarus=not args.no_icarus)
+                           synth=args.timing, icarus=not args.no_icarus, reverify=args.reverify)
         print(res.summary)
         emit_summary(args, summary_of_files(res.out, "manifest.json"))
         return EXIT_OK if res.ok else EXIT_FAIL

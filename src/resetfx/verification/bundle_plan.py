@@ -19,8 +19,9 @@ import numpy as np
 from resetfx.fixedpoint.bundle import ControllerBundle
 from resetfx.verification import inputs as vec
 from resetfx.verification import linear_families as linear
+from resetfx.verification import bundle_reuse as breuse
 from resetfx.verification.plan import (ICARUS_SAMPLES, RANGE_CHECK_SAMPLES, FamilyCount, TargetResult, VerifyReport,
-                                       combine, vector_families)
+                                       combine, reuse_or_run, vector_families)
 from resetfx.verification.range_check import attack
 
 __all__ = ["select_schedule", "bundle_families", "bundle_vectors", "verify_bundle"]
@@ -135,9 +136,26 @@ def _tell(progress, target: str) -> None:
         progress.task(target, 1, "targets")
 
 
+def _reused(reuse: bool, cache, target: str, kind: str, key_and_runs, go) -> TargetResult:
+    """``go()``, or under ``reuse`` the row kept under its key (:func:`resetfx.verification.plan.reuse_or_run`);
+    ``key_and_runs(tool)`` gives the key and the emulator's counts for the tool's identity."""
+    if not reuse:
+        return go()
+    from resetfx.toolchain.identity import IDENTITIES
+    key, runs = key_and_runs(IDENTITIES[kind]())
+    return reuse_or_run(key, target, runs, None, go, None, cache)
+
+
+def _bundle_key(target: str, bundle: ControllerBundle, fams: dict):
+    def key_and_runs(tool):
+        traces, runs = breuse.bundle_runs(bundle, fams)
+        return breuse.bundle_row_key(target, bundle, fams, traces, tool), runs
+    return key_and_runs
+
+
 def verify_bundle(bundle: ControllerBundle, n_c: int = 1_000_000, n_verilog: int = 100_000, verilog: bool = True,
                   closed_loop: np.ndarray | None = None, workdir=None, seed: int = 0, progress=None,
-                  icarus: bool = False) -> VerifyReport:
+                  icarus: bool = False, reuse: bool = False, reuse_cache=None, hdl_workdir=None) -> VerifyReport:
     """Verify the C bundle (``-O2`` and sanitizer builds) and, if ``verilog``, the Verilog bundle,
     each over :func:`bundle_families`, every family from the power-up state (one build per target).
 
@@ -162,6 +180,15 @@ def verify_bundle(bundle: ControllerBundle, n_c: int = 1_000_000, n_verilog: int
         bundle's, byte for byte; the wrapper itself is simulated by Verilator only): one
         ``"Verilog (Icarus)"`` row whose families are named ``<member>: <family>`` (the edge cases
         for the first member only).
+    reuse : bool
+        Report a row whose sources, vectors, expected outputs and tool passed before as passed,
+        without running its tool (:mod:`resetfx.verification.bundle_reuse`; ``resetfx build`` does
+        unless ``--reverify``).
+    reuse_cache : Path, optional
+        Where the records are (default: the shared HDL cache).
+    hdl_workdir : str or Path, optional
+        The Verilator and Icarus rows' work folder (default ``workdir``; ``resetfx build`` passes the
+        shared HDL cache, whose builds are content-keyed and sealed).
 
     Returns
     -------
@@ -178,41 +205,68 @@ def verify_bundle(bundle: ControllerBundle, n_c: int = 1_000_000, n_verilog: int
     n_c = check_verify("experiments.verify_samples_c", n_c, MAX_VERIFY_SAMPLES_C, n_states)
     if verilog:
         n_verilog = check_verify("experiments.verify_samples_verilog", n_verilog, MAX_VERIFY_SAMPLES_VERILOG, n_states)
+    hdl = workdir if hdl_workdir is None else hdl_workdir
     rows = []
     cdir = None if workdir is None else Path(workdir) / "c_bundle"
     fams = bundle_families(bundle, n_c, seed, closed_loop)
-    _tell(progress, "C bundle (gcc -O2)")
-    rows.append(_row("C bundle (gcc -O2)", fams, verify_bundle_c_runs(bundle, list(fams.values()), cdir)))
+    t = "C bundle (gcc -O2)"
+    _tell(progress, t)
+    rows.append(_reused(reuse, reuse_cache, t, "c", _bundle_key(t, bundle, fams),
+                        lambda: _row(t, fams, verify_bundle_c_runs(bundle, list(fams.values()), cdir))))
     ir = bundle.members[0]
     san = {"edge cases": vec.edge_cases(ir, seed), "random small (resets)": vec.random_small(ir, 20_000, seed + 5),
            "sines, linear range": linear.linear_sines(ir, 10_000, seed + 6)}
     san = {k: (e, select_schedule(bundle, e.size, seed + 30 + i)) for i, (k, e) in enumerate(san.items())}
-    _tell(progress, "C bundle (UBSan+ASan)")
-    rows.append(_row("C bundle (UBSan+ASan)", san, verify_bundle_c_runs(bundle, list(san.values()), cdir, sanitize=True)))
+    ts = "C bundle (UBSan+ASan)"
+    _tell(progress, ts)
+    rows.append(_reused(reuse, reuse_cache, ts, "c-sanitize", _bundle_key(ts, bundle, san),
+                        lambda: _row(ts, san, verify_bundle_c_runs(bundle, list(san.values()), cdir, sanitize=True))))
     if verilog:
         cl = None if closed_loop is None else closed_loop[: n_verilog // 2]
-        fams = bundle_families(bundle, n_verilog, seed + 20, cl)
+        vfams = bundle_families(bundle, n_verilog, seed + 20, cl)
         # the latency of every sample is compared with its member's (a wrong one fails the family)
-        _tell(progress, "Verilog bundle (Verilator)")
-        rows.append(_row("Verilog bundle (Verilator)", fams,
-                         verify_bundle_verilog_runs(bundle, list(fams.values()), workdir)))
+        tv = "Verilog bundle (Verilator)"
+        _tell(progress, tv)
+        rows.append(_reused(reuse, reuse_cache, tv, "verilator", _bundle_key(tv, bundle, vfams),
+                            lambda: _row(tv, vfams, verify_bundle_verilog_runs(bundle, list(vfams.values()), hdl))))
     if icarus:
-        from resetfx.verification.icarus_target import verify_icarus
-        counts, details = [], []
         _tell(progress, "members under Icarus")
-        for i, (ir, m) in enumerate(zip(bundle.members, bundle.member_names)):
-            fams = vector_families(ir, ICARUS_SAMPLES, seed + 40)
-            if i:
-                # the edge cases (mostly at the DAC limits) once, for the first member: the members
-                # share the input and DAC formats, and the Verilator rows drive every member with them
-                del fams["edge cases"]
-            for fam, v in fams.items():
-                r = verify_icarus(ir, v, workdir, family=f"{m}: {fam}")
-                counts.append(FamilyCount(f"{m}: {fam}", r.ok, r.n_samples, r.n_resets, r.n_dac_saturations))
-                details.append("" if r.ok else f"[{m}: {fam}] {r.describe()}")
-        rows.append(combine("Verilog (Icarus)", counts, details))
+        rows.append(_icarus_row(bundle, seed, hdl, reuse, reuse_cache))
     checks = []
     _tell(progress, "range proofs attacked")
     for ir, m in zip(bundle.members, bundle.member_names):
         checks += [dataclasses.replace(c, name=f"{m}.{c.name}") for c in attack(ir, RANGE_CHECK_SAMPLES, seed)]
     return VerifyReport(bundle.digest(), max(bundle.latencies), tuple(rows), tuple(checks))
+
+
+def _icarus_row(bundle: ControllerBundle, seed: int, workdir, reuse: bool, cache) -> TargetResult:
+    """The ``"Verilog (Icarus)"`` row: each member's portable testbench (see :func:`verify_bundle`)."""
+    from resetfx.verification.icarus_target import verify_icarus
+    from resetfx.verification.reuse import expected_runs
+    per_member = []                           # (member IR, its families named "<member>: <family>")
+    for i, (ir, m) in enumerate(zip(bundle.members, bundle.member_names)):
+        fams = vector_families(ir, ICARUS_SAMPLES, seed + 40)
+        if i:
+            # the edge cases (mostly at the DAC limits) once, for the first member: the members
+            # share the input and DAC formats, and the Verilator rows drive every member with them
+            del fams["edge cases"]
+        per_member.append((ir, {f"{m}: {fam}": v for fam, v in fams.items()}))
+
+    def go() -> TargetResult:
+        counts, details = [], []
+        for ir, fams in per_member:
+            for fam, v in fams.items():
+                r = verify_icarus(ir, v, workdir, family=fam)
+                counts.append(FamilyCount(fam, r.ok, r.n_samples, r.n_resets, r.n_dac_saturations))
+                details.append("" if r.ok else f"[{fam}] {r.describe()}")
+        return combine("Verilog (Icarus)", counts, details)
+
+    def key_and_runs(tool):
+        named, traces, runs = [], [], []
+        for ir, fams in per_member:
+            tr, rn = expected_runs(ir, fams, [None] * len(fams))
+            named += list(fams.items())
+            traces += tr
+            runs += rn
+        return breuse.members_row_key("Verilog (Icarus)", bundle, named, traces, tool), runs
+    return _reused(reuse, cache, "Verilog (Icarus)", "icarus", key_and_runs, go)

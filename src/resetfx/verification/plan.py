@@ -291,13 +291,45 @@ def _reusing(ir: ControllerIR, target: str, families: dict, writes: list, kind: 
     traces, runs = rz.expected_runs(ir, families, writes)
     latency = None if kind.startswith("c") else ir.latency_cycles
     key = rz.row_key(target, ir, families, writes, traces, IDENTITIES[kind]())
+    return reuse_or_run(key, target, runs, latency, lambda: go(families, progress, traces), shared, cache)
+
+
+def reuse_or_run(key: str, target: str, runs: Sequence, latency: int | None, go, shared=None,
+                 cache=None) -> TargetResult:
+    """A row under reuse (:mod:`resetfx.verification.reuse`), once its key and the emulator's counts
+    are known: a kept record of the key is the row (every count from this run's emulator);
+    otherwise ``go()`` runs it, and it is recorded when it passed with exactly those counts.
+
+    Parameters
+    ----------
+    key : str
+        The row's key.
+    target : str
+        Its name.
+    runs : sequence of FamilyRun
+        The emulator's counts of its families.
+    latency : int or None
+        The latency a passing row measures (None for rows that measure none).
+    go : callable
+        Runs the row's tool: ``go() -> TargetResult``.
+    shared : Progress, optional
+        Told the reused row's samples.
+    cache : Path, optional
+        The records' HDL cache.
+
+    Returns
+    -------
+    TargetResult
+        ``reused`` set to the key when it was reused.
+    """
+    from resetfx.verification import reuse as rz
     hit = rz.lookup(key, target, runs, latency, cache)
     if hit is not None:
         if shared is not None:
             shared.advance(sum(r.n_samples for r in runs), f"{target}: {rz.REUSED_NOTE} (key {key[:16]})")
         counts = [FamilyCount(r.family, True, r.n_samples, r.n_resets, r.n_dac_saturations) for r in runs]
         return dataclasses.replace(combine(target, counts, (), latency), reused=key)
-    res = go(families, progress, traces)
+    res = go()
     ran = [(c.family, c.n_samples, c.n_resets, c.n_dac_saturations) for c in res.families]
     if res.ok and res.latency_measured == latency and ran == [(r.family, r.n_samples, r.n_resets,
                                                               r.n_dac_saturations) for r in runs]:

@@ -148,6 +148,32 @@ def row_key(target: str, ir: ControllerIR, families: dict[str, np.ndarray], writ
     str
         SHA-256 hex digest.
     """
+    return digest(target, to_text(ir), tool,
+                  [(name, _writes_text(w), (v, tr.dac, tr.states)) for (name, v), w, tr in zip(families.items(), writes,
+                                                                                               traces)])
+
+
+def digest(target: str, subject: str, tool: Sequence[str], families: Sequence[tuple[str, str, Sequence]]) -> str:
+    """The digest of a row: its target, what it verifies, the tool, and each family's name, writes
+    and arrays (inputs and the emulator's expected outputs), with the package's code and Jinja's
+    version (the rendering); :func:`row_key` and :func:`bundle_row_key` spell their rows with it.
+
+    Parameters
+    ----------
+    target : str
+        The row's name.
+    subject : str
+        The canonical text of what is verified (an IR's, a bundle's).
+    tool : sequence of str
+        The tool's identity.
+    families : sequence of (str, str, sequence of array_like)
+        Per family: its name, a canonical text of its run-time writes, its integer arrays.
+
+    Returns
+    -------
+    str
+        SHA-256 hex digest.
+    """
     import jinja2
     h = hashlib.sha256()
 
@@ -155,12 +181,13 @@ def row_key(target: str, ir: ControllerIR, families: dict[str, np.ndarray], writ
         # length-prefixed: no two different sequences of parts give the same stream
         h.update(len(data).to_bytes(8, "little") + data)
 
-    for text in (FORMAT, target, code_digest(), f"jinja2 {jinja2.__version__}", to_text(ir), *tool):
+    for text in (FORMAT, target, code_digest(), f"jinja2 {jinja2.__version__}", subject, *tool):
         part(str(text).encode())
-    for (name, v), w, tr in zip(families.items(), writes, traces):
+    for name, writes, arrays in families:
         part(name.encode())
-        part(_writes_text(w).encode())
-        for arr in (v, tr.dac, tr.states):
+        part(writes.encode())
+        part(str(len(arrays)).encode())
+        for arr in arrays:
             a = np.ascontiguousarray(arr, dtype="<i8")
             part(str(a.shape).encode())
             part(a.tobytes())

@@ -1,0 +1,78 @@
+"""Reuse of a bundle's verified rows (verification/bundle_reuse, bundle_plan.verify_bundle(reuse=True)).
+
+* a bundle verified twice: the second run reports every row (C -O2, UBSan+ASan, Verilator, Icarus)
+  as passed without running a tool (each tool's runner replaced by one that raises), with the
+  first run's counts, each row naming its key;
+* the key changes with one select value, one expected output, the inactive policy, a member's
+  order, the tool and the target;
+* ``reuse=False`` (``resetfx verify``, ``build --reverify``) runs every row.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from resetfx.fixedpoint.bundle import ControllerBundle
+from resetfx.toolchain.tools import has_tool
+from resetfx.verification import bundle_plan, bundle_target, icarus_target
+from resetfx.verification import bundle_reuse as breuse
+
+N = 2000
+
+
+def _raise(*a, **k):
+    raise AssertionError("a tool ran although its row was reused")
+
+
+def _counts(rep):
+    return [(r.target, r.ok, r.n_samples, r.n_resets, r.n_dac_saturations, [dataclasses.astuple(f) for f in r.families])
+            for r in rep.results]
+
+
+@pytest.mark.skipif(not (has_tool("cc") and has_tool("verilator") and has_tool("iverilog")),
+                    reason="needs gcc, Verilator and Icarus")
+def test_a_verified_bundle_is_reused_row_by_row_without_running_a_tool(bundles, tmp_path, monkeypatch):
+    b = bundles["hold"]
+    kw = dict(n_c=N, n_verilog=N, verilog=True, icarus=True, reuse=True, reuse_cache=tmp_path / "cache",
+              workdir=tmp_path / "work", hdl_workdir=tmp_path / "hdl")
+    first = bundle_plan.verify_bundle(b, **kw)
+    assert first.ok and not any(r.reused for r in first.results)
+    assert [r.target for r in first.results] == ["C bundle (gcc -O2)", "C bundle (UBSan+ASan)",
+                                                "Verilog bundle (Verilator)", "Verilog (Icarus)"]
+    assert len(list((tmp_path / "cache" / "verified").iterdir())) == 4
+    for mod, name in ((bundle_target, "verify_bundle_c_runs"), (bundle_target, "verify_bundle_verilog_runs"),
+                      (icarus_target, "verify_icarus")):
+        monkeypatch.setattr(mod, name, _raise)
+    second = bundle_plan.verify_bundle(b, **kw)
+    assert second.ok and all(len(r.reused) == 64 for r in second.results)
+    assert _counts(second) == _counts(first)
+    assert second.range_checks == first.range_checks
+    with pytest.raises(AssertionError, match="a tool ran"):           # without reuse every row runs
+        bundle_plan.verify_bundle(b, **{**kw, "reuse": False})
+
+
+def test_the_bundle_key_covers_select_outputs_policy_members_tool_and_target(bundles):
+    b = bundles["hold"]
+    fams = dict(list(bundle_plan.bundle_families(b, N, 0).items())[:2])
+    traces, runs = breuse.bundle_runs(b, fams)
+    tool = ("cc", "/usr/bin/gcc", "gcc 12", "-O2")
+    key = breuse.bundle_row_key("C bundle (gcc -O2)", b, fams, traces, tool)
+    assert key == breuse.bundle_row_key("C bundle (gcc -O2)", b, dict(fams), breuse.bundle_runs(b, fams)[0], tool)
+    name = next(iter(fams))
+    e, sel = fams[name]
+    sel2 = sel.copy()
+    sel2[100] = (sel2[100] + 1) % b.n_members
+    other = {**fams, name: (e, sel2)}
+    assert breuse.bundle_row_key("C bundle (gcc -O2)", b, other, breuse.bundle_runs(b, other)[0], tool) != key
+    wrong = [dataclasses.replace(traces[0], dac=traces[0].dac + 1), *traces[1:]]     # an emulator that changed
+    assert breuse.bundle_row_key("C bundle (gcc -O2)", b, fams, wrong, tool) != key
+    reset = bundles["reset"]
+    assert breuse.bundle_row_key("C bundle (gcc -O2)", reset, fams, breuse.bundle_runs(reset, fams)[0], tool) != key
+    swapped = ControllerBundle(b.name, b.members[::-1], b.member_names, b.labels, b.inactive)
+    assert breuse.bundle_text(swapped) != breuse.bundle_text(b)
+    assert breuse.bundle_row_key("C bundle (gcc -O2)", b, fams, traces, tool[:-1] + ("-O3",)) != key
+    assert breuse.bundle_row_key("C bundle (UBSan+ASan)", b, fams, traces, tool) != key
+    assert [r.n_samples for r in runs] == [len(v[0]) for v in fams.values()]
+    assert sum(r.n_resets for r in runs) > 0
