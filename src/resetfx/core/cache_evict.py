@@ -176,6 +176,10 @@ def sweep(folder: Path, entries: Callable[[Path], Iterable[Entry]], now: float |
         if t is None:
             continue
         if t < limit:
+            t = last_use(entry)             # again: a run may have just reused it (narrows the race)
+            if t is not None and t >= limit:
+                kept += 1
+                continue
             for p in entry.paths:
                 _remove(p)
             removed.append(entry.name)
