@@ -23,7 +23,7 @@ from resetfx.core import budget
 from resetfx.model import discretise
 from resetfx.model.paper import PiCgLpDesign, paper_plant_ss
 from resetfx.emulation import batch, batch_backend, float_controller, loop_blocks, signals
-from resetfx.experiments import tasks
+from resetfx.experiments import chunking, tasks
 from resetfx.experiments.firmware import Firmware
 from resetfx.flow import loop_setup
 from resetfx.fixedpoint import quantise
@@ -192,7 +192,9 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
     """:func:`resetfx.emulation.batch.run_batch` in as few chunks as the memory budget allows (or
     ``chunks``); results identical.  One chunk by default: the batched kernel's lanes refill from
     one queue per IR, and the more jobs of an IR a batch holds, the less its lanes idle while the
-    queue drains (the paper's sweep: 99 % busy in one chunk, 73-90 % in two).
+    queue drains (the paper's sweep: 99 % busy in one chunk, 73-90 % in two).  Several chunks hold
+    whole IRs where they fit (:mod:`resetfx.experiments.chunking`: the paper's tables, two chunks,
+    went from 63 % to 90 % of the lanes busy).
 
     Inside a :func:`resetfx.experiments.tasks.use_runner` block with a cluster runner, the jobs
     (unless ``record``: traces stay local) run as tasks on it, grouped by controller."""
@@ -205,13 +207,18 @@ def run_jobs(jobs: Sequence[Job], cfg: LoopConfig, label: str = "loop", quiet: b
         return _run_on(runner, jobs, cfg, prog)
     n_chunks = max(1, min(int(chunks), len(jobs) // 4 or 1))
     # more chunks when the jobs are long (a high loop rate): each batch's arrays then stay within
-    # half the memory budget, which run_batch checks (the interleaving keeps chunks alike)
-    total = sum(j.scenario.n_samples(cfg.rate_hz) for j in jobs)
+    # half the memory budget, which run_batch checks
+    lens = [j.scenario.n_samples(cfg.rate_hz) for j in jobs]
+    total = sum(lens)
     need = math.ceil(budget.loop_batch_bytes(total, record) / (budget.MEMORY_BUDGET_BYTES / 2))
     n_chunks = min(len(jobs), max(n_chunks, need))
-    # interleave so every chunk has a similar mix of long (low-frequency) and short runs
-    idx = np.arange(len(jobs))
-    parts = [idx[i::n_chunks] for i in range(n_chunks)]
+    if n_chunks > 1:
+        # whole IRs per chunk where they fit: an IR's runs share its lanes (experiments/chunking)
+        room = int(budget.MEMORY_BUDGET_BYTES / 2) // max(1, budget.loop_batch_bytes(1, record))
+        parts = chunking.chunk_jobs([j.controller for j in jobs], lens, n_chunks, room)
+        n_chunks = len(parts)
+    else:
+        parts = [np.arange(len(jobs))]
     if n_chunks > 1 and not record:
         # each chunk alone may be too short to pay for compiling the batched kernel of an IR
         # ("auto"), the whole study is not: compile (or load) it once, here, for IRs with enough work
