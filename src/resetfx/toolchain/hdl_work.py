@@ -16,7 +16,7 @@ from pathlib import Path
 from resetfx.core import cache_evict
 
 from resetfx.codegen.verilog_lang import check_identifier
-from resetfx.core.errors import SpecError
+from resetfx.core.errors import EnvironmentProblem, SpecError
 from resetfx.toolchain import run as toolrun
 
 __all__ = ["CACHE_ENV", "TMP_PREFIXES", "default_workdir", "entries", "work_folder", "module_of", "write_sources"]
@@ -85,7 +85,13 @@ def work_folder(workdir=None) -> Path:
         The resolved folder.
     """
     d = (Path(workdir) if workdir is not None else default_workdir()).resolve()
-    d.mkdir(parents=True, exist_ok=True)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        # the folder is the machine's (or $RESETFX_HDL_CACHE's), not the spec's: an environment problem
+        env = os.environ.get(CACHE_ENV)
+        where = f"{CACHE_ENV}={env}: " if env and Path(env).resolve() == d else ""
+        raise EnvironmentProblem(f"{where}cannot make the HDL work folder {d}: {exc.strerror or exc}") from exc
     toolrun.clean_stale(d, TMP_PREFIXES)
     cache_evict.sweep_once(d, entries)
     return d
