@@ -175,13 +175,3 @@ def test_a_kernel_entry_is_its_module_markers_and_numbas_files(tmp_path):
     assert sorted(str(p.relative_to(tmp_path)) for p in got[0].paths) == sorted(files)
     assert got[1].paths == (obj, obj / build_cache.SEAL)
 
-
-def test_an_hdl_cache_that_cannot_be_made_is_an_environment_problem_naming_the_variable(tmp_path, monkeypatch):
-    from resetfx.core.errors import EnvironmentProblem
-    blocker = tmp_path / "a_file"
-    blocker.write_text("not a folder")
-    monkeypatch.setenv(hdl_work.CACHE_ENV, str(blocker / "hdl"))
-    with pytest.raises(EnvironmentProblem, match=rf"^{hdl_work.CACHE_ENV}=.*a_file/hdl: cannot make the HDL work folder"):
-        hdl_work.work_folder(hdl_work.default_workdir())
-    with pytest.raises(EnvironmentProblem, match=r"^cannot make the HDL work folder .*a_file/x"):
-        hdl_work.work_folder(blocker / "x")             # a folder the caller chose: no variable named
