@@ -25,7 +25,8 @@ Prints, in this order (flushed after each line, so a slow section never hides a 
    and kernel cache in a temporary folder, so every kernel is compiled) and ``resetfx build`` of the
    default design warm (its verification rows reused: identical sources, vectors and tool), and
    once more with ``--reverify`` (every row's tool run, tool builds cached), as subprocesses, wall
-   and CPU seconds, against the targets (< 5 s, < 15 s, < 15 s wall; the target is the warm build's).
+   and CPU seconds, against the targets (< 5 s, < 15 s, < 15 s wall; the target is the warm build's);
+   then the warm build of the paper's four-member bundle (``examples/bundle_paper.toml``, no target).
 
 ``--quick``: 200 000 samples, 2 repeats (the sweep mix: :data:`MIX_REPEATS`), no scalar-kernel
 comparison, one warm run per command.
@@ -205,6 +206,12 @@ def main(argv=None) -> int:
             # design or resetfx costs on top of the emulator
             rever = bb.cli(["build", "-q", "--force", "--reverify", "-o", str(tdp / "b0")], cold_env, td)
             say(f"   resetfx build --reverify {rever[0]:4.1f} / {rever[1]:6.1f}   (every row's tool run, tool builds cached)")
+            # the paper's four sequences in one bundle (no target; docs/bundle.md): warm as above
+            bundle = str(HERE.parent / "examples" / "bundle_paper.toml")
+            bb.cli(["build", bundle, "-q", "-o", str(tdp / "bb")], cold_env, td)
+            bw = bb.cli(["build", bundle, "-q", "--force", "-o", str(tdp / "bb")], cold_env, td)
+            say(f"   resetfx build, bundle  {bw[0]:6.1f} / {bw[1]:6.1f}   (examples/bundle_paper.toml, four members, "
+                "warm, rows reused)")
             say("   targets (wall): " + ", ".join(f"{k} < {v:g} s {'met' if times[k][0] < v else 'NOT met'}"
                                              for k, v in TARGETS.items()))
     say(f"load after: {bb.load()}")
