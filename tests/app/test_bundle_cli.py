@@ -15,7 +15,7 @@ def test_verify_bundle_spec_c_only(tmp_path, capsys):
     spec.write_text('name = "vb"\n[controller]\nbundle = [1, {sequence = 4, shaping = true}, 3]\n'
                     'bundle_inactive = "reset"\n[fixed_point]\npolicy = "default"\n')
     out = tmp_path / "out"
-    rc = cli.main(["verify", str(spec), "-o", str(out), "-q", "--no-verilog", "--no-icarus", "--samples-c", "4000"])
+    rc = cli.main(["verify", str(spec), "-o", str(out), "-q", "--no-verilog", "--no-icarus", "--no-vhdl", "--samples-c", "4000"])
     assert rc == 0, capsys.readouterr().err
     v = json.loads((out / "verify.json").read_text())
     assert v["ok"] is True and len(v["ir_digest"]) == 16

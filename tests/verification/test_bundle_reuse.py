@@ -1,6 +1,6 @@
 """Reuse of a bundle's verified rows (verification/bundle_reuse, bundle_plan.verify_bundle(reuse=True)).
 
-* a bundle verified twice: the second run reports every row (C -O2, UBSan+ASan, Verilator, Icarus)
+* a bundle verified twice: the second run reports every row (C -O2, UBSan+ASan, Verilator, Icarus, GHDL)
   as passed without running a tool (each tool's runner replaced by one that raises), with the
   first run's counts, each row naming its key;
 * the key changes with one select value, one expected output, the inactive policy, a member's
@@ -14,9 +14,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from resetfx.codegen.vhdl_bundle import render_vhdl_bundle
 from resetfx.fixedpoint.bundle import ControllerBundle
 from resetfx.toolchain.tools import has_tool
-from resetfx.verification import bundle_plan, bundle_target, icarus_target
+from resetfx.verification import bundle_plan, bundle_target, bundle_vhdl_target, icarus_target
 from resetfx.verification import bundle_reuse as breuse
 
 N = 2000
@@ -31,19 +32,21 @@ def _counts(rep):
             for r in rep.results]
 
 
-@pytest.mark.skipif(not (has_tool("cc") and has_tool("verilator") and has_tool("iverilog")),
-                    reason="needs gcc, Verilator and Icarus")
+@pytest.mark.skipif(not all(has_tool(t) for t in ("cc", "verilator", "iverilog", "ghdl")),
+                    reason="needs gcc, Verilator, Icarus and GHDL")
 def test_a_verified_bundle_is_reused_row_by_row_without_running_a_tool(bundles, tmp_path, monkeypatch):
     b = bundles["hold"]
-    kw = dict(n_c=N, n_verilog=N, verilog=True, icarus=True, reuse=True, reuse_cache=tmp_path / "cache",
-              workdir=tmp_path / "work", hdl_workdir=tmp_path / "hdl")
+    kw = dict(n_c=N, n_verilog=N, verilog=True, icarus=True, vhdl=True, n_vhdl=N, reuse=True,
+              reuse_cache=tmp_path / "cache", workdir=tmp_path / "work", hdl_workdir=tmp_path / "hdl")
     first = bundle_plan.verify_bundle(b, **kw)
     assert first.ok and not any(r.reused for r in first.results)
     assert [r.target for r in first.results] == ["C bundle (gcc -O2)", "C bundle (UBSan+ASan)",
-                                                "Verilog bundle (Verilator)", "Verilog (Icarus)"]
-    assert len(list((tmp_path / "cache" / "verified").iterdir())) == 4
+                                                "Verilog bundle (Verilator)", "Verilog (Icarus)", "VHDL bundle (GHDL)"]
+    assert len(list((tmp_path / "cache" / "verified").iterdir())) == 5
+    vh = first.results[-1]
+    assert vh.n_samples == sum(f.n_samples for f in vh.families) and len(vh.families) >= 5
     for mod, name in ((bundle_target, "verify_bundle_c_runs"), (bundle_target, "verify_bundle_verilog_runs"),
-                      (icarus_target, "verify_icarus")):
+                      (icarus_target, "verify_icarus"), (bundle_vhdl_target, "verify_bundle_vhdl")):
         monkeypatch.setattr(mod, name, _raise)
     second = bundle_plan.verify_bundle(b, **kw)
     assert second.ok and all(len(r.reused) == 64 for r in second.results)
@@ -76,3 +79,23 @@ def test_the_bundle_key_covers_select_outputs_policy_members_tool_and_target(bun
     assert breuse.bundle_row_key("C bundle (UBSan+ASan)", b, fams, traces, tool) != key
     assert [r.n_samples for r in runs] == [len(v[0]) for v in fams.values()]
     assert sum(r.n_resets for r in runs) > 0
+
+
+@pytest.mark.skipif(not has_tool("ghdl"), reason="needs GHDL")
+def test_the_vhdl_row_fails_on_a_wrapper_without_the_reset(bundles, tmp_path, monkeypatch):
+    # the row is the target's verdict: a VHDL wrapper that never resets the switched-out member 1
+    # fails it, with the first mismatch in that member's registers or the DAC code
+    b = bundles["reset"]
+    src = render_vhdl_bundle(b)["tbb.vhd"]
+    line = ("  rst_m1    <= '1' when rst = '1' or (last = '1' and sel_out = to_unsigned(1, 2) and "
+            "sel_last /= to_unsigned(1, 2)) else '0';")
+    assert src.count(line) == 1
+    real = bundle_vhdl_target.verify_bundle_vhdl
+    monkeypatch.setattr(bundle_vhdl_target, "verify_bundle_vhdl", lambda bundle, e, s, workdir=None: real(
+        bundle, e, s, workdir, sources={"tbb.vhd": src.replace(line, "  rst_m1    <= rst;")}))
+    rep = bundle_plan.verify_bundle(b, n_c=N, n_verilog=N, verilog=False, icarus=False, vhdl=True, n_vhdl=N,
+                                    workdir=tmp_path / "work", hdl_workdir=tmp_path / "hdl")
+    vh = rep.results[-1]
+    assert vh.target == "VHDL bundle (GHDL)" and not vh.ok and not rep.ok
+    assert [r.ok for r in rep.results[:-1]] == [True, True]          # the C rows
+    assert "tbb_m1." in vh.detail or "dac_code" in vh.detail, vh.detail

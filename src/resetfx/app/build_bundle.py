@@ -17,7 +17,7 @@ import numpy as np
 
 from resetfx.app.build import (BUILD_DIR, SECTION_TITLES, SPEC_COPY, BuildResult, _copy_spec, _reuse_blocks,
                                _reused_summary, manifest_files)
-from resetfx.app.common import say
+from resetfx.app.common import say, vhdl_plan
 from resetfx.app.summary import emit_summary, summary_of_files
 from resetfx.core.errors import EXIT_FAIL, EXIT_OK, SpecError, ToolMissingError
 from resetfx.core.progress import Progress
@@ -106,10 +106,11 @@ def cmd_verify_bundle(args, spec, n_c: int, n_v: int) -> int:
     out = OutputDir(args.out, args.force)
     verilog = spec.experiments.verilog and not args.no_verilog
     icarus = verilog and not getattr(args, "no_icarus", False)    # --no-verilog: no Verilog simulator
+    vhdl, n_h = vhdl_plan(args)
     prog = Progress("verify", 1, args.quiet)
     prog.phase("verifying")
     rep = verify_bundle(bd.bundle, n_c, n_v, verilog, closed_loop=bundle_closed_loop(bd),
-                        workdir=out.path / BUILD_DIR, progress=prog, icarus=icarus)
+                        workdir=out.path / BUILD_DIR, progress=prog, icarus=icarus, vhdl=vhdl, n_vhdl=n_h)
     prog.done()
     table = write_verification(out, bd.bundle.name, rep)
     say(args, table.markdown(), f"verification {'PASSED' if rep.ok else 'FAILED'}; wrote {out.path}/verify.md")
@@ -123,7 +124,8 @@ def cmd_verify_bundle(args, spec, n_c: int, n_v: int) -> int:
 
 def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool | None = None,
                  n_c: int | None = None, n_verilog: int | None = None, synth: bool = False,
-                 icarus: bool = True, reverify: bool = False) -> BuildResult:
+                 icarus: bool = True, reverify: bool = False, verify_vhdl: bool = False,
+                 n_vhdl: int | None = None) -> BuildResult:
     """``resetfx build`` of a bundle spec: members analysed and compared, code, resources, verification, report.
 
     Parameters
@@ -147,6 +149,11 @@ def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool
         Run every verification row, even one whose sources, vectors, expected outputs and tool
         passed before (by default such a row is reused and says so:
         :mod:`resetfx.verification.bundle_reuse`).
+    verify_vhdl : bool
+        Also simulate the VHDL bundle under GHDL (``resetfx build`` turns it on when GHDL is found,
+        unless ``--no-vhdl``).
+    n_vhdl : int, optional
+        ``n`` of the VHDL row's families (default: the plan's).
 
     Returns
     -------
@@ -158,11 +165,12 @@ def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool
     # the second process, forked before anything here starts a thread: the members' analyses and
     # float-vs-fixed comparisons run there while this one generates and verifies (app/build_side)
     with figure_worker() as worker:
-        return _build_bundle(spec, bd, out, quiet, verify_verilog, n_c, n_verilog, synth, icarus, reverify, worker, t0)
+        return _build_bundle(spec, bd, out, quiet, verify_verilog, n_c, n_verilog, synth, icarus, reverify,
+                             (verify_vhdl, n_vhdl), worker, t0)
 
 
 def _build_bundle(spec, bd: BundleDesign, out: OutputDir, quiet, verify_verilog, n_c, n_verilog, synth, icarus,
-                  reverify, worker, t0) -> BuildResult:
+                  reverify, vhdl, worker, t0) -> BuildResult:
     """:func:`build_bundle`'s stages, with ``worker`` the child processes of :mod:`resetfx.app.build_side`."""
     from resetfx.app import build_side
     from resetfx.reports.verify_report import family_table, range_table, write_verification
@@ -195,12 +203,13 @@ def _build_bundle(spec, bd: BundleDesign, out: OutputDir, quiet, verify_verilog,
         "and valid; the latency of a sample is its member's.",
         *([resource_table(res)] if res is not None else []), *([res_note] if res_note else [])]))
 
-    prog.phase("verifying (C" + (", Verilator" if verilog else "") + (", Icarus" if icarus and verilog else "") + ")")
+    prog.phase("verifying (C" + (", Verilator" if verilog else "") + (", Icarus" if icarus and verilog else "")
+               + (", GHDL" if vhdl[0] else "") + ")")
     from resetfx.toolchain.hdl_work import default_workdir
     vdir = out.sub("verify")
     vrep = verify_bundle(b, n_c or ex.verify_samples_c, n_verilog or ex.verify_samples_verilog, verilog,
                          closed_loop=bundle_closed_loop(bd), workdir=vdir.path / BUILD_DIR, icarus=icarus and verilog,
-                         progress=prog, reuse=not reverify, hdl_workdir=default_workdir())
+                         progress=prog, reuse=not reverify, hdl_workdir=default_workdir(), vhdl=vhdl[0], n_vhdl=vhdl[1])
     table = write_verification(vdir, None, vrep)
 
     blocks: list = [f"Spec: {spec.source}. A bundle of {b.n_members} designs on plant {spec.plant.describe()}, "

@@ -218,9 +218,11 @@ def cmd_build(args) -> int:
         from resetfx.app.build_bundle import build_bundle
         from resetfx.flow.bundle import design_bundle
         design_bundle(spec)                  # validate fully before creating the output folder
+        vhdl, n_h = vhdl_plan(args)
         res = build_bundle(spec, OutputDir(args.out, args.force), quiet=args.quiet,
                            verify_verilog=False if args.no_verilog else None, n_c=n_c, n_verilog=n_v,
-                           synth=args.timing, icarus=not args.no_icarus, reverify=args.reverify)
+                           synth=args.timing, icarus=not args.no_icarus, reverify=args.reverify,
+                           verify_vhdl=vhdl, n_vhdl=n_h)
         print(res.summary)
         emit_summary(args, summary_of_files(res.out, "manifest.json"))
         return EXIT_OK if res.ok else EXIT_FAIL

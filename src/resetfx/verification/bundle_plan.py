@@ -20,8 +20,8 @@ from resetfx.fixedpoint.bundle import ControllerBundle
 from resetfx.verification import inputs as vec
 from resetfx.verification import linear_families as linear
 from resetfx.verification import bundle_reuse as breuse
-from resetfx.verification.plan import (ICARUS_SAMPLES, RANGE_CHECK_SAMPLES, FamilyCount, TargetResult, VerifyReport,
-                                       combine, reuse_or_run, vector_families)
+from resetfx.verification.plan import (ICARUS_SAMPLES, N_VHDL_DEFAULT, RANGE_CHECK_SAMPLES, FamilyCount, TargetResult,
+                                       VerifyReport, combine, reuse_or_run, vector_families)
 from resetfx.verification.range_check import attack
 
 __all__ = ["select_schedule", "bundle_families", "bundle_vectors", "verify_bundle"]
@@ -155,7 +155,8 @@ def _bundle_key(target: str, bundle: ControllerBundle, fams: dict):
 
 def verify_bundle(bundle: ControllerBundle, n_c: int = 1_000_000, n_verilog: int = 100_000, verilog: bool = True,
                   closed_loop: np.ndarray | None = None, workdir=None, seed: int = 0, progress=None,
-                  icarus: bool = False, reuse: bool = False, reuse_cache=None, hdl_workdir=None) -> VerifyReport:
+                  icarus: bool = False, reuse: bool = False, reuse_cache=None, hdl_workdir=None, vhdl: bool = False,
+                  n_vhdl: int | None = None, jobs: int | None = None) -> VerifyReport:
     """Verify the C bundle (``-O2`` and sanitizer builds) and, if ``verilog``, the Verilog bundle,
     each over :func:`bundle_families`, every family from the power-up state (one build per target).
 
@@ -187,8 +188,16 @@ def verify_bundle(bundle: ControllerBundle, n_c: int = 1_000_000, n_verilog: int
     reuse_cache : Path, optional
         Where the records are (default: the shared HDL cache).
     hdl_workdir : str or Path, optional
-        The Verilator and Icarus rows' work folder (default ``workdir``; ``resetfx build`` passes the
-        shared HDL cache, whose builds are content-keyed and sealed).
+        The Verilator, Icarus and GHDL rows' work folder (default ``workdir``; ``resetfx build``
+        passes the shared HDL cache, whose builds are content-keyed and sealed).
+    vhdl : bool
+        Also simulate the VHDL bundle under GHDL (a ``"VHDL bundle (GHDL)"`` row over
+        :func:`bundle_families` of ``n_vhdl``; ``resetfx verify`` and ``build`` turn it on when GHDL
+        is found, unless ``--no-vhdl``).
+    n_vhdl : int, optional
+        ``n`` of the VHDL row's families (default ``min(n_verilog, N_VHDL_DEFAULT)``).
+    jobs : int, optional
+        GHDL simulations at once (default :func:`resetfx.verification.concurrency.default_jobs`).
 
     Returns
     -------
@@ -205,6 +214,9 @@ def verify_bundle(bundle: ControllerBundle, n_c: int = 1_000_000, n_verilog: int
     n_c = check_verify("experiments.verify_samples_c", n_c, MAX_VERIFY_SAMPLES_C, n_states)
     if verilog:
         n_verilog = check_verify("experiments.verify_samples_verilog", n_verilog, MAX_VERIFY_SAMPLES_VERILOG, n_states)
+    if vhdl:        # checked before any tool runs, as the others
+        n_h = min(n_verilog, N_VHDL_DEFAULT) if n_vhdl is None else n_vhdl
+        n_h = check_verify("--samples-vhdl", n_h, MAX_VERIFY_SAMPLES_VERILOG, n_states)
     hdl = workdir if hdl_workdir is None else hdl_workdir
     rows = []
     cdir = None if workdir is None else Path(workdir) / "c_bundle"
@@ -232,6 +244,13 @@ def verify_bundle(bundle: ControllerBundle, n_c: int = 1_000_000, n_verilog: int
     if icarus:
         _tell(progress, "members under Icarus")
         rows.append(_icarus_row(bundle, seed, hdl, reuse, reuse_cache))
+    if vhdl:
+        cl = None if closed_loop is None else closed_loop[: n_h // 2]
+        hfams = bundle_families(bundle, n_h, seed + 50, cl)
+        th = "VHDL bundle (GHDL)"
+        _tell(progress, th)
+        rows.append(_reused(reuse, reuse_cache, th, "ghdl", _bundle_key(th, bundle, hfams),
+                            lambda: _vhdl_row(th, bundle, hfams, hdl, jobs)))
     checks = []
     _tell(progress, "range proofs attacked")
     for ir, m in zip(bundle.members, bundle.member_names):
@@ -270,3 +289,18 @@ def _icarus_row(bundle: ControllerBundle, seed: int, workdir, reuse: bool, cache
             runs += rn
         return breuse.members_row_key("Verilog (Icarus)", bundle, named, traces, tool), runs
     return _reused(reuse, cache, "Verilog (Icarus)", "icarus", key_and_runs, go)
+
+
+def _vhdl_row(target: str, bundle: ControllerBundle, fams: dict, workdir, jobs: int | None) -> TargetResult:
+    """The GHDL row: one simulation per family (each from reset), the longest first, ``jobs`` at once
+    (the library is analysed by the first; GHDL's analysis is content-keyed and sealed)."""
+    from resetfx.verification.bundle_vhdl_target import verify_bundle_vhdl
+    from resetfx.verification.concurrency import concurrent_map, default_jobs
+    names = list(fams)
+    order = sorted(range(len(names)), key=lambda i: -len(fams[names[i]][0]))
+    first, rest = order[0], order[1:]
+    done = {first: verify_bundle_vhdl(bundle, *fams[names[first]], workdir)}
+    for i, r in zip(rest, concurrent_map(lambda i: verify_bundle_vhdl(bundle, *fams[names[i]], workdir), rest,
+                                         default_jobs() if jobs is None else max(1, int(jobs)))):
+        done[i] = r
+    return _row(target, fams, [done[i] for i in range(len(names))])
