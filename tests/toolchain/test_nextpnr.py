@@ -4,7 +4,7 @@ Independent truth: nextpnr's own log (the "Max frequency for clock" line after r
 separately from the ``--report`` JSON the module parses, and the cell counts of the design (it
 has a multiplier and registers).  One small design (a first-order recursion with one multiplying
 node), placed and routed once: the run is cached in the HDL work folder (``RESETFX_HDL_CACHE`` or
-``<tmp>/resetfx-hdl``), so a second run of the suite reads the cache.  The manifest and
+``~/.cache/resetfx/hdl``), so a second run of the suite reads the cache.  The manifest and
 ``synth.json`` carry the figure, and the build report says it in words.  The verdict and the report
 reading are also checked without the tool, on made-up figures.
 """

@@ -1,7 +1,7 @@
 """The HDL work folder shared by Verilator (lint, builds, simulation runs) and Yosys.
 
-Owns where it is (the ``workdir`` argument, else ``$RESETFX_HDL_CACHE``, else ``<tmp>/resetfx-hdl``:
-a cache, so builds are reused between runs), that temporary folders of runs killed with SIGKILL
+Owns where it is (the ``workdir`` argument, else ``$RESETFX_HDL_CACHE``, else ``~/.cache/resetfx/hdl``
+or a private ``<tmp>/resetfx-hdl-<uid>``: a cache, so builds are reused between runs), that temporary folders of runs killed with SIGKILL
 are cleaned up when a run opens it, which of its files make one cache entry (:func:`entries`:
 each build folder, each verified row's record; the first run of a day removes those unused for a
 month, :mod:`resetfx.core.cache_evict`), and what a single-module source dict is.  Everything in it is
@@ -10,10 +10,10 @@ tool scratch space; nothing a user reads is written there.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from resetfx.core import cache_evict
+from resetfx.core.cache_dirs import default_dirs, first_writable
 
 from resetfx.codegen.verilog_lang import check_identifier
 from resetfx.core.errors import EnvironmentProblem, SpecError
@@ -30,9 +30,16 @@ VERIFIED = "verified"
 
 
 def default_workdir() -> Path:
-    """The build cache shared by runs: ``$RESETFX_HDL_CACHE`` or ``<tmp>/resetfx-hdl``."""
+    """The build cache shared by a user's runs: ``$RESETFX_HDL_CACHE``, else the first usable of
+    ``$XDG_CACHE_HOME/resetfx/hdl`` (``~/.cache/resetfx/hdl``) and a private ``<tmp>/resetfx-hdl-<uid>``
+    (:func:`resetfx.core.cache_dirs.first_writable`: never a folder another user can write into,
+    since the cache holds programs that are run)."""
     env = os.environ.get(CACHE_ENV)
-    return Path(env) if env else Path(tempfile.gettempdir()) / "resetfx-hdl"
+    if env:
+        return Path(env)
+    found = first_writable(default_dirs("hdl"))
+    # none usable: the last candidate, which work_folder then fails to make (an environment problem)
+    return found if found is not None else default_dirs("hdl")[-1]
 
 
 def entries(folder: Path) -> list[cache_evict.Entry]:
