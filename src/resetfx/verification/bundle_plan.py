@@ -220,37 +220,34 @@ def verify_bundle(bundle: ControllerBundle, n_c: int = 1_000_000, n_verilog: int
     hdl = workdir if hdl_workdir is None else hdl_workdir
     rows = []
     cdir = None if workdir is None else Path(workdir) / "c_bundle"
-    fams = bundle_families(bundle, n_c, seed, closed_loop)
-    t = "C bundle (gcc -O2)"
-    _tell(progress, t)
-    rows.append(_reused(reuse, reuse_cache, t, "c", _bundle_key(t, bundle, fams),
-                        lambda: _row(t, fams, verify_bundle_c_runs(bundle, list(fams.values()), cdir))))
+
+    def add(target: str, kind: str, fams: dict, runs) -> None:
+        # one row: named to the progress, reused or run (``runs(families)``: the per-family results)
+        _tell(progress, target)
+        rows.append(_reused(reuse, reuse_cache, target, kind, _bundle_key(target, bundle, fams),
+                            lambda: _row(target, fams, runs(list(fams.values())))))
+
+    def hdl_families(n: int, seed_offset: int) -> dict:
+        # an HDL row's families: half its length of the closed-loop trace
+        cl = None if closed_loop is None else closed_loop[: n // 2]
+        return bundle_families(bundle, n, seed + seed_offset, cl)
+
+    add("C bundle (gcc -O2)", "c", bundle_families(bundle, n_c, seed, closed_loop),
+        lambda runs: verify_bundle_c_runs(bundle, runs, cdir))
     ir = bundle.members[0]
     san = {"edge cases": vec.edge_cases(ir, seed), "random small (resets)": vec.random_small(ir, 20_000, seed + 5),
            "sines, linear range": linear.linear_sines(ir, 10_000, seed + 6)}
     san = {k: (e, select_schedule(bundle, e.size, seed + 30 + i)) for i, (k, e) in enumerate(san.items())}
-    ts = "C bundle (UBSan+ASan)"
-    _tell(progress, ts)
-    rows.append(_reused(reuse, reuse_cache, ts, "c-sanitize", _bundle_key(ts, bundle, san),
-                        lambda: _row(ts, san, verify_bundle_c_runs(bundle, list(san.values()), cdir, sanitize=True))))
+    add("C bundle (UBSan+ASan)", "c-sanitize", san, lambda runs: verify_bundle_c_runs(bundle, runs, cdir, sanitize=True))
     if verilog:
-        cl = None if closed_loop is None else closed_loop[: n_verilog // 2]
-        vfams = bundle_families(bundle, n_verilog, seed + 20, cl)
         # the latency of every sample is compared with its member's (a wrong one fails the family)
-        tv = "Verilog bundle (Verilator)"
-        _tell(progress, tv)
-        rows.append(_reused(reuse, reuse_cache, tv, "verilator", _bundle_key(tv, bundle, vfams),
-                            lambda: _row(tv, vfams, verify_bundle_verilog_runs(bundle, list(vfams.values()), hdl))))
+        add("Verilog bundle (Verilator)", "verilator", hdl_families(n_verilog, 20),
+            lambda runs: verify_bundle_verilog_runs(bundle, runs, hdl))
     if icarus:
         _tell(progress, "members under Icarus")
         rows.append(_icarus_row(bundle, seed, hdl, reuse, reuse_cache))
     if vhdl:
-        cl = None if closed_loop is None else closed_loop[: n_h // 2]
-        hfams = bundle_families(bundle, n_h, seed + 50, cl)
-        th = "VHDL bundle (GHDL)"
-        _tell(progress, th)
-        rows.append(_reused(reuse, reuse_cache, th, "ghdl", _bundle_key(th, bundle, hfams),
-                            lambda: _vhdl_row(th, bundle, hfams, hdl, jobs)))
+        add("VHDL bundle (GHDL)", "ghdl", hdl_families(n_h, 50), lambda runs: _vhdl_runs(bundle, runs, hdl, jobs))
     checks = []
     _tell(progress, "range proofs attacked")
     for ir, m in zip(bundle.members, bundle.member_names):
@@ -291,16 +288,16 @@ def _icarus_row(bundle: ControllerBundle, seed: int, workdir, reuse: bool, cache
     return _reused(reuse, cache, "Verilog (Icarus)", "icarus", key_and_runs, go)
 
 
-def _vhdl_row(target: str, bundle: ControllerBundle, fams: dict, workdir, jobs: int | None) -> TargetResult:
-    """The GHDL row: one simulation per family (each from reset), the longest first, ``jobs`` at once
-    (the library is analysed by the first; GHDL's analysis is content-keyed and sealed)."""
+def _vhdl_runs(bundle: ControllerBundle, runs: list, workdir, jobs: int | None) -> list:
+    """The GHDL row's results: one simulation per ``(errors, select)`` run (each from reset), the
+    longest first, ``jobs`` at once (the first analyses the library; GHDL's analysis is
+    content-keyed and sealed, so the others reuse it)."""
     from resetfx.verification.bundle_vhdl_target import verify_bundle_vhdl
     from resetfx.verification.concurrency import concurrent_map, default_jobs
-    names = list(fams)
-    order = sorted(range(len(names)), key=lambda i: -len(fams[names[i]][0]))
+    order = sorted(range(len(runs)), key=lambda i: -len(runs[i][0]))
     first, rest = order[0], order[1:]
-    done = {first: verify_bundle_vhdl(bundle, *fams[names[first]], workdir)}
-    for i, r in zip(rest, concurrent_map(lambda i: verify_bundle_vhdl(bundle, *fams[names[i]], workdir), rest,
+    done = {first: verify_bundle_vhdl(bundle, *runs[first], workdir)}
+    for i, r in zip(rest, concurrent_map(lambda i: verify_bundle_vhdl(bundle, *runs[i], workdir), rest,
                                          default_jobs() if jobs is None else max(1, int(jobs)))):
         done[i] = r
-    return _row(target, fams, [done[i] for i in range(len(names))])
+    return [done[i] for i in range(len(runs))]
