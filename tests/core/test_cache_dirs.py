@@ -36,11 +36,13 @@ def test_a_shared_tmp_folder_others_can_write_is_skipped(fake_tmp, tmp_path):
     assert cache_dirs.first_writable([planted, second]) == planted
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="chown needs root")
-def test_a_shared_tmp_folder_of_another_user_is_skipped(fake_tmp, tmp_path):
+def test_a_shared_tmp_folder_of_another_user_is_skipped(fake_tmp, monkeypatch):
     planted = fake_tmp / "resetfx-kernels-0"
     planted.mkdir(mode=0o700)
-    os.chown(planted, 12345, 12345)
+    assert cache_dirs.private(planted)
+    # the folder's owner is not the user running resetfx (seen from that user: no chown, no root)
+    owner = os.stat(planted).st_uid
+    monkeypatch.setattr(os, "getuid", lambda: owner + 1)
     assert not cache_dirs.private(planted)
     assert cache_dirs.first_writable([planted]) is None
 

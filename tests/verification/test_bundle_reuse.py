@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import pytest
 
 from resetfx.codegen.vhdl_bundle import render_vhdl_bundle
@@ -19,6 +18,7 @@ from resetfx.fixedpoint.bundle import ControllerBundle
 from resetfx.toolchain.tools import has_tool
 from resetfx.verification import bundle_plan, bundle_target, bundle_vhdl_target, icarus_target
 from resetfx.verification import bundle_reuse as breuse
+from tests.verification.conftest import VHDL_NO_RESET_M1, VHDL_RESET_M1
 
 N = 2000
 
@@ -87,12 +87,10 @@ def test_the_vhdl_row_fails_on_a_wrapper_without_the_reset(bundles, tmp_path, mo
     # fails it, with the first mismatch in that member's registers or the DAC code
     b = bundles["reset"]
     src = render_vhdl_bundle(b)["tbb.vhd"]
-    line = ("  rst_m1    <= '1' when rst = '1' or (last = '1' and sel_out = to_unsigned(1, 2) and "
-            "sel_last /= to_unsigned(1, 2)) else '0';")
-    assert src.count(line) == 1
+    assert src.count(VHDL_RESET_M1) == 1
     real = bundle_vhdl_target.verify_bundle_vhdl
     monkeypatch.setattr(bundle_vhdl_target, "verify_bundle_vhdl", lambda bundle, e, s, workdir=None: real(
-        bundle, e, s, workdir, sources={"tbb.vhd": src.replace(line, "  rst_m1    <= rst;")}))
+        bundle, e, s, workdir, sources={"tbb.vhd": src.replace(VHDL_RESET_M1, VHDL_NO_RESET_M1)}))
     rep = bundle_plan.verify_bundle(b, n_c=N, n_verilog=N, verilog=False, icarus=False, vhdl=True, n_vhdl=N,
                                     workdir=tmp_path / "work", hdl_workdir=tmp_path / "hdl")
     vh = rep.results[-1]

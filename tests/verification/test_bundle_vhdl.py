@@ -22,6 +22,7 @@ from resetfx.core.errors import SpecError
 from resetfx.fixedpoint.bundle import ControllerBundle
 from resetfx.toolchain.tools import has_tool
 from resetfx.verification.bundle_plan import bundle_families, select_schedule
+from tests.verification.conftest import VHDL_NO_RESET_M1, VHDL_RESET_M1
 
 pytestmark = [pytest.mark.tools,
               pytest.mark.skipif(not has_tool("ghdl"), reason="GHDL not installed (apt-get install ghdl)")]
@@ -76,10 +77,8 @@ def test_vhdl_bundle_without_reset_is_caught(bundles, vectors, workdir):
     from resetfx.verification.bundle_vhdl_target import verify_bundle_vhdl
     b = bundles["reset"]
     src = render_vhdl_bundle(b)["tbb.vhd"]
-    line = ("  rst_m1    <= '1' when rst = '1' or (last = '1' and sel_out = to_unsigned(1, 2) and "
-            "sel_last /= to_unsigned(1, 2)) else '0';")
-    assert src.count(line) == 1
-    broken = src.replace(line, "  rst_m1    <= rst;")
+    assert src.count(VHDL_RESET_M1) == 1
+    broken = src.replace(VHDL_RESET_M1, VHDL_NO_RESET_M1)
     e, s = vectors
     r = verify_bundle_vhdl(b, e, s, workdir, sources={"tbb.vhd": broken})
     assert not r.ok and r.first_mismatch is not None, r.describe()

@@ -166,11 +166,11 @@ def build_bundle(spec, out: OutputDir, quiet: bool = False, verify_verilog: bool
     # float-vs-fixed comparisons run there while this one generates and verifies (app/build_side)
     with figure_worker() as worker:
         return _build_bundle(spec, bd, out, quiet, verify_verilog, n_c, n_verilog, synth, icarus, reverify,
-                             (verify_vhdl, n_vhdl), worker, t0)
+                             verify_vhdl, n_vhdl, worker, t0)
 
 
 def _build_bundle(spec, bd: BundleDesign, out: OutputDir, quiet, verify_verilog, n_c, n_verilog, synth, icarus,
-                  reverify, vhdl, worker, t0) -> BuildResult:
+                  reverify, verify_vhdl, n_vhdl, worker, t0) -> BuildResult:
     """:func:`build_bundle`'s stages, with ``worker`` the child processes of :mod:`resetfx.app.build_side`."""
     from resetfx.app import build_side
     from resetfx.reports.verify_report import family_table, range_table, write_verification
@@ -204,12 +204,12 @@ def _build_bundle(spec, bd: BundleDesign, out: OutputDir, quiet, verify_verilog,
         *([resource_table(res)] if res is not None else []), *([res_note] if res_note else [])]))
 
     prog.phase("verifying (C" + (", Verilator" if verilog else "") + (", Icarus" if icarus and verilog else "")
-               + (", GHDL" if vhdl[0] else "") + ")")
+               + (", GHDL" if verify_vhdl else "") + ")")
     from resetfx.toolchain.hdl_work import default_workdir
     vdir = out.sub("verify")
     vrep = verify_bundle(b, n_c or ex.verify_samples_c, n_verilog or ex.verify_samples_verilog, verilog,
                          closed_loop=bundle_closed_loop(bd), workdir=vdir.path / BUILD_DIR, icarus=icarus and verilog,
-                         progress=prog, reuse=not reverify, hdl_workdir=default_workdir(), vhdl=vhdl[0], n_vhdl=vhdl[1])
+                         progress=prog, reuse=not reverify, hdl_workdir=default_workdir(), vhdl=verify_vhdl, n_vhdl=n_vhdl)
     table = write_verification(vdir, None, vrep)
 
     blocks: list = [f"Spec: {spec.source}. A bundle of {b.n_members} designs on plant {spec.plant.describe()}, "

@@ -20,7 +20,7 @@ from resetfx.emulation.bundle import BundleTrace, run_bundle
 from resetfx.fixedpoint.bundle import ControllerBundle
 from resetfx.fixedpoint.ir import to_text
 from resetfx.verification.mismatch import dac_saturations
-from resetfx.verification.reuse import FamilyRun, digest
+from resetfx.verification.reuse import FamilyRun, digest, row_key
 
 __all__ = ["bundle_text", "bundle_runs", "bundle_row_key", "members_row_key"]
 
@@ -112,5 +112,5 @@ def members_row_key(target: str, bundle: ControllerBundle, families: Sequence[tu
     str
         SHA-256 hex digest.
     """
-    return digest(target, bundle_text(bundle), tool,
-                  [(name, "none", (v, tr.dac, tr.states)) for (name, v), tr in zip(families, traces)])
+    fams = dict(families)          # the names are unique: "<member>: <family>"
+    return row_key(target, bundle.members[0], fams, [None] * len(fams), traces, tool, subject=bundle_text(bundle))

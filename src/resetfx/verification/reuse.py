@@ -129,7 +129,7 @@ def expected_runs(ir: ControllerIR, families: dict[str, np.ndarray], writes: Seq
 
 
 def row_key(target: str, ir: ControllerIR, families: dict[str, np.ndarray], writes: Sequence, traces: Sequence,
-            tool: Sequence[str]) -> str:
+            tool: Sequence[str], subject: str | None = None) -> str:
     """The digest of everything a row's verdict depends on (module docstring).
 
     Parameters
@@ -142,13 +142,16 @@ def row_key(target: str, ir: ControllerIR, families: dict[str, np.ndarray], writ
         The row's families, their gain writes and the emulator's runs of them (:func:`expected_runs`).
     tool : sequence of str
         The tool's identity (:mod:`resetfx.toolchain.identity`).
+    subject : str, optional
+        The canonical text of what the row verifies, when it is more than ``ir`` (a bundle whose
+        members each run their own families: :func:`resetfx.verification.bundle_reuse.members_row_key`).
 
     Returns
     -------
     str
         SHA-256 hex digest.
     """
-    return digest(target, to_text(ir), tool,
+    return digest(target, to_text(ir) if subject is None else subject, tool,
                   [(name, _writes_text(w), (v, tr.dac, tr.states)) for (name, v), w, tr in zip(families.items(), writes,
                                                                                                traces)])
 
